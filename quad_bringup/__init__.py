@@ -1,0 +1,1 @@
+"""Orchestrator (process wiring instead of launch files), MCAP recorder, replay, report."""

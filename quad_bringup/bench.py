@@ -1,0 +1,23 @@
+"""``quad bench {sim,control,plan,run}``: dispatch to each package's benchmark."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from collections.abc import Callable, Sequence
+
+BENCHES = {
+    "sim": ("quad_sim.bench", "real-time factor of the sim core on the well mission"),
+    "control": ("quad_lqr.bench", "time of one control step; node tick jitter"),
+    "plan": ("quad_planner.bench", "Table 1 side by side: every basis x mission x backend"),
+    "run": ("quad_bringup.bench_run", "wall time and flight real-time factor of quad run well"),
+}
+
+
+def main(argv: Sequence[str]) -> int:
+    parser = argparse.ArgumentParser(prog="quad bench", description="benchmarks (medians)")
+    parser.add_argument("which", choices=sorted(BENCHES), help="which benchmark")
+    args, rest = parser.parse_known_args(list(argv))
+    module = importlib.import_module(BENCHES[args.which][0])
+    func: Callable[[Sequence[str]], int] = module.main
+    return func(rest)

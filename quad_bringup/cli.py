@@ -1,0 +1,69 @@
+"""The ``quad`` command: one entry point, subcommands implemented by each package.
+
+Subcommands are imported lazily so that ``quad --help`` and the pure tools start fast and do
+not load rclpy unless they need it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Callable, Sequence
+
+#: subcommand -> (module, function, one-line help). Each function takes argv, returns an exit code.
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "run": (
+        "quad_bringup.orchestrator",
+        "main_run",
+        "fly one mission across real processes, recorded",
+    ),
+    "serve": (
+        "quad_bringup.orchestrator",
+        "main_serve",
+        "run the graph in realtime and wait for missions",
+    ),
+    "plan": ("quad_planner.cli", "main", "plan a mission offline and print the result"),
+    "stability": (
+        "quad_lqr.stability_cli",
+        "main",
+        "stability region of eq. 21 and the tilt disc r",
+    ),
+    "report": ("quad_bringup.report", "main", "metrics and figures of a recorded bag"),
+    "replay": ("quad_bringup.replay", "main", "republish a recorded bag with its timing"),
+    "compare": ("quad_bringup.compare", "main", "compare several recorded runs"),
+    "bench": ("quad_bringup.bench", "main", "benchmarks: sim, control, plan, run"),
+}
+DEFAULT_ARGV = ("run", "well", "--report")
+
+
+def _load(name: str) -> Callable[[Sequence[str]], int]:
+    module_name, func_name, _ = COMMANDS[name]
+    module = importlib.import_module(module_name)
+    func: Callable[[Sequence[str]], int] = getattr(module, func_name)
+    return func
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(
+        prog="quad",
+        description=(
+            "Optimal quadrotor trajectory planning and LQR control (Cowling, Whidborne and "
+            "Cooke 2006) as a ROS 2 Jazzy graph. With no subcommand: "
+            + " ".join(["quad", *DEFAULT_ARGV])
+        ),
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, _, help_text) in COMMANDS.items():
+        sub.add_parser(name, help=help_text, add_help=False)
+    if not args:
+        args = list(DEFAULT_ARGV)
+    if args[0] in ("-h", "--help") or args[0] not in COMMANDS:
+        parser.parse_args(args)  # prints help, or the usage error for an unknown command
+        return 0
+    return _load(args[0])(args[1:])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

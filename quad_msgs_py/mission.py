@@ -1,0 +1,346 @@
+"""Mission requests: schema, named catalogue (config/missions.yaml), validation.
+
+A request is YAML text (the payload of ``/quad/mission``). ``name: well`` alone loads a
+catalogue mission; any other field overrides it field by field; without ``name`` the request
+is a full inline spec. Every problem raises :class:`MissionError` naming the field, what was
+expected and what came.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from quad_msgs_py.errors import ConfigError, MissionError
+from quad_msgs_py.vehicle import CONFIG_DIR
+
+BASES = ("polynomial", "laguerre", "chebyshev", "taylor")
+ORDER_RANGE = (4, 30)
+MAX_REQUEST_BYTES = 64 * 1024
+MAX_OBSTACLES = 64
+Vec3 = tuple[float, float, float]
+Vec2 = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """A spherical obstacle [m]."""
+
+    center_w_m: Vec3
+    radius_m: float
+
+    def clearance_m(self, pos_w_m: Vec3) -> float:
+        """Signed distance from a point to the surface (negative inside)."""
+        return math.dist(pos_w_m, self.center_w_m) - self.radius_m
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """An infinitely tall vertical column at ``center_xy_w_m`` [m]."""
+
+    center_xy_w_m: Vec2
+    radius_m: float
+
+    def clearance_m(self, pos_w_m: Vec3) -> float:
+        return math.dist(pos_w_m[:2], self.center_xy_w_m) - self.radius_m
+
+
+@dataclass(frozen=True)
+class Shaft:
+    """A vertical mineshaft: below ``top_z_m`` the vehicle must stay inside the radius."""
+
+    center_xy_w_m: Vec2
+    radius_m: float
+    top_z_m: float
+
+    def clearance_m(self, pos_w_m: Vec3) -> float:
+        """Distance to the wall when below the top, +inf above it (free air)."""
+        if pos_w_m[2] >= self.top_z_m:
+            return math.inf
+        return self.radius_m - math.dist(pos_w_m[:2], self.center_xy_w_m)
+
+
+Obstacle = Sphere | Cylinder | Shaft
+
+
+@dataclass(frozen=True)
+class WindSpec:
+    """Wind for the sim: mean drift plus gusts, optionally only above ``above_z_m``.
+
+    ``gust_sigma_mps`` is the standard deviation of each gust component and
+    ``gust_length_m`` the turbulence length scale of the Dryden filters.
+    """
+
+    drift_w_mps: Vec3 = (0.0, 0.0, 0.0)
+    gust_sigma_mps: float = 0.0
+    gust_length_m: float = 5.0
+    above_z_m: float | None = None
+
+
+@dataclass(frozen=True)
+class Geofence:
+    """Axis-aligned box the vehicle and every goal must stay in [m, world]."""
+
+    min_w_m: Vec3 = (-50.0, -50.0, -20.0)
+    max_w_m: Vec3 = (50.0, 50.0, 30.0)
+
+    def contains(self, pos_w_m: Vec3) -> bool:
+        return all(
+            lo <= p <= hi for p, lo, hi in zip(pos_w_m, self.min_w_m, self.max_w_m, strict=True)
+        )
+
+
+@dataclass(frozen=True)
+class MissionSpec:
+    """A validated mission (DESIGN.md section 3)."""
+
+    name: str
+    goal_w_m: Vec3
+    goal_yaw_rad: float
+    horizon_s: float
+    tolerance_m: float = 0.25
+    obstacles: tuple[Obstacle, ...] = ()
+    basis: str = "laguerre"
+    order: int | None = None
+    safety_margin_m: float = 0.0
+    end_at_rest: bool = True
+    wind: WindSpec = field(default_factory=WindSpec)
+
+    @property
+    def goal_output(self) -> tuple[float, float, float, float]:
+        """Terminal flat output ``(x, y, z, psi)``."""
+        return (*self.goal_w_m, self.goal_yaw_rad)
+
+
+@dataclass(frozen=True)
+class MissionCatalog:
+    """Named missions plus the defaults and geofence of ``config/missions.yaml``."""
+
+    missions: Mapping[str, Mapping[str, Any]]
+    defaults: Mapping[str, Any]
+    geofence: Geofence
+
+
+KEYS = {
+    "name",
+    "goal",
+    "horizon",
+    "tolerance",
+    "obstacles",
+    "basis",
+    "order",
+    "safety_margin",
+    "end_at_rest",
+    "wind",
+}
+WIND_KEYS = {"drift", "gust_sigma", "gust_length", "above_z"}
+
+
+def _float(value: object, fieldname: str, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise MissionError(fieldname, "a number", value)
+    out = float(value)
+    if not math.isfinite(out):
+        raise MissionError(fieldname, "a finite number", value)
+    if positive and out <= 0.0:
+        raise MissionError(fieldname, "a positive number", value)
+    if nonneg and out < 0.0:
+        raise MissionError(fieldname, "a non-negative number", value)
+    return out
+
+
+def _vector(value: object, fieldname: str, sizes: tuple[int, ...]) -> tuple[float, ...]:
+    if not isinstance(value, list | tuple) or len(value) not in sizes:
+        wanted = " or ".join(str(s) for s in sizes)
+        raise MissionError(fieldname, f"a list of {wanted} numbers", value)
+    return tuple(_float(v, f"{fieldname}[{i}]") for i, v in enumerate(value))
+
+
+def _mapping(value: object, fieldname: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise MissionError(fieldname, "a mapping", value)
+    return value
+
+
+def _obstacle(item: object, index: int) -> Obstacle:
+    where = f"obstacles[{index}]"
+    body = _mapping(item, where)
+    if len(body) != 1:
+        raise MissionError(where, "one of {sphere: ...}, {cylinder: ...}, {shaft: ...}", item)
+    kind, spec_raw = next(iter(body.items()))
+    spec = _mapping(spec_raw, f"{where}.{kind}")
+    allowed = {"sphere": {"center", "radius"}, "cylinder": {"center", "radius"}}
+    allowed["shaft"] = {"center", "radius", "top"}
+    if kind not in allowed:
+        raise MissionError(where, "an obstacle kind sphere, cylinder or shaft", kind)
+    unknown = set(spec) - allowed[kind]
+    if unknown:
+        raise MissionError(f"{where}.{kind}", f"only keys {sorted(allowed[kind])}", sorted(unknown))
+    for key in allowed[kind]:
+        if key not in spec:
+            raise MissionError(f"{where}.{kind}.{key}", "a value (required)", None)
+    radius = _float(spec["radius"], f"{where}.{kind}.radius", positive=True)
+    if kind == "sphere":
+        c3 = _vector(spec["center"], f"{where}.sphere.center", (3,))
+        return Sphere((c3[0], c3[1], c3[2]), radius)
+    c2 = _vector(spec["center"], f"{where}.{kind}.center", (2,))
+    if kind == "cylinder":
+        return Cylinder((c2[0], c2[1]), radius)
+    return Shaft((c2[0], c2[1]), radius, _float(spec["top"], f"{where}.shaft.top"))
+
+
+def _wind(value: object) -> WindSpec:
+    body = _mapping(value, "wind")
+    unknown = set(body) - WIND_KEYS
+    if unknown:
+        raise MissionError("wind", f"only keys {sorted(WIND_KEYS)}", sorted(unknown))
+    drift = _vector(body.get("drift", [0.0, 0.0, 0.0]), "wind.drift", (3,))
+    above = body.get("above_z")
+    return WindSpec(
+        drift_w_mps=(drift[0], drift[1], drift[2]),
+        gust_sigma_mps=_float(body.get("gust_sigma", 0.0), "wind.gust_sigma", nonneg=True),
+        gust_length_m=_float(body.get("gust_length", 5.0), "wind.gust_length", positive=True),
+        above_z_m=None if above is None else _float(above, "wind.above_z"),
+    )
+
+
+def build_mission(
+    fields: Mapping[str, Any],
+    *,
+    name: str,
+    geofence: Geofence,
+    clearance_m: float = 0.0,
+) -> MissionSpec:
+    """Validate a merged field mapping into a :class:`MissionSpec`.
+
+    ``clearance_m`` (the vehicle radius) is added to ``safety_margin`` when checking that
+    the goal is not inside an obstacle.
+    """
+    unknown = set(fields) - KEYS
+    if unknown:
+        raise MissionError("mission", f"only keys {sorted(KEYS)}", sorted(unknown))
+    for required in ("goal", "horizon"):
+        if required not in fields:
+            raise MissionError(required, "a value (required for an inline mission)", None)
+    goal = _vector(fields["goal"], "goal", (3, 4))
+    horizon = _float(fields["horizon"], "horizon", positive=True)
+    if horizon > 600.0:
+        raise MissionError("horizon", "at most 600 s", horizon)
+    tolerance = _float(fields.get("tolerance", 0.25), "tolerance", positive=True)
+    margin = _float(fields.get("safety_margin", 0.0), "safety_margin", nonneg=True)
+    basis = fields.get("basis", "laguerre")
+    if basis not in BASES:
+        raise MissionError("basis", f"one of {', '.join(BASES)}", basis)
+    order_raw = fields.get("order")
+    order: int | None = None
+    if order_raw is not None:
+        if isinstance(order_raw, bool) or not isinstance(order_raw, int):
+            raise MissionError("order", "an integer", order_raw)
+        if not ORDER_RANGE[0] <= order_raw <= ORDER_RANGE[1]:
+            raise MissionError(
+                "order", f"an integer in [{ORDER_RANGE[0]}, {ORDER_RANGE[1]}]", order_raw
+            )
+        order = order_raw
+    end_at_rest = fields.get("end_at_rest", True)
+    if not isinstance(end_at_rest, bool):
+        raise MissionError("end_at_rest", "true or false", end_at_rest)
+    obstacles_raw = fields.get("obstacles", []) or []
+    if not isinstance(obstacles_raw, list):
+        raise MissionError("obstacles", "a list", obstacles_raw)
+    if len(obstacles_raw) > MAX_OBSTACLES:
+        raise MissionError("obstacles", f"at most {MAX_OBSTACLES} obstacles", len(obstacles_raw))
+    obstacles = tuple(_obstacle(item, i) for i, item in enumerate(obstacles_raw))
+    wind = _wind(fields["wind"]) if fields.get("wind") is not None else WindSpec()
+
+    goal_w = (goal[0], goal[1], goal[2])
+    if not geofence.contains(goal_w):
+        raise MissionError(
+            "goal",
+            f"a point inside the geofence {geofence.min_w_m}..{geofence.max_w_m}",
+            list(goal),
+        )
+    inflate = clearance_m + margin
+    for i, obstacle in enumerate(obstacles):
+        if obstacle.clearance_m(goal_w) < inflate:
+            raise MissionError(
+                "goal", f"a point at least {inflate:.3f} m clear of obstacles[{i}]", list(goal)
+            )
+    return MissionSpec(
+        name=name,
+        goal_w_m=goal_w,
+        goal_yaw_rad=goal[3] if len(goal) == 4 else 0.0,
+        horizon_s=horizon,
+        tolerance_m=tolerance,
+        obstacles=obstacles,
+        basis=str(basis),
+        order=order,
+        safety_margin_m=margin,
+        end_at_rest=end_at_rest,
+        wind=wind,
+    )
+
+
+def parse_mission(
+    text: str | bytes, catalog: MissionCatalog, *, clearance_m: float = 0.0
+) -> MissionSpec:
+    """Parse and validate one ``/quad/mission`` payload."""
+    size = len(text.encode() if isinstance(text, str) else text)
+    if size > MAX_REQUEST_BYTES:
+        raise MissionError("request", f"at most {MAX_REQUEST_BYTES} bytes", f"{size} bytes")
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        problem = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise MissionError("request", "YAML text", f"unparsable YAML ({problem})") from None
+    if isinstance(raw, str) and raw in catalog.missions:
+        raw = {"name": raw}  # `data: 'well'` is accepted as shorthand for `name: well`
+    body = _mapping(raw, "request")
+    fields: dict[str, Any] = dict(catalog.defaults)
+    name = body.get("name")
+    if name is not None:
+        if not isinstance(name, str):
+            raise MissionError("name", "a string", name)
+        if name in catalog.missions:
+            fields.update(catalog.missions[name])
+        elif "goal" not in body:
+            known = ", ".join(sorted(catalog.missions))
+            raise MissionError("name", f"a catalogue mission ({known}) or an inline spec", name)
+    fields.update({k: v for k, v in body.items() if k != "name"})
+    return build_mission(
+        fields,
+        name=name if isinstance(name, str) else "inline",
+        geofence=catalog.geofence,
+        clearance_m=clearance_m,
+    )
+
+
+def load_catalog(path: Path | str | None = None) -> MissionCatalog:
+    """Load ``config/missions.yaml`` (or ``path``); every entry is validated on load."""
+    path = Path(path) if path is not None else CONFIG_DIR / "missions.yaml"
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: cannot read missions: {exc}") from exc
+    if not isinstance(raw, dict) or not isinstance(raw.get("missions"), dict):
+        raise ConfigError(f"{path}: expected a mapping with a 'missions' mapping")
+    fence_raw = raw.get("geofence", {}) or {}
+    try:
+        lo = _vector(fence_raw.get("min", [-50, -50, -20]), "geofence.min", (3,))
+        hi = _vector(fence_raw.get("max", [50, 50, 30]), "geofence.max", (3,))
+        geofence = Geofence((lo[0], lo[1], lo[2]), (hi[0], hi[1], hi[2]))
+        catalog = MissionCatalog(raw["missions"], raw.get("defaults", {}) or {}, geofence)
+        for mission_name, body in catalog.missions.items():
+            build_mission({**catalog.defaults, **body}, name=mission_name, geofence=geofence)
+    except MissionError as exc:
+        raise ConfigError(f"{path}: {exc}") from exc
+    return catalog
+
+
+def with_overrides(spec: MissionSpec, **changes: Any) -> MissionSpec:
+    """A copy of ``spec`` with dataclass fields replaced (for tests and benchmarks)."""
+    return replace(spec, **changes)

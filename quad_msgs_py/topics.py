@@ -1,0 +1,39 @@
+"""Topic names and frame ids of the quad graph (DESIGN.md section 4).
+
+QoS profiles are rclpy objects and therefore live in :mod:`quad_msgs_py.convert`.
+"""
+
+from typing import Final
+
+MISSION: Final = "/quad/mission"
+TRAJECTORY: Final = "/quad/trajectory"
+STATE: Final = "/quad/state"
+ACTUATOR_CMD: Final = "/quad/actuator_cmd"
+STATUS: Final = "/quad/status"
+PLANNED_PATH: Final = "/quad/planned_path"
+MARKERS: Final = "/quad/markers"
+WIND: Final = "/quad/wind"
+COLLISION: Final = "/quad/collision"
+CLOCK: Final = "/clock"
+
+#: World frame: ENU, z up (REP 103). Child frame of the vehicle: FLU (REP 103).
+WORLD_FRAME: Final = "world"
+BODY_FRAME: Final = "base_link"
+
+#: Names of the four rotors in actuator commands, in the order of eqs. 6-9:
+#: 1 front (+x_b), 2 back (-x_b), 3 left (+y_b), 4 right (-y_b).
+ROTOR_NAMES: Final = ("rotor_1_front", "rotor_2_back", "rotor_3_left", "rotor_4_right")
+
+#: Message types on each topic, as ``package/msg/Type`` strings.
+TOPIC_TYPES: Final = {
+    MISSION: "std_msgs/msg/String",
+    TRAJECTORY: "trajectory_msgs/msg/MultiDOFJointTrajectory",
+    STATE: "nav_msgs/msg/Odometry",
+    ACTUATOR_CMD: "sensor_msgs/msg/JointState",
+    STATUS: "std_msgs/msg/String",
+    PLANNED_PATH: "nav_msgs/msg/Path",
+    MARKERS: "visualization_msgs/msg/MarkerArray",
+    WIND: "geometry_msgs/msg/Vector3Stamped",
+    COLLISION: "geometry_msgs/msg/PointStamped",
+    CLOCK: "rosgraph_msgs/msg/Clock",
+}

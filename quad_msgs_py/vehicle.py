@@ -1,0 +1,123 @@
+"""Vehicle parameters (config/vehicle.yaml), shared by the sim, the LQR and the planner."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from quad_msgs_py.errors import ConfigError
+
+GRAVITY_MPS2 = 9.81
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Physical parameters of a "+" quadrotor (paper Fig. 1, eqs. 6-9).
+
+    Rotor ``i`` produces thrust ``k_T w_i^2`` along body +z and drag torque ``k_Q w_i^2``
+    about body z; rotors 1 (front) and 2 (back) spin anticlockwise seen from above, 3 (left)
+    and 4 (right) clockwise.
+    """
+
+    name: str
+    mass_kg: float
+    arm_length_m: float
+    inertia_kg_m2: np.ndarray = field(repr=False)
+    thrust_coeff_N_s2_per_rad2: float
+    torque_coeff_Nm_s2_per_rad2: float
+    rotor_speed_max_rad_s: float
+    rotor_speed_min_rad_s: float
+    motor_time_constant_s: float
+    battery_voltage_V: float
+    motor_speed_per_volt_rad_s_per_V: float
+    drag_coeff_N_s_per_m: np.ndarray = field(repr=False)
+    collision_radius_m: float
+    gravity_mps2: float = GRAVITY_MPS2
+
+    @property
+    def max_thrust_N(self) -> float:
+        """Total thrust with every rotor at its maximum speed."""
+        return 4.0 * self.thrust_coeff_N_s2_per_rad2 * self.rotor_speed_max_rad_s**2
+
+    @property
+    def u1_max_mps2(self) -> float:
+        """Largest collective thrust per unit mass (eq. 12's u1) the rotors can give."""
+        return self.max_thrust_N / self.mass_kg
+
+    @property
+    def hover_rotor_speed_rad_s(self) -> float:
+        """Rotor speed at which the four rotors together carry the weight."""
+        return math.sqrt(self.mass_kg * self.gravity_mps2 / (4.0 * self.thrust_coeff_N_s2_per_rad2))
+
+    @property
+    def mixer(self) -> np.ndarray:
+        """4x4 matrix from squared rotor speeds to [thrust N, tau_x, tau_y, tau_z Nm] (eqs. 6-9).
+
+        Body FLU axes with z up: ``tau_x = l k_T (w3^2 - w4^2)`` (eq. 7),
+        ``tau_y = l k_T (w2^2 - w1^2)`` (eq. 8; the sign differs from the paper's because its z
+        axis points down), ``tau_z = k_Q (w3^2 + w4^2 - w1^2 - w2^2)`` (eq. 9, the anticlockwise
+        pair 1,2 against the clockwise pair 3,4).
+        """
+        kt, kq, arm = (
+            self.thrust_coeff_N_s2_per_rad2,
+            self.torque_coeff_Nm_s2_per_rad2,
+            self.arm_length_m,
+        )
+        return np.array(
+            [
+                [kt, kt, kt, kt],
+                [0.0, 0.0, arm * kt, -arm * kt],
+                [-arm * kt, arm * kt, 0.0, 0.0],
+                [-kq, -kq, kq, kq],
+            ]
+        )
+
+
+def _number(raw: dict[str, Any], key: str, path: Path) -> float:
+    if key not in raw:
+        raise ConfigError(f"{path}: missing key {key!r}")
+    value = raw[key]
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{path}: {key}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def load_vehicle(path: Path | str | None = None) -> VehicleParams:
+    """Load :class:`VehicleParams` from YAML (default ``config/vehicle.yaml``)."""
+    path = Path(path) if path is not None else CONFIG_DIR / "vehicle.yaml"
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: cannot read vehicle parameters: {exc}") from exc
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: expected a mapping")
+    inertia = np.asarray(raw.get("inertia_kg_m2"), dtype=float)
+    drag = np.asarray(raw.get("drag_coeff_N_s_per_m"), dtype=float)
+    if inertia.shape != (3, 3) or not np.allclose(inertia, inertia.T):
+        raise ConfigError(f"{path}: inertia_kg_m2: expected a symmetric 3x3 matrix")
+    if drag.shape != (3,):
+        raise ConfigError(f"{path}: drag_coeff_N_s_per_m: expected 3 numbers")
+    inertia.setflags(write=False)
+    drag.setflags(write=False)
+    return VehicleParams(
+        name=str(raw.get("name", path.stem)),
+        mass_kg=_number(raw, "mass_kg", path),
+        arm_length_m=_number(raw, "arm_length_m", path),
+        inertia_kg_m2=inertia,
+        thrust_coeff_N_s2_per_rad2=_number(raw, "thrust_coeff_N_s2_per_rad2", path),
+        torque_coeff_Nm_s2_per_rad2=_number(raw, "torque_coeff_Nm_s2_per_rad2", path),
+        rotor_speed_max_rad_s=_number(raw, "rotor_speed_max_rad_s", path),
+        rotor_speed_min_rad_s=_number(raw, "rotor_speed_min_rad_s", path),
+        motor_time_constant_s=_number(raw, "motor_time_constant_s", path),
+        battery_voltage_V=_number(raw, "battery_voltage_V", path),
+        motor_speed_per_volt_rad_s_per_V=_number(raw, "motor_speed_per_volt_rad_s_per_V", path),
+        drag_coeff_N_s_per_m=drag,
+        collision_radius_m=_number(raw, "collision_radius_m", path),
+        gravity_mps2=_number(raw, "gravity_mps2", path),
+    )

@@ -1,0 +1,1 @@
+"""quad_sim: full nonlinear quadrotor with rotors, motors, wind and noise (paper section 6)."""
