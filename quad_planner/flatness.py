@@ -186,7 +186,7 @@ def _poly_derivs(coeffs: FloatArray, tau: FloatArray, count: int) -> FloatArray:
     c = coeffs.copy()
     for k in range(count):
         out[k] = np.polynomial.polynomial.polyval(tau, c)
-        c = np.polynomial.polynomial.polyder(c) if c.size > 1 else np.zeros(1)
+        c = np.asarray(np.polynomial.polynomial.polyder(c), dtype=float)
     return out
 
 
