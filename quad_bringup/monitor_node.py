@@ -1,0 +1,146 @@
+"""The orchestrator's own node: graph readiness, the mission request, and what it observes.
+
+It plays the user's part (``ros2 topic pub /quad/mission``), and it is an independent witness
+of the run: it counts every message on every topic of the contract, so the summary can compare
+what was published with what the recorder wrote.
+"""
+
+from __future__ import annotations
+
+import importlib
+import threading
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import String
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from quad_msgs_py import convert, topics
+from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
+
+
+def message_class(type_name: str) -> Any:
+    """The generated class of ``pkg/msg/Type`` (what rosidl_runtime_py.get_message does)."""
+    package, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
+
+
+@dataclass(frozen=True)
+class Expectation:
+    """At least ``publishers`` publishers and ``subscribers`` subscribers on ``topic``."""
+
+    topic: str
+    publishers: int
+    subscribers: int
+
+
+class MonitorNode(Node):
+    """Observer and mission sender of one run (wall clock; sim time comes from stamps)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("quad_orchestrator", **kwargs)
+        self._lock = threading.Lock()
+        self.events: list[StatusEvent] = []
+        self.trajectories: list[ReferenceTrajectory] = []
+        self.state_stamps_s: list[float] = []
+        self.state_pos_w_m: list[np.ndarray] = []
+        self.counts: Counter[str] = Counter()
+        self._mission_pub = self.create_publisher(String, topics.MISSION, convert.QOS_EVENTS)
+        self.create_subscription(String, topics.STATUS, self._on_status, convert.QOS_EVENTS)
+        self.create_subscription(Odometry, topics.STATE, self._on_state, convert.QOS_STREAM)
+        self.create_subscription(
+            MultiDOFJointTrajectory, topics.TRAJECTORY, self._on_trajectory, convert.QOS_LATCHED
+        )
+        for name, type_name in topics.TOPIC_TYPES.items():
+            self.create_subscription(
+                message_class(type_name),
+                name,
+                self._counter(name),
+                convert.TOPIC_QOS[name],
+                raw=True,
+            )
+
+    # --- callbacks -------------------------------------------------------------------
+    def _counter(self, topic: str) -> Any:
+        def count(_raw: bytes) -> None:
+            with self._lock:
+                self.counts[topic] += 1
+
+        return count
+
+    def _on_status(self, msg: String) -> None:
+        try:
+            event = convert.status_from_msg(msg)
+        except ValueError:
+            self.get_logger().warning(f"unparsable status: {msg.data[:120]!r}")
+            return
+        with self._lock:
+            self.events.append(event)
+
+    def _on_state(self, msg: Odometry) -> None:
+        state = convert.state_from_msg(msg)
+        with self._lock:
+            self.state_stamps_s.append(state.stamp_s)
+            self.state_pos_w_m.append(state.pos_w_m)
+
+    def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
+        traj = convert.trajectory_from_msg(msg)
+        with self._lock:
+            self.trajectories.append(traj)
+
+    # --- queries -----------------------------------------------------------------------
+    def missing(self, node_names: list[str], expectations: list[Expectation]) -> list[str]:
+        """What is not there yet: absent nodes and unmatched endpoints."""
+        present = set(self.get_node_names())
+        out = [f"node {n}" for n in node_names if n not in present]
+        for exp in expectations:
+            pubs = self.count_publishers(exp.topic)
+            subs = self.count_subscribers(exp.topic)
+            if pubs < exp.publishers:
+                out.append(f"{exp.topic}: {pubs}/{exp.publishers} publishers")
+            if subs < exp.subscribers:
+                out.append(f"{exp.topic}: {subs}/{exp.subscribers} subscribers")
+        return out
+
+    def mission_subscribers(self) -> int:
+        return self._mission_pub.get_subscription_count()
+
+    def send_mission(self, yaml_text: str) -> None:
+        self._mission_pub.publish(convert.mission_to_msg(yaml_text))
+
+    def snapshot(
+        self,
+    ) -> tuple[list[StatusEvent], list[ReferenceTrajectory], np.ndarray, np.ndarray]:
+        with self._lock:
+            stamps = np.array(self.state_stamps_s, dtype=float)
+            pos = np.array(self.state_pos_w_m, dtype=float).reshape(-1, 3)
+            return list(self.events), list(self.trajectories), stamps, pos
+
+    def latest_sim_time_s(self) -> float:
+        with self._lock:
+            return self.state_stamps_s[-1] if self.state_stamps_s else 0.0
+
+
+class MonitorSession:
+    """The monitor node in its own private context and executor, on ``domain_id``."""
+
+    def __init__(self, domain_id: int) -> None:
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context, domain_id=domain_id)
+        self.node = MonitorNode(context=self._context)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self.node)
+
+    def spin_once(self, timeout_s: float) -> None:
+        self._executor.spin_once(timeout_sec=timeout_s)
+
+    def close(self) -> None:
+        self._executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self._context)

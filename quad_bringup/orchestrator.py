@@ -1,0 +1,389 @@
+"""``quad run`` and ``quad serve``: the graph as separate OS processes, no launch files.
+
+A run locks a private ROS domain (discovery on localhost), starts the recorder, sim, LQR and
+planner with parameters from ``config/``, waits until every node is up and every
+subscription matched, sends the mission, and ends on reached (success), collision, a failed
+or rejected plan, a dead child, or a timeout. Children are stopped in order (planner, LQR, sim,
+then the recorder, so it sees everything) with SIGINT -> SIGTERM -> SIGKILL.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import signal
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import yaml
+
+from quad_bringup.domain import acquire_domain, graph_env
+from quad_bringup.metrics import flight_metrics
+from quad_bringup.processes import Child, ChildDiedError
+from quad_msgs_py import topics
+from quad_msgs_py.errors import MissionError, QuadError
+from quad_msgs_py.mission import load_catalog, parse_mission
+from quad_msgs_py.vehicle import load_vehicle
+
+REPO_DIR = Path(__file__).resolve().parent.parent
+BAGS_DIR = REPO_DIR / "bags"
+READY_TIMEOUT_S = 60.0
+#: sim seconds after the horizon before a run that has not reached its goal is failed
+SETTLE_MARGIN_S = 15.0
+NODES = {  # role -> (module, node name forced by remapping)
+    "recorder": ("quad_bringup.recorder_node", "quad_recorder"),
+    "sim": ("quad_sim.node", "quad_sim"),
+    "lqr": ("quad_lqr.node", "quad_lqr"),
+    "planner": ("quad_planner.node", "quad_planner"),
+}
+STOP_ORDER = ("planner", "lqr", "sim", "recorder")
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    mission: str
+    profile: str = "paper"
+    seed: int = 0
+    realtime: bool = False
+    rate_factor: float = 1.0
+    record: bool = True
+    bag: Path | None = None
+    wall_timeout_s: float = 300.0
+    serve: bool = False
+
+
+@dataclass
+class RunResult:
+    success: bool
+    outcome: str
+    mission: str
+    profile: str
+    seed: int
+    bag: str | None
+    wall_time_s: float
+    metrics: dict[str, Any] = field(default_factory=dict)
+    message_counts: dict[str, dict[str, int | None]] = field(default_factory=dict)
+    children: dict[str, int | None] = field(default_factory=dict)
+
+    def as_json(self) -> dict[str, Any]:
+        body: dict[str, Any] = {
+            "success": self.success,
+            "outcome": self.outcome,
+            "mission": self.mission,
+            "profile": self.profile,
+            "seed": self.seed,
+            "bag": self.bag,
+            "wall_time_s": round(self.wall_time_s, 3),
+        }
+        body.update(self.metrics)
+        body["message_counts"] = self.message_counts
+        body["exit_codes"] = self.children
+        return {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in body.items()
+        }
+
+
+def _params_file(path: Path, params: dict[str, Any]) -> Path:
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}, sort_keys=True))
+    return path
+
+
+def _children(
+    opts: RunOptions, mission_text: str, run_dir: Path, bag_dir: Path | None, env: dict[str, str]
+) -> dict[str, Child]:
+    clock_mode = "realtime" if opts.realtime or opts.serve else "lockstep"
+    params: dict[str, dict[str, Any]] = {
+        "sim": {
+            "clock_mode": clock_mode,
+            "rate_factor": opts.rate_factor,
+            "seed": opts.seed,
+            "mission": "" if opts.serve else mission_text,
+        },
+        "lqr": {"use_sim_time": True, "profile": opts.profile},
+        "planner": {"use_sim_time": True},
+    }
+    if bag_dir is not None:
+        params["recorder"] = {"use_sim_time": True, "bag_dir": str(bag_dir)}
+    out: dict[str, Child] = {}
+    for role, values in params.items():
+        module, node_name = NODES[role]
+        file = _params_file(run_dir / f"{role}.params.yaml", values)
+        out[role] = Child(
+            name=role,
+            module=module,
+            ros_args=["-r", f"__node:={node_name}", "--params-file", str(file)],
+            log_path=run_dir / f"{role}.log",
+            env=env,
+        )
+    return out
+
+
+def _expectations(record: bool) -> tuple[list[str], list[Any]]:
+    from quad_bringup.monitor_node import Expectation
+
+    extra = 1 if record else 0
+    names = [NODES[r][1] for r in ("sim", "lqr", "planner")] + (["quad_recorder"] if record else [])
+    exps = [
+        Expectation(topics.STATE, 1, 2 + 1 + extra),  # lqr, planner, monitor (+ recorder)
+        Expectation(topics.ACTUATOR_CMD, 1, 1 + 1 + extra),
+        Expectation(topics.TRAJECTORY, 1, 1 + 1 + extra),  # lqr (+ sim gate), monitor
+        Expectation(topics.MISSION, 1, 1 + 1 + extra),  # planner, sim, monitor counter
+        Expectation(topics.CLOCK, 1, 1 + extra),
+    ]
+    return names, exps
+
+
+class _StopRunError(Exception):
+    """Ends the watch loop early (signal, graph never ready, serve interrupted)."""
+
+
+def execute(opts: RunOptions, log: Any = print) -> RunResult:
+    """Run one mission (or serve) end to end; never raises for a failed flight."""
+    from quad_bringup.monitor_node import MonitorSession
+
+    started = time.monotonic()
+    catalog = load_catalog()
+    vehicle = load_vehicle()
+    spec = None
+    if not opts.serve:
+        spec = parse_mission(opts.mission, catalog, clearance_m=vehicle.collision_radius_m)
+    label = spec.name if spec else "serve"
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    bag_dir: Path | None = None
+    if opts.record:
+        bag_dir = opts.bag or BAGS_DIR / f"{label}-{opts.profile}-seed{opts.seed}-{stamp}"
+        if bag_dir.exists() and any(bag_dir.iterdir()):
+            raise QuadError(f"bag directory {bag_dir} exists and is not empty")
+    run_dir = Path(tempfile.mkdtemp(prefix=f"quad-{label}-"))
+    lock = acquire_domain()
+    env = graph_env(lock.domain_id)
+    children = _children(opts, opts.mission, run_dir, bag_dir, env)
+    result = RunResult(
+        False, "error", label, opts.profile, opts.seed, str(bag_dir) if bag_dir else None, 0.0
+    )
+
+    interrupted: list[int] = []
+
+    def on_signal(signum: int, _frame: FrameType | None) -> None:
+        interrupted.append(signum)
+
+    old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    session = MonitorSession(lock.domain_id)
+    monitor = session.node
+
+    def spin_until(pred: Any, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            session.spin_once(0.02)
+            for child in children.values():
+                child.check_alive()
+            if interrupted:
+                raise _StopRunError
+            if pred():
+                return True
+        return False
+
+    try:
+        for role in ("recorder", "sim", "lqr", "planner"):
+            if role in children:
+                children[role].start()
+        log(f"[quad] domain {lock.domain_id}; logs in {run_dir}")
+        names, exps = _expectations(opts.record)
+        if not spin_until(lambda: not monitor.missing(names, exps), READY_TIMEOUT_S):
+            result.outcome = "graph not ready: " + ", ".join(monitor.missing(names, exps))
+            raise _StopRunError
+        log("[quad] graph ready: " + ", ".join(names))
+        if opts.serve:
+            log("[quad] serving: publish missions on /quad/mission; Ctrl-C to stop")
+            spin_until(lambda: False, math.inf)
+        assert spec is not None
+        monitor.send_mission(opts.mission)
+        log(f"[quad] mission sent: {opts.mission!r}")
+        end_sim_s = spec.horizon_s + SETTLE_MARGIN_S + 5.0
+        outcome: list[str] = []
+
+        def finished() -> bool:
+            for event in monitor.events:
+                if event.event == "reached":
+                    outcome.append("reached")
+                elif event.event in ("rejected", "failed", "collision"):
+                    outcome.append(f"{event.event}: {event.reason or ''}".strip())
+                if outcome:
+                    return True
+            if monitor.latest_sim_time_s() > end_sim_s:
+                outcome.append(f"timeout: not reached {end_sim_s:.1f} s after start")
+                return True
+            return False
+
+        if not spin_until(finished, opts.wall_timeout_s):
+            outcome.append(f"wall timeout after {opts.wall_timeout_s:.0f} s")
+        result.outcome = outcome[0]
+        result.success = outcome[0] == "reached"
+    except ChildDiedError as died:
+        result.outcome = str(died)
+        log(f"[quad] {died}\n{children[died.name].log_tail()}")
+    except _StopRunError:
+        if interrupted:
+            result.outcome = f"interrupted by signal {interrupted[0]}"
+            result.success = opts.serve
+    finally:
+        for role in STOP_ORDER:
+            if role in children:
+                # keep spinning while each child stops so the monitor sees its last messages
+                code = children[role].stop()
+                result.children[role] = code
+                session.spin_once(0.05)
+        events, trajs, stamps, pos = monitor.snapshot()
+        counts = dict(monitor.counts)
+        session.close()
+        lock.release()
+        for sig, handler in old_handlers.items():
+            signal.signal(sig, handler)
+    result.wall_time_s = time.monotonic() - started
+    if spec is not None:
+        fm = flight_metrics(spec, trajs, stamps, pos, vehicle.collision_radius_m)
+        planned = [e for e in events if e.event == "planned"]
+        result.metrics = {
+            "terminal_error_m": fm.terminal_error_m,
+            "max_tracking_error_m": fm.max_tracking_error_m,
+            "rms_tracking_error_m": fm.rms_tracking_error_m,
+            "min_clearance_m": fm.min_clearance_m,
+            "plan_time_s": planned[0].metrics.get("solve_time_s") if planned else None,
+            "plan_iterations": planned[0].metrics.get("iterations") if planned else None,
+            "plan_cost_mps": planned[0].metrics.get("cost") if planned else None,
+            "sim_time_s": fm.sim_time_s,
+            "tolerance_m": spec.tolerance_m,
+        }
+        if result.success and not fm.terminal_error_m <= spec.tolerance_m:
+            result.success = False
+            result.outcome = f"terminal error {fm.terminal_error_m:.3f} m above tolerance"
+    result.message_counts = _compare_counts(counts, bag_dir)
+    result.metrics["run_dir"] = str(run_dir)
+    return result
+
+
+def _compare_counts(seen: dict[str, int], bag_dir: Path | None) -> dict[str, dict[str, int | None]]:
+    """Per topic: messages the monitor saw vs messages the recorder wrote."""
+    recorded: dict[str, int] = {}
+    if bag_dir is not None:
+        summary = bag_dir / "recorder_summary.json"
+        if summary.exists():
+            recorded = {
+                str(k): int(v) for k, v in json.loads(summary.read_text()).get("counts", {}).items()
+            }
+    names = sorted(set(seen) | set(recorded))
+    return {
+        n: {"seen": seen.get(n, 0), "recorded": recorded.get(n) if bag_dir else None} for n in names
+    }
+
+
+def _print_summary(result: RunResult) -> None:
+    m = result.metrics
+
+    def fmt(key: str, unit: str = "", spec: str = ".3f") -> str:
+        value = m.get(key)
+        return (
+            "n/a"
+            if value is None or (isinstance(value, float) and not math.isfinite(value))
+            else f"{value:{spec}}{unit}"
+        )
+
+    verdict = "SUCCESS" if result.success else "FAILURE"
+    print(f"\n{verdict}: {result.mission} ({result.profile}, seed {result.seed}): {result.outcome}")
+    tol = fmt("tolerance_m", " m", ".2f")
+    print(f"  terminal error   {fmt('terminal_error_m', ' m')} (tolerance {tol})")
+    rms = fmt("rms_tracking_error_m", " m")
+    print(f"  tracking error   max {fmt('max_tracking_error_m', ' m')}, rms {rms}")
+    print(f"  min clearance    {fmt('min_clearance_m', ' m')}")
+    iterations = m.get("plan_iterations")
+    cost = fmt("plan_cost_mps", " m/s")
+    print(f"  plan             {fmt('plan_time_s', ' s')}, {iterations} iterations, cost {cost}")
+    print(
+        f"  sim time         {fmt('sim_time_s', ' s', '.1f')}, wall time {result.wall_time_s:.1f} s"
+    )
+    if result.bag:
+        print(f"  bag              {result.bag}")
+        lost = {
+            t: c
+            for t, c in result.message_counts.items()
+            if c["recorded"] is not None and c["recorded"] < (c["seen"] or 0)
+        }
+        print(
+            "  recording        "
+            + (
+                "complete (monitor count <= recorded on every topic)"
+                if not lost
+                else f"LOSS on {lost}"
+            )
+        )
+
+
+def _parser(serve: bool) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="quad serve" if serve else "quad run")
+    if not serve:
+        p.add_argument("mission", help="a mission name from config/missions.yaml or inline YAML")
+        p.add_argument("--seed", type=int, default=0, help="seed of gusts and voltage noise")
+        p.add_argument("--realtime", action="store_true", help="pace the sim to the wall clock")
+        p.add_argument("--no-record", action="store_true", help="do not write a bag")
+        p.add_argument("--json", action="store_true", help="print one JSON object")
+        p.add_argument("--report", action="store_true", help="write the report of the bag")
+        p.add_argument("--timeout", type=float, default=300.0, help="wall-clock limit [s]")
+    p.add_argument("--profile", choices=("paper", "tuned"), default="paper", help="LQR gains")
+    p.add_argument("--rate-factor", type=float, default=1.0, help="realtime pacing factor")
+    p.add_argument("--bag", type=Path, default=None, help="bag directory to write")
+    return p
+
+
+def main_run(argv: Sequence[str]) -> int:
+    args = _parser(serve=False).parse_args(list(argv))
+    opts = RunOptions(
+        mission=args.mission,
+        profile=args.profile,
+        seed=args.seed,
+        realtime=args.realtime,
+        rate_factor=args.rate_factor,
+        record=not args.no_record,
+        bag=args.bag,
+        wall_timeout_s=args.timeout,
+    )
+    try:
+        result = execute(opts, log=(lambda *_: None) if args.json else print)
+    except (MissionError, QuadError) as exc:
+        print(f"quad run: {exc}", file=sys.stderr)
+        return 2
+    if args.report and result.bag:
+        report = importlib.import_module("quad_bringup.report")
+        report.main([result.bag, *(["--quiet"] if args.json else [])])
+    if args.json:
+        print(json.dumps(result.as_json(), sort_keys=True))
+    else:
+        _print_summary(result)
+    return 0 if result.success else 1
+
+
+def main_serve(argv: Sequence[str]) -> int:
+    args = _parser(serve=True).parse_args(list(argv))
+    opts = RunOptions(
+        mission="",
+        profile=args.profile,
+        rate_factor=args.rate_factor,
+        bag=args.bag,
+        serve=True,
+        wall_timeout_s=math.inf,
+    )
+    try:
+        result = execute(opts)
+    except QuadError as exc:
+        print(f"quad serve: {exc}", file=sys.stderr)
+        return 2
+    print(f"quad serve: stopped ({result.outcome}); bag {result.bag}")
+    return 0 if result.success else 1

@@ -1,0 +1,99 @@
+"""Child processes of a run: start with logs, watch, stop gracefully (no rclpy here)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from quad_msgs_py.errors import QuadError
+
+STOP_SEQUENCE = ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0))
+
+
+class ChildDiedError(QuadError):
+    """A child of the run exited while the run needed it."""
+
+    def __init__(self, name: str, returncode: int, log: Path) -> None:
+        self.name = name
+        self.returncode = returncode
+        self.log = log
+        how = f"signal {-returncode}" if returncode < 0 else f"exit code {returncode}"
+        super().__init__(f"process {name!r} died with {how} (log: {log})")
+
+
+@dataclass
+class Child:
+    """One node process started with ``python -m MODULE --ros-args ...``."""
+
+    name: str
+    module: str
+    ros_args: Sequence[str]
+    log_path: Path
+    env: dict[str, str]
+    popen: subprocess.Popen[bytes] | None = field(default=None, repr=False)
+
+    def start(self) -> None:
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        log = self.log_path.open("wb")
+        cmd = [sys.executable, "-m", self.module, "--ros-args", *self.ros_args]
+        # own process group: a Ctrl-C in the terminal reaches the orchestrator, which then
+        # stops the children in order (recorder last), instead of all of them at once
+        self.popen = subprocess.Popen(
+            cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
+        )
+        log.close()
+
+    @property
+    def pid(self) -> int:
+        assert self.popen is not None
+        return self.popen.pid
+
+    def poll(self) -> int | None:
+        return None if self.popen is None else self.popen.poll()
+
+    def check_alive(self) -> None:
+        code = self.poll()
+        if code is not None:
+            raise ChildDiedError(self.name, code, self.log_path)
+
+    def stop(self) -> int | None:
+        """SIGINT, then SIGTERM, then SIGKILL, each after its timeout; returns the exit code."""
+        if self.popen is None:
+            return None
+        for sig, timeout in STOP_SEQUENCE:
+            if self.popen.poll() is not None:
+                break
+            try:
+                os.kill(self.popen.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.popen.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                continue
+        return self.popen.wait()
+
+    def log_tail(self, lines: int = 15) -> str:
+        try:
+            text = self.log_path.read_text(errors="replace")
+        except OSError:
+            return ""
+        return "\n".join(text.splitlines()[-lines:])
+
+
+def wait_any_exit(children: Sequence[Child], timeout_s: float) -> Child | None:
+    """The first child that has exited within ``timeout_s``, else None."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        for child in children:
+            if child.poll() is not None:
+                return child
+        if time.monotonic() >= deadline:
+            return None
+        time.sleep(0.02)
