@@ -1,0 +1,107 @@
+"""Pure parts of the orchestrator: metrics, domain locks, child process stop sequence."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+from quad_bringup.domain import acquire_domain, graph_env
+from quad_bringup.metrics import clearance_m, flight_metrics, tracking_errors_m
+from quad_bringup.processes import Child, ChildDiedError
+from quad_msgs_py import Shaft, Sphere, load_catalog, parse_mission
+from quad_msgs_py.types import ReferenceTrajectory
+
+
+def _line(start_stamp: float, x0: float, x1: float) -> ReferenceTrajectory:
+    t = np.linspace(0.0, 10.0, 101)
+    pos = np.column_stack([x0 + (x1 - x0) * t / 10.0, np.zeros_like(t), np.zeros_like(t)])
+    z = np.zeros((t.size, 3))
+    return ReferenceTrajectory(start_stamp, t, pos, z, z, z, z, z)
+
+
+def test_tracking_error_uses_the_trajectory_in_force_and_holds_its_end() -> None:
+    first, second = _line(0.0, 0.0, 10.0), _line(5.0, 5.0, 0.0)
+    stamps = np.array([-1.0, 2.0, 4.9, 5.0, 20.0])
+    pos = np.array([[0, 0, 0], [2, 1, 0], [4.9, 0, 0], [5, 0, 0], [0, 0, 0.5]], dtype=float)
+    err = tracking_errors_m([second, first], stamps, pos)
+    assert np.isnan(err[0])  # before any trajectory
+    np.testing.assert_allclose(err[1:], [1.0, 0.0, 0.0, 0.5], atol=1e-12)
+
+
+def test_clearance_counts_vehicle_radius_and_shaft_disjunction() -> None:
+    obstacles = (Sphere((3.0, 0.0, 0.0), 1.0), Shaft((10.0, 0.0), 2.0, 0.0))
+    pos = np.array([[3.0, 0.0, 1.5], [10.0, 1.5, -1.0], [10.0, 5.0, 1.0]])
+    clear = clearance_m(obstacles, pos, 0.1)
+    expected_sphere = np.linalg.norm(pos - [3.0, 0.0, 0.0], axis=1) - 1.1
+    np.testing.assert_allclose(clear[:, 0], expected_sphere)
+    assert abs(clear[0, 0] - 0.4) < 1e-12
+    assert abs(clear[1, 1] - 0.4) < 1e-12  # inside the shaft, 0.5 m from the wall
+    assert clear[0, 1] == clear[2, 1] == np.inf  # above the shaft top: free air
+
+
+def test_flight_metrics_on_a_perfect_flight() -> None:
+    spec = parse_mission("name: obstacle", load_catalog())
+    traj = _line(0.0, 0.0, 6.0)
+    stamps = np.linspace(0.0, 10.0, 51)
+    pos = np.column_stack([0.6 * stamps, np.full_like(stamps, 1.5), np.zeros_like(stamps)])
+    m = flight_metrics(spec, [traj], stamps, pos, radius_m=0.08)
+    assert abs(m.terminal_error_m - 1.5) < 1e-12
+    assert abs(m.max_tracking_error_m - 1.5) < 1e-12 and abs(m.rms_tracking_error_m - 1.5) < 1e-12
+    assert abs(m.min_clearance_m - (1.5 - 1.0 - 0.08)) < 1e-12
+    assert m.sim_time_s == 10.0
+
+
+def test_domain_locks_are_exclusive() -> None:
+    first = acquire_domain()
+    second = acquire_domain()
+    try:
+        assert first.domain_id != second.domain_id
+        env = graph_env(first.domain_id)
+        assert env["ROS_DOMAIN_ID"] == str(first.domain_id)
+        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    finally:
+        first.release()
+        second.release()
+    again = acquire_domain(first.domain_id)
+    assert again.domain_id == first.domain_id
+    again.release()
+
+
+def test_child_stop_escalates_from_sigint_to_sigterm(tmp_path: Path) -> None:
+    # a child that ignores SIGINT (like a node stuck in a callback) is stopped by SIGTERM
+    script = tmp_path / "stubborn.py"
+    script.write_text(
+        textwrap.dedent(
+            """
+            import signal, sys, time
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            print("up", flush=True)
+            time.sleep(60)
+            """
+        )
+    )
+    sys.path.insert(0, str(tmp_path))
+    child = Child(
+        "stubborn", "stubborn", [], tmp_path / "stubborn.log", env={"PYTHONPATH": str(tmp_path)}
+    )
+    child.start()
+    try:
+        for _ in range(100):
+            if "up" in child.log_tail():
+                break
+            time.sleep(0.05)
+        child.check_alive()
+        assert child.stop() == -signal.SIGTERM
+        try:
+            child.check_alive()
+        except ChildDiedError as exc:
+            assert "stubborn" in str(exc) and "signal 15" in str(exc)
+        else:
+            raise AssertionError("a dead child was reported alive")
+    finally:
+        sys.path.remove(str(tmp_path))
