@@ -69,6 +69,7 @@ class RunResult:
     seed: int
     bag: str | None
     wall_time_s: float
+    flight_wall_time_s: float = math.nan
     metrics: dict[str, Any] = field(default_factory=dict)
     message_counts: dict[str, dict[str, int | None]] = field(default_factory=dict)
     children: dict[str, int | None] = field(default_factory=dict)
@@ -82,6 +83,7 @@ class RunResult:
             "seed": self.seed,
             "bag": self.bag,
             "wall_time_s": round(self.wall_time_s, 3),
+            "flight_wall_time_s": round(self.flight_wall_time_s, 3),
         }
         body.update(self.metrics)
         body["message_counts"] = self.message_counts
@@ -207,6 +209,7 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
             spin_until(lambda: False, math.inf)
         assert spec is not None
         monitor.send_mission(opts.mission)
+        flight_started = time.monotonic()
         log(f"[quad] mission sent: {opts.mission!r}")
         end_sim_s = spec.horizon_s + SETTLE_MARGIN_S + 5.0
         outcome: list[str] = []
@@ -228,6 +231,7 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
             outcome.append(f"wall timeout after {opts.wall_timeout_s:.0f} s")
         result.outcome = outcome[0]
         result.success = outcome[0] == "reached"
+        result.flight_wall_time_s = time.monotonic() - flight_started
     except ChildDiedError as died:
         result.outcome = str(died)
         log(f"[quad] {died}\n{children[died.name].log_tail()}")

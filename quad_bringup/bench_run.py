@@ -1,0 +1,71 @@
+"""``quad bench run``: wall time of ``quad run well`` end to end, and the flight's real-time factor.
+
+Each repeat is a fresh ``quad run`` process (interpreter start, four node processes, DDS
+discovery, planning, the lockstep flight, shutdown and bag finalisation), timed from spawn to
+exit. The flight real-time factor is simulated seconds over wall seconds between sending the
+mission and the end of the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def main(argv: Sequence[str]) -> int:
+    parser = argparse.ArgumentParser(prog="quad bench run", description=__doc__)
+    parser.add_argument("--mission", default="well")
+    parser.add_argument("--profile", default="paper")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--no-record", action="store_true", help="measure without the recorder")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(list(argv))
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="quad-bench-run-") as tmp:
+        for i in range(args.repeats):
+            cmd = [sys.executable, "-m", "quad_bringup.cli", "run", args.mission, "--json"]
+            cmd += ["--profile", args.profile, "--seed", str(i)]
+            cmd += ["--no-record"] if args.no_record else ["--bag", str(Path(tmp) / f"run{i}")]
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            wall = time.perf_counter() - t0
+            lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+            if not lines:
+                print(proc.stdout + proc.stderr, file=sys.stderr)
+                return 1
+            body = json.loads(lines[-1])
+            flight_wall = body.get("flight_wall_time_s") or float("nan")
+            rows.append(
+                {
+                    "wall_time_s": wall,
+                    "flight_wall_time_s": flight_wall,
+                    "sim_time_s": body.get("sim_time_s"),
+                    "flight_rtf": (body.get("sim_time_s") or 0.0) / flight_wall,
+                    "success": body.get("success"),
+                }
+            )
+    summary = {
+        "mission": args.mission,
+        "profile": args.profile,
+        "repeats": args.repeats,
+        "recorded": not args.no_record,
+        "median_wall_time_s": statistics.median(r["wall_time_s"] for r in rows),
+        "median_flight_rtf": statistics.median(r["flight_rtf"] for r in rows),
+        "all_success": all(r["success"] for r in rows),
+        "runs": rows,
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"quad run {args.mission} ({args.profile}), {args.repeats} runs:")
+        print(f"  end-to-end wall time  median {summary['median_wall_time_s']:.2f} s (aim < 10 s)")
+        print(f"  flight real-time factor  median {summary['median_flight_rtf']:.1f}x (aim >= 30x)")
+        print(f"  all successful: {summary['all_success']}")
+    return 0
