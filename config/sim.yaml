@@ -1,0 +1,33 @@
+# quad_sim: full nonlinear simulation and the sim node (quad_sim/config.py reads this file;
+# every key is also a ROS parameter of `python -m quad_sim.node`). Units in the key names.
+
+# --- integration ------------------------------------------------------------------------
+integrator: rk4              # rk4: CasADi fixed-step RK4 with the exact motor solution per hold
+                             # solve_ivp: DOP853 at reference_rtol (slow; for validation)
+max_step_s: 0.007            # RK4 step bound inside each hold: 15 graded substeps per 0.1 s tick
+reference_rtol: 1.0e-10      # solve_ivp tolerances when integrator = solve_ivp
+reference_atol: 1.0e-12
+
+# --- timing -------------------------------------------------------------------------------
+control_rate_hz: 10.0        # control tick grid: lockstep ticks, noise and gust sampling
+state_rate_hz: 50.0          # /quad/state rate (>= control_rate_hz; a multiple of it)
+clock_mode: lockstep         # lockstep | realtime
+rate_factor: 1.0             # realtime pacing: sim seconds per wall second
+start_paused: true           # lockstep: hold t = 0 until the first command and mission
+paused_republish_period_s: 0.1   # wall period of state(0)/clock(0) while paused or waiting
+wait_log_period_s: 2.0       # wall period of the "waiting for the command" log line
+
+# --- disturbances (paper section 6.1) ----------------------------------------------------
+seed: 0                      # seeds both random streams (voltage noise, gusts)
+wind_drift: true             # the mission's mean wind vector
+gusts: true                  # Dryden gusts with the mission's sigma and length scale
+voltage_noise: true          # Gaussian noise on the motor voltages
+# Standard deviation of the noise added to each motor voltage, resampled every control tick.
+# The paper gives no number; 0.02 V is 0.8 % of the hover voltage (2.55 V), about 12 rad/s
+# of rotor speed.
+voltage_noise_sigma_V: 0.02
+# Dryden correlation time T = L / max(airspeed, V_min) (quad_sim/wind.py).
+gust_min_airspeed_mps: 1.0
+
+# --- mission -----------------------------------------------------------------------------
+mission: ""                  # optional at start: a catalogue name (well) or inline YAML

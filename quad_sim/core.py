@@ -1,0 +1,265 @@
+"""The simulation core: vehicle, motor chain, wind, collisions; time is advanced by the caller.
+
+One :class:`Simulation` flies one vehicle. :meth:`Simulation.advance` holds a rotor-speed
+command (zero-order hold) for a duration. The motor chain (paper section 6.1, "random noise
+on the motor voltages"): the ESC converts each commanded speed to a voltage
+``V = w_cmd / k_v``, adds seeded Gaussian noise, clips to ``[0, V_battery]``; the motor then
+follows ``wdot = (k_v V - w) / tau_motor`` within the speed limits (:mod:`quad_sim.model`).
+
+**Tick grid.** Disturbances are sampled on the control-tick grid ``t_k = k / control_rate``,
+independently of how the caller chunks its ``advance`` calls: one voltage-noise sample per
+rotor is drawn when the sim enters tick interval ``k`` and held for that whole interval (the
+hold of the 10 Hz ESC update), and the gust process is advanced from ``t_k`` to ``t_{k+1}``
+then, using the airspeed at ``t_k``, and interpolated linearly in between. Noise and gusts
+use separate random streams spawned from ``seed``, so turning one off leaves the other's
+realisation unchanged; a given seed and command sequence give an identical trajectory.
+
+The reported :class:`~quad_msgs_py.types.VehicleState` is the paper's 12-state (eq. 10);
+yaw is continuous (unwrapped from its initial value), not wrapped to (-pi, pi].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from quad_msgs_py import attitude
+from quad_msgs_py.mission import MissionSpec, Obstacle
+from quad_msgs_py.types import VehicleState
+from quad_msgs_py.vehicle import VehicleParams
+from quad_sim.collision import CollisionEvent, CollisionMonitor
+from quad_sim.config import SimConfig, SimError, load_sim_config
+from quad_sim.integrator import ReferenceIntegrator, SegmentIntegrator
+from quad_sim.model import NO_REGION_Z_M
+from quad_sim.wind import DrydenGusts, along_wind_rotation, correlation_time_s
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "CollisionEvent",
+    "SimConfig",
+    "SimError",
+    "Simulation",
+    "hover_command",
+    "hover_rotor_speed_rad_s",
+    "load_sim_config",
+]
+
+#: Times closer than this are the same instant (keeps the tick grid exact under float sums).
+TIME_EPS_S = 1e-9
+
+
+def hover_rotor_speed_rad_s(vehicle: VehicleParams) -> float:
+    """Rotor speed at which the four rotors together carry the weight: ``4 k_T w^2 = m g``."""
+    return math.sqrt(
+        vehicle.mass_kg * vehicle.gravity_mps2 / (4.0 * vehicle.thrust_coeff_N_s2_per_rad2)
+    )
+
+
+def hover_command(vehicle: VehicleParams) -> FloatArray:
+    """The (4,) rotor-speed command that holds hover (all rotors equal, eqs. 6-9)."""
+    return np.full(4, hover_rotor_speed_rad_s(vehicle))
+
+
+def rigid_state_from_vehicle_state(state: VehicleState) -> FloatArray:
+    """12-state (Euler) -> 13 rigid-body states (quaternion, body rates)."""
+    quat = attitude.quaternion_from_euler(state.euler_rad)
+    omega_b = attitude.body_rates_from_euler_rates(state.euler_rad, state.euler_rate_rad_s)
+    return np.concatenate([state.pos_w_m, state.vel_w_mps, quat, omega_b])
+
+
+class Simulation:
+    """Full nonlinear quadrotor simulation (see the module docstring)."""
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        config: SimConfig | None = None,
+        mission: MissionSpec | None = None,
+        seed: int = 0,
+        initial: VehicleState | None = None,
+    ) -> None:
+        self.vehicle = vehicle
+        self.config = config if config is not None else load_sim_config()
+        self.seed = int(seed)
+        if self.config.integrator == "rk4":
+            self._integrator: SegmentIntegrator | ReferenceIntegrator = SegmentIntegrator(
+                vehicle, self.config.max_step_s
+            )
+        else:
+            self._integrator = ReferenceIntegrator(
+                vehicle,
+                self.config.max_step_s,
+                rtol=self.config.reference_rtol,
+                atol=self.config.reference_atol,
+            )
+        noise_seq, gust_seq = np.random.SeedSequence(self.seed).spawn(2)
+        self._noise_rng = np.random.default_rng(noise_seq)
+        self._gusts = DrydenGusts(np.random.default_rng(gust_seq))
+        start = initial if initial is not None else VehicleState.hover()
+        self._x = rigid_state_from_vehicle_state(start)
+        self._time_s = float(start.stamp_s)
+        self._yaw_rad = float(start.euler_rad[2])
+        self._rotor = hover_command(vehicle)
+        self._tick = -1  # index of the tick interval whose samples are drawn
+        self._noise_V = np.zeros(4)
+        self._gust_a = np.zeros(3)  # normalised gusts at t_k and t_{k+1}
+        self._gust_b = np.zeros(3)
+        self.set_mission(mission)
+
+    # --- mission -------------------------------------------------------------------------
+
+    def set_mission(self, mission: MissionSpec | None) -> None:
+        """Obstacles and wind of ``mission`` (None: none) for the following flight.
+
+        Starts a new collision record: :attr:`collisions` and :attr:`min_clearance_m` are
+        reset. The gust filter state carries on (it is normalised, so a new sigma or length
+        scale applies without a transient).
+        """
+        self.mission = mission
+        obstacles: Sequence[Obstacle] = mission.obstacles if mission is not None else ()
+        self._monitor = CollisionMonitor(obstacles, self.vehicle.collision_radius_m)
+        wind = mission.wind if mission is not None else None
+        drift = np.asarray(wind.drift_w_mps if wind is not None else (0.0, 0.0, 0.0), dtype=float)
+        self._drift_w = drift if self.config.wind_drift else np.zeros(3)
+        sigma = wind.gust_sigma_mps if (wind is not None and self.config.gusts) else 0.0
+        self._gust_sigma = float(sigma)
+        self._gust_length_m = float(wind.gust_length_m) if wind is not None else 5.0
+        self._gust_rot = along_wind_rotation(drift)
+        above = wind.above_z_m if wind is not None else None
+        self._above_z_m = float(above) if above is not None else NO_REGION_Z_M
+        self._monitor.check(np.array([self._time_s]), self._x[0:3].reshape(1, 3))
+
+    # --- read-outs -------------------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        return self._time_s
+
+    @property
+    def state(self) -> VehicleState:
+        """The paper's 12-state (eq. 10) with Euler angles, ``stamp_s = time_s``."""
+        quat = self._x[6:10]
+        euler = attitude.euler_from_quaternion(quat)
+        euler[2] = self._unwrap_yaw(float(euler[2]))
+        rates = attitude.euler_rates_from_body_rates(euler, self._x[10:13])
+        return VehicleState(self._time_s, self._x[0:3], self._x[3:6], euler, rates)
+
+    @property
+    def rotor_speed_rad_s(self) -> FloatArray:
+        return self._rotor.copy()
+
+    @property
+    def voltage_noise_V(self) -> FloatArray:
+        """The noise sample held over the current tick interval (zeros when switched off)."""
+        self._ensure_tick(self._tick_index(self._time_s))
+        return self._noise_V.copy()
+
+    @property
+    def body_rates_rad_s(self) -> FloatArray:
+        return self._x[10:13].copy()
+
+    @property
+    def quaternion_xyzw(self) -> FloatArray:
+        return self._x[6:10].copy()
+
+    @property
+    def wind_w_mps(self) -> FloatArray:
+        """Wind at the vehicle now: drift plus gust, zero below the wind region."""
+        self._ensure_tick(self._tick_index(self._time_s))
+        return self._wind_at(self._time_s, self._x[2])
+
+    @property
+    def collisions(self) -> tuple[CollisionEvent, ...]:
+        return tuple(self._monitor.events)
+
+    @property
+    def min_clearance_m(self) -> float:
+        """Min over the flight of (obstacle clearance - vehicle radius); inf without obstacles."""
+        return self._monitor.min_margin_m
+
+    # --- stepping --------------------------------------------------------------------------
+
+    def advance(self, rotor_speed_cmd_rad_s: ArrayLike, duration_s: float) -> None:
+        """Hold the rotor-speed command (ZOH) for ``duration_s`` seconds of sim time."""
+        cmd = np.asarray(rotor_speed_cmd_rad_s, dtype=float)
+        if cmd.shape != (4,) or not np.all(np.isfinite(cmd)):
+            raise SimError(f"rotor command: expected 4 finite speeds in rad/s, got {cmd!r}")
+        if not (math.isfinite(duration_s) and duration_s >= 0.0):
+            raise SimError(f"duration: expected a finite non-negative time, got {duration_s}")
+        period = self.config.control_period_s
+        t_end = self._time_s + float(duration_s)
+        boundary = round(t_end / period) * period
+        if abs(t_end - boundary) < TIME_EPS_S:
+            t_end = boundary  # land exactly on the tick grid
+        k_v = self.vehicle.motor_speed_per_volt_rad_s_per_V
+        while t_end - self._time_s > TIME_EPS_S:
+            k = self._tick_index(self._time_s)
+            self._ensure_tick(k)
+            seg_end = min(t_end, (k + 1) * period)
+            if seg_end - self._time_s <= TIME_EPS_S:  # float residue right at a boundary
+                self._time_s = seg_end
+                continue
+            voltage = cmd / k_v + self._noise_V
+            dt = seg_end - self._time_s
+            wind_a = self._base_wind(self._time_s)
+            wind_b = self._base_wind(seg_end)
+            x_end, rotor_end, times, positions = self._integrator.step(
+                self._x,
+                self._rotor,
+                voltage_V=voltage,
+                wind_a_w_mps=wind_a,
+                wind_b_w_mps=wind_b,
+                above_z_m=self._above_z_m,
+                duration_s=dt,
+            )
+            self._monitor.check(self._time_s + times, positions)
+            self._x, self._rotor, self._time_s = x_end, rotor_end, seg_end
+            qx, qy, qz, qw = x_end[6:10]
+            self._unwrap_yaw(math.atan2(2 * (qx * qy + qz * qw), 1 - 2 * (qy * qy + qz * qz)))
+
+    def _unwrap_yaw(self, yaw_rad: float) -> float:
+        """Continuous yaw: the branch of ``yaw_rad`` nearest the last one (one per hold)."""
+        delta = (yaw_rad - self._yaw_rad + math.pi) % (2.0 * math.pi) - math.pi
+        self._yaw_rad += delta
+        return self._yaw_rad
+
+    def _tick_index(self, time_s: float) -> int:
+        return math.floor((time_s + TIME_EPS_S) * self.config.control_rate_hz)
+
+    def _ensure_tick(self, k: int) -> None:
+        """Draw the samples of tick interval ``k`` once, on first entering it."""
+        while self._tick < k:
+            self._tick += 1
+            if self.config.voltage_noise and self.config.voltage_noise_sigma_V > 0.0:
+                self._noise_V = self._noise_rng.normal(0.0, self.config.voltage_noise_sigma_V, 4)
+            # Gust at t_k: the end value of the previous interval (the initial draw at k = 0).
+            self._gust_a = self._gust_b if self._tick > 0 else self._gusts.normalised_wind
+            if self.config.gusts:
+                airspeed = float(np.linalg.norm(self._x[3:6] - self._wind_now_for_airspeed()))
+                corr = correlation_time_s(
+                    self._gust_length_m, airspeed, self.config.gust_min_airspeed_mps
+                )
+                self._gust_b = self._gusts.step(self.config.control_period_s, corr)
+
+    def _wind_now_for_airspeed(self) -> FloatArray:
+        if self._x[2] < self._above_z_m:
+            return np.zeros(3)
+        return self._drift_w + self._gust_sigma * (self._gust_rot @ self._gust_a)
+
+    def _base_wind(self, time_s: float) -> FloatArray:
+        """Drift + gust at ``time_s`` (inside the current tick interval), before masking."""
+        if self._gust_sigma == 0.0:
+            return self._drift_w.copy()
+        frac = (time_s - self._tick * self.config.control_period_s) * self.config.control_rate_hz
+        frac = min(max(frac, 0.0), 1.0)
+        gust = self._gust_a + (self._gust_b - self._gust_a) * frac
+        return np.asarray(self._drift_w + self._gust_sigma * (self._gust_rot @ gust), dtype=float)
+
+    def _wind_at(self, time_s: float, z_m: float) -> FloatArray:
+        if z_m < self._above_z_m:
+            return np.zeros(3)
+        return self._base_wind(time_s)
