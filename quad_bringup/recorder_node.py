@@ -1,0 +1,393 @@
+"""quad_recorder: records every ``/quad/*`` topic and ``/clock`` into a rosbag2 MCAP bag.
+
+``python -m quad_bringup.recorder_node --ros-args -p bag_dir:=bags/run1 -p use_sim_time:=true``
+
+What it does, and why:
+
+* **Raw subscriptions** (``raw=True``): the serialized CDR bytes that arrived are written as
+  they are; nothing is deserialised or re-serialised.
+* **Topics**: the contract's topics (``quad_msgs_py.topics.TOPIC_TYPES``) are subscribed at
+  start with the contract's QoS (``TOPIC_QOS``), so nothing early is missed and the latched
+  (transient_local) trajectory, path and markers published before the recorder started are
+  still delivered on match. Every ``discovery_period_s`` the graph is scanned for other
+  topics matching ``topics_regex``, which are subscribed with a QoS adapted to their
+  publishers (rosbag2's rule: reliable / transient_local only if every publisher offers it).
+* **Offered QoS**: each topic's publishers' profiles (``get_publishers_info_by_topic``) go to
+  the channel metadata and ``metadata.yaml``, so ``ros2 bag play`` and ``quad replay``
+  re-offer them (latched stays latched).
+* **Log time = receive time**, as ``ros2 bag record`` does, on the ROS clock. With
+  ``use_sim_time`` (always, in simulation) that is sim time: a run's bag is on the sim's
+  timeline, lockstep runs at any wall speed give the same timeline, and replay at rate 1
+  takes the flight's duration. The sim time used is the newest ``/clock`` message *this
+  recorder has processed* (a ``/clock`` message is logged at its own time), not the node
+  clock: the node clock is updated by a separate depth-1 subscription and runs ahead of a
+  backlog, which would stamp queued messages late. So log times never run backwards in the
+  file and messages keep their order relative to ``/clock``. Without sim time (or before
+  the first ``/clock``) it is the node clock. **Publish time** = the header stamp of
+  messages that begin with a Header (or a Time: ``/clock``), else the log time; for
+  analysis use the header stamps (deterministic in lockstep), for ordering the log time.
+* **No silent loss**: per topic the number of messages received and written and a check of
+  the DDS publication sequence numbers (gaps = samples that never arrived) go to
+  ``recorder_summary.json`` (rewritten every ``summary_period_s``, final at exit with
+  ``finalized: true``) and to one log line at exit. The summary first appears once every
+  subscription exists: the orchestrator can take it as the "recorder ready" signal.
+* **Crash safety**: a chunk is closed at ``chunk_size_bytes`` or after ``flush_period_s`` of
+  wall time, whichever first, and handed to the OS, so a killed recorder loses at most
+  about that much; ``quad_bringup.bagio`` reads such a torn bag and can recover it.
+* **SIGINT / SIGTERM** shut the context down; ``destroy_node`` then closes the bag (MCAP
+  summary and footer, ``metadata.yaml``, final summary) and the process exits 0.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+import signal
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import rclpy
+import yaml
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from quad_bringup import bagio
+from quad_msgs_py import topics
+from quad_msgs_py.convert import TOPIC_QOS
+from quad_msgs_py.errors import ConfigError
+from quad_msgs_py.vehicle import CONFIG_DIR
+
+CONFIG_FILE = CONFIG_DIR / "recorder.yaml"
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """Recorder settings (``config/recorder.yaml``; each is a ROS parameter)."""
+
+    bag_dir: str = ""
+    topics_regex: str = r"^/quad/|^/clock$"
+    compression: str = "zstd"
+    chunk_size_bytes: int = bagio.DEFAULT_CHUNK_SIZE_BYTES
+    flush_period_s: float = 0.5
+    summary_period_s: float = 1.0
+    discovery_period_s: float = 0.25
+    queue_depth: int = 1000
+
+    def __post_init__(self) -> None:
+        if self.compression not in bagio.COMPRESSIONS:
+            raise ConfigError(
+                f"compression: expected one of {sorted(bagio.COMPRESSIONS)}, "
+                f"got {self.compression!r}"
+            )
+        for name in ("flush_period_s", "summary_period_s", "discovery_period_s"):
+            if not getattr(self, name) > 0.0:
+                raise ConfigError(f"{name}: expected > 0 s, got {getattr(self, name)}")
+        if self.chunk_size_bytes <= 0 or self.queue_depth <= 0:
+            raise ConfigError(
+                "chunk_size_bytes, queue_depth: expected > 0, got "
+                f"{self.chunk_size_bytes}, {self.queue_depth}"
+            )
+        try:
+            re.compile(self.topics_regex)
+        except re.error as exc:
+            raise ConfigError(f"topics_regex: expected a regular expression: {exc}") from exc
+
+
+def load_recorder_config(path: Path = CONFIG_FILE) -> RecorderConfig:
+    """Defaults from ``config/recorder.yaml`` (built-in ones where the file is silent)."""
+    if not path.is_file():
+        return RecorderConfig()
+    body = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    known = {f.name for f in fields(RecorderConfig)}
+    unknown = set(body) - known
+    if unknown:
+        raise ConfigError(f"{path}: expected keys among {sorted(known)}, got {sorted(unknown)}")
+    return RecorderConfig(**body)
+
+
+def default_bag_dir() -> Path:
+    return Path("bags") / datetime.now().strftime("quad_%Y%m%d-%H%M%S")
+
+
+def message_class(msgtype: str) -> Any:
+    """The Python message class of ``pkg/msg/Type`` (rclpy needs it even for raw subscriptions)."""
+    pkg, _, name = msgtype.partition("/msg/")
+    if not pkg or not name:
+        raise bagio.BagError(f"message type: expected 'pkg/msg/Type', got {msgtype!r}")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def offered_qos_from_profile(profile: QoSProfile) -> bagio.OfferedQos:
+    """rclpy QoSProfile (as a publisher offers it) -> the rosbag2 metadata record."""
+    return bagio.OfferedQos(
+        history=profile.history.name.lower(),
+        depth=int(profile.depth),
+        reliability=profile.reliability.name.lower(),
+        durability=profile.durability.name.lower(),
+        deadline_ns=int(profile.deadline.nanoseconds),
+        lifespan_ns=int(profile.lifespan.nanoseconds),
+        liveliness=profile.liveliness.name.lower(),
+        liveliness_lease_duration_ns=int(profile.liveliness_lease_duration.nanoseconds),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+_RELIABILITY = {
+    "reliable": ReliabilityPolicy.RELIABLE,
+    "best_effort": ReliabilityPolicy.BEST_EFFORT,
+}
+_DURABILITY = {
+    "transient_local": DurabilityPolicy.TRANSIENT_LOCAL,
+    "volatile": DurabilityPolicy.VOLATILE,
+}
+
+
+class RecorderNode(Node):
+    """Records the graph into ``bag_dir``; see the module docstring. Call :meth:`finalize`
+    (or ``destroy_node``) to close the bag."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("quad_recorder", **kwargs)
+        defaults = load_recorder_config()
+        for f in fields(RecorderConfig):
+            self.declare_parameter(f.name, getattr(defaults, f.name))
+        cfg = RecorderConfig(
+            **{f.name: self.get_parameter(f.name).value for f in fields(RecorderConfig)}
+        )
+        self.config = cfg
+        self._regex = re.compile(cfg.topics_regex)
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        log_time = "ros sim time (use_sim_time)" if self._sim_time else "ros system time"
+        self.bag_dir = Path(cfg.bag_dir) if cfg.bag_dir else default_bag_dir()
+        self._bag = bagio.BagWriter(
+            self.bag_dir,
+            chunk_size_bytes=cfg.chunk_size_bytes,
+            compression=cfg.compression,
+            custom_data={bagio.LOG_TIME_KEY: log_time},
+            library="quad_recorder (mcap-python)",
+        )
+        self._log_time = log_time
+        self._tallies: dict[str, bagio.TopicTally] = {}
+        self._types: dict[str, str] = {}
+        self._stamped: dict[str, bool] = {}
+        self._offers: dict[str, dict[str, bagio.OfferedQos]] = {}
+        self._subs: dict[str, Any] = {}
+        self._clock_ns = 0
+        self._clock_seen = False
+        self._last_log_ns = 0
+        self._last_flush = time.monotonic()
+        self._dirty = False
+        self._write_errors = 0
+        self._wall_start_s = time.time()
+        self._finalized = False
+        self.stop_reason = "shutdown"
+
+        for name, msgtype in topics.TOPIC_TYPES.items():
+            if self._regex.search(name):
+                qos = TOPIC_QOS[name]
+                self._subscribe(name, msgtype, qos.reliability, qos.durability)
+        self._discover()
+        # Wall-clock timers: under lockstep sim time stands still while the sim waits, and
+        # flushing must not wait for it.
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(cfg.flush_period_s, self._on_flush_timer, clock=wall)
+        self.create_timer(cfg.discovery_period_s, self._discover, clock=wall)
+        self.create_timer(cfg.summary_period_s, self._write_summary, clock=wall)
+        self._write_summary()
+        self.get_logger().info(
+            f"recording {sorted(self._subs)} (regex {cfg.topics_regex!r}) to {self.bag_dir}; "
+            f"log time = {log_time}"
+        )
+
+    # -- subscriptions
+
+    def _subscribe(self, name: str, msgtype: str, reliability: Any, durability: Any) -> None:
+        try:
+            cls = message_class(msgtype)
+        except (ImportError, AttributeError, bagio.BagError) as exc:
+            self.get_logger().warning(
+                f"not recording {name}: type {msgtype} not importable ({exc})"
+            )
+            self._subs[name] = None
+            return
+        qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.config.queue_depth,
+            reliability=reliability,
+            durability=durability,
+        )
+        self._types[name] = msgtype
+        self._tallies.setdefault(name, bagio.TopicTally(msgtype))
+        self._offers.setdefault(name, {})
+
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            self._on_message(name, data, info)
+
+        def on_incompatible(event: Any) -> None:
+            self.get_logger().warning(
+                f"{name}: a publisher's QoS is incompatible with the recorder's request "
+                f"(policy {event.last_policy_kind}); its messages are not recorded"
+            )
+
+        callback: Callable[..., None] = on_message
+        self._subs[name] = self.create_subscription(
+            cls,
+            name,
+            callback,
+            qos,
+            raw=True,
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=on_incompatible),
+        )
+
+    def _discover(self) -> None:
+        """Subscribe to new matching topics; refresh every topic's publishers and offers."""
+        for name, types in self.get_topic_names_and_types():
+            if not self._regex.search(name) or name in self._subs:
+                continue
+            if len(types) != 1:
+                self.get_logger().warning(f"{name} has types {types}; recording {types[0]}")
+            offers = self._refresh_offers(name)
+            reliability, durability = bagio.adapt_request(offers)
+            self._subscribe(name, types[0], _RELIABILITY[reliability], _DURABILITY[durability])
+        for name in list(self._offers):
+            self._refresh_offers(name)
+
+    def _refresh_offers(self, name: str) -> list[bagio.OfferedQos]:
+        known = self._offers.setdefault(name, {})
+        for info in self.get_publishers_info_by_topic(name):
+            gid = ".".join(f"{b:02x}" for b in info.endpoint_gid)
+            known.setdefault(gid, offered_qos_from_profile(info.qos_profile))
+        tally = self._tallies.get(name)
+        if tally is not None:
+            tally.publishers = max(tally.publishers, len(known))
+        if known and self._bag.has_topic(name):
+            self._bag.set_offered_qos(name, list(known.values()))
+        return list(known.values())
+
+    # -- messages
+
+    def _register(self, name: str) -> None:
+        offers = self._refresh_offers(name)
+        if not offers and name in TOPIC_QOS:
+            # Data can arrive before the graph cache lists its publisher: fall back to the
+            # contract's profile, which is what our publishers offer.
+            offers = [offered_qos_from_profile(TOPIC_QOS[name])]
+        msgtype = self._types[name]
+        msgdef = bagio.message_definition(msgtype)
+        self._bag.add_topic(name, msgtype, offered_qos=offers, msgdef=msgdef)
+        self._stamped[name] = bagio.definition_has_leading_stamp(msgdef)
+
+    def _on_message(self, name: str, data: bytes, info: dict[str, Any]) -> None:
+        tally = self._tallies[name]
+        tally.received += 1
+        tally.on_sequence(info.get("publication_sequence_number"))
+        try:
+            if not self._bag.has_topic(name):
+                self._register(name)
+            stamp_ns = bagio.leading_stamp_ns(data) if self._stamped[name] else None
+            if self._sim_time and name == topics.CLOCK and stamp_ns is not None:
+                self._clock_ns = max(self._clock_ns if self._clock_seen else 0, stamp_ns)
+                self._clock_seen = True
+            log_ns = self._clock_ns if self._clock_seen else self.get_clock().now().nanoseconds
+            # Receive order is the truth: never let a log time run backwards in the file.
+            log_ns = self._last_log_ns = max(self._last_log_ns, log_ns)
+            self._bag.write(name, data, log_ns, stamp_ns, info.get("publication_sequence_number"))
+            tally.written += 1
+            self._dirty = True
+        except Exception as exc:  # never let one bad message stop the recording
+            self._write_errors += 1
+            self.get_logger().error(f"{name}: message not written: {exc}")
+        if time.monotonic() - self._last_flush >= self.config.flush_period_s:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._dirty and not self._bag.closed:
+            self._bag.flush()
+            self._dirty = False
+        self._last_flush = time.monotonic()
+
+    def _on_flush_timer(self) -> None:
+        if time.monotonic() - self._last_flush >= 0.5 * self.config.flush_period_s:
+            self._flush()
+
+    # -- summary and finalisation
+
+    def summary(self) -> bagio.RecorderSummary:
+        return bagio.RecorderSummary(
+            finalized=self._finalized,
+            stop_reason=self.stop_reason if self._finalized else "",
+            topics={name: t.counts() for name, t in self._tallies.items()},
+            log_time=self._log_time,
+            wall_start_s=self._wall_start_s,
+            wall_end_s=time.time(),
+            write_errors=self._write_errors,
+        )
+
+    def _write_summary(self) -> None:
+        bagio.write_text_atomic(self.bag_dir / bagio.SUMMARY_FILE, self.summary().to_json())
+
+    def finalize(self, reason: str | None = None) -> bagio.RecorderSummary:
+        """Close the bag (footer, metadata.yaml), write the final summary. Idempotent."""
+        if reason:
+            self.stop_reason = reason
+        if not self._finalized:
+            # Topics that had publishers but no message still belong in the bag (count 0),
+            # as rosbag2 lists every topic it subscribed to.
+            for name, offers in self._offers.items():
+                if offers and name in self._types and not self._bag.has_topic(name):
+                    try:
+                        self._bag.add_topic(
+                            name, self._types[name], offered_qos=list(offers.values())
+                        )
+                    except bagio.BagError as exc:
+                        print(f"[WARN] [quad_recorder]: {name} not listed: {exc}", file=sys.stderr)
+            self._bag.close()
+            self._finalized = True
+            self._write_summary()
+            counts = ", ".join(f"{n}={t.written}" for n, t in sorted(self._tallies.items()))
+            line = (
+                f"bag {self.bag_dir} finalized ({self.stop_reason}): "
+                f"{self._bag.message_count} messages, {counts}; write errors {self._write_errors}"
+            )
+            if self.context.ok():
+                self.get_logger().info(line)
+            else:  # after a signal the context is gone and /rosout with it
+                print(f"[INFO] [{time.time():.9f}] [{self.get_name()}]: {line}", file=sys.stderr)
+        return self.summary()
+
+    def destroy_node(self) -> None:
+        self.finalize()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    # Record which signal stopped us; rclpy's own handlers (installed by init, chained to
+    # these) shut the context down, which ends spin.
+    caught: list[str] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: caught.append(signal.Signals(signum).name))
+    rclpy.init(args=args)
+    node: RecorderNode | None = None
+    try:
+        node = RecorderNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.stop_reason = caught[0] if caught else "shutdown"
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
