@@ -107,14 +107,17 @@ def min_jerk(
 
 
 def well_reference(t: float) -> tuple[FloatArray, FloatArray, FloatArray, float]:
-    """The well mission flown plausibly: over to the shaft in 12 s, down it to (10, 0, -5) by 22 s.
+    """The well mission flown plausibly: climb, over to the shaft, down to (10, 0, -5) by 22 s.
 
     The transit flies 0.5 m above ground: below the shaft's top plane and outside its radius
     is inside the ground, which the shaft's clearance counts as a collision.
     """
+    lift = np.array([0.0, 0.0, 0.5])
     top = np.array([10.0, 0.0, 0.5])
-    if t < 12.0:
-        p, v, a = min_jerk(t, 0.0, 12.0, np.array([0.0, 0.0, 0.0]), top)
+    if t < 2.0:
+        p, v, a = min_jerk(t, 0.0, 2.0, np.zeros(3), lift)
+    elif t < 12.0:
+        p, v, a = min_jerk(t, 2.0, 12.0, lift, top)
     else:
         p, v, a = min_jerk(t, 12.0, 22.0, top, np.array([10.0, 0.0, -5.0]))
     return p, v, a, 0.0
