@@ -1,0 +1,268 @@
+"""The trajectory follower: eq. 5 at the control rate, then four rotor commands.
+
+:class:`TrackingController` is the pure core of the ``quad_lqr`` node. Per tick, from the
+state stamped at the tick:
+
+1. the reference source at that time: the trajectory whose start has come (a new one
+   replaces the current one at its ``start_stamp_s``), or the hold target (hover where the
+   first state was seen, or at the last sample of the last trajectory once it has ended);
+2. eq. 5, ``u = u_ff - K (x - x_ref)`` with the hold-consistent feedforward
+   (:mod:`quad_lqr.feedforward`), yaw error wrapped, the horizontal errors in the heading
+   frame (:mod:`quad_lqr.law`); at every change of source the difference between the old and
+   the new law is added and decays with ``switch_blend_s`` (bumpless transfer);
+3. thrust and angular-acceleration limits, eq. 14 and the inverse mixer of eqs. 6-9, rotor
+   limits, and the lead for the 25 ms motor lag (:mod:`quad_lqr.mixing`).
+
+Failsafe (:meth:`TrackingController.failsafe_step`, used by the node's watchdog and for a
+non-finite state): level attitude, zero rates and a slow descent, flown on the last good
+state dead-reckoned with the controller's own held model (there is no measurement to use).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from quad_lqr.errors import ControllerError
+from quad_lqr.feedforward import Feedforward, HeldModel, build_feedforward
+from quad_lqr.gains import ControllerProfile, GainDesign, design_gains, nominal_gain
+from quad_lqr.law import limit_input, tracking_error
+from quad_lqr.mixing import MotorLagCompensator, RotorMixer
+from quad_lqr.model import NX, PSI
+from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
+from quad_msgs_py.vehicle import VehicleParams
+
+FloatArray = NDArray[np.float64]
+#: Two stamps closer than this are the same tick.
+STAMP_EPS_S = 1e-6
+
+MODES = ("idle", "hold", "track", "failsafe")
+
+
+@dataclass(frozen=True)
+class HoldTarget:
+    """Hover here (world position and heading) when there is no trajectory to fly."""
+
+    pos_w_m: tuple[float, float, float]
+    yaw_rad: float
+    reason: str  # "first_state" or "trajectory_end"
+
+
+class _HoldSource:
+    """The reference of hovering at a :class:`HoldTarget`: ``u_ff = [g, 0, 0, 0]``."""
+
+    method = "hold_position"
+
+    def __init__(self, target: HoldTarget, gravity_mps2: float) -> None:
+        self.target = target
+        self._x = np.zeros(NX)
+        self._x[0:3] = target.pos_w_m
+        self._x[PSI] = target.yaw_rad
+        self._u = np.array([gravity_mps2, 0.0, 0.0, 0.0])
+
+    def at(self, stamp_s: float) -> tuple[FloatArray, FloatArray]:
+        del stamp_s
+        return self._x.copy(), self._u.copy()
+
+
+Source = Feedforward | _HoldSource
+
+
+class TrackingController:
+    """LQR trajectory follower at ``rate_hz`` (paper eq. 5) for one vehicle and profile."""
+
+    def __init__(
+        self, vehicle: VehicleParams, profile: ControllerProfile, rate_hz: float = 10.0
+    ) -> None:
+        if not math.isfinite(rate_hz) or rate_hz <= 0.0:
+            raise ControllerError(f"rate_hz: expected a positive number, got {rate_hz}")
+        self.vehicle = vehicle
+        self.profile = profile
+        self.rate_hz = float(rate_hz)
+        self.dt_s = 1.0 / self.rate_hz
+        self.design: GainDesign = design_gains(profile, self.rate_hz, vehicle.gravity_mps2)
+        self.K = np.ascontiguousarray(self.design.K)
+        self.K_nominal = nominal_gain(profile, self.rate_hz, vehicle.gravity_mps2)
+        self.u1_min = profile.u1_min_mps2
+        self.u1_max = vehicle.u1_max_mps2 if profile.u1_max_mps2 is None else profile.u1_max_mps2
+        self.acc_max = np.asarray(profile.euler_acc_max_rad_s2, dtype=float)
+        self.mixer = RotorMixer(vehicle)
+        self.lag = MotorLagCompensator(vehicle, profile.motor_lag_compensation)
+        self._model = HeldModel(vehicle, rotor_drag=profile.nominal_rotor_drag)
+        # Scheduled trajectories with the hold target of their end, sorted by start.
+        self._pending: list[tuple[Feedforward, HoldTarget]] = []
+        self._active: tuple[Feedforward, HoldTarget] | None = None
+        self._hold: HoldTarget | None = None
+        self._hold_source: _HoldSource | None = None
+        self._source: Source | None = None
+        self._blend_offset = np.zeros(4)
+        self._blend_stamp = 0.0
+        self._last_u: FloatArray | None = None
+        self._last_x: FloatArray | None = None
+        self._last_stamp: float | None = None
+        self._mode = "idle"
+
+    # --- inspection ---------------------------------------------------------------------
+
+    @property
+    def hold_target(self) -> HoldTarget | None:
+        """Where the vehicle hovers before the first and after the last trajectory."""
+        return self._hold
+
+    @property
+    def mode(self) -> str:
+        """``idle`` (no state yet), ``hold``, ``track`` or ``failsafe``."""
+        return self._mode
+
+    @property
+    def active_feedforward(self) -> Feedforward | None:
+        """The feedforward of the trajectory being flown (None while holding)."""
+        return None if self._active is None else self._active[0]
+
+    @property
+    def last_input(self) -> FloatArray | None:
+        """The limited eq. 12 input of the last command (before mixing)."""
+        return None if self._last_u is None else self._last_u.copy()
+
+    # --- trajectories -------------------------------------------------------------------
+
+    def set_trajectory(self, traj: ReferenceTrajectory) -> None:
+        """Fly ``traj`` from its ``start_stamp_s`` on, replacing the current one then.
+
+        The hold-consistent feedforward is built here, on this controller's tick grid
+        (anchored at the last tick seen, else at multiples of the period).
+        """
+        anchor = 0.0 if self._last_stamp is None else self._last_stamp
+        ff = build_feedforward(
+            self.profile.feedforward,
+            traj,
+            self.vehicle,
+            self.dt_s,
+            self.K_nominal,
+            grid_anchor_s=anchor,
+            rotor_drag=self.profile.nominal_rotor_drag,
+            u1_limits_mps2=(self.u1_min, self.u1_max),
+            euler_acc_max_rad_s2=self.acc_max,
+        )
+        end = HoldTarget(
+            (float(traj.pos_w_m[-1, 0]), float(traj.pos_w_m[-1, 1]), float(traj.pos_w_m[-1, 2])),
+            float(traj.euler_rad[-1, 2]),
+            "trajectory_end",
+        )
+        # A trajectory replaces every one scheduled to start at or after its own start.
+        self._pending = [p for p in self._pending if p[0].start_stamp_s < ff.start_stamp_s]
+        self._pending.append((ff, end))
+
+    def _select_source(self, stamp_s: float) -> Source:
+        due = [p for p in self._pending if p[0].start_stamp_s <= stamp_s + STAMP_EPS_S]
+        if due:
+            self._active = due[-1]
+            self._pending = self._pending[len(due) :]
+        if self._active is not None and stamp_s > self._active[0].end_stamp_s + STAMP_EPS_S:
+            self._set_hold(self._active[1])
+            self._active = None
+        if self._active is not None:
+            return self._active[0]
+        assert self._hold_source is not None
+        return self._hold_source
+
+    def _set_hold(self, target: HoldTarget) -> None:
+        self._hold = target
+        self._hold_source = _HoldSource(target, self.vehicle.gravity_mps2)
+
+    # --- the law ------------------------------------------------------------------------
+
+    def _law(self, source: Source, x: FloatArray, stamp_s: float) -> tuple[FloatArray, FloatArray]:
+        """Eq. 5 split into ``(u_ff, -K (x - x_ref))``."""
+        x_ref, u_ff = source.at(stamp_s)
+        return u_ff, np.asarray(-(self.K @ tracking_error(x, x_ref)), dtype=float)
+
+    def _blend(self, stamp_s: float) -> FloatArray:
+        tau = self.profile.switch_blend_s
+        if tau <= 0.0:
+            return np.zeros(4)
+        return np.asarray(
+            self._blend_offset * math.exp(-max(stamp_s - self._blend_stamp, 0.0) / tau),
+            dtype=float,
+        )
+
+    def _start_blend(self, stamp_s: float, u_old: FloatArray, u_new: FloatArray) -> None:
+        self._blend_offset = self._blend(stamp_s) + (u_old - u_new)
+        self._blend_stamp = stamp_s
+
+    def _command(
+        self, stamp_s: float, u: FloatArray, euler: FloatArray, rate: FloatArray
+    ) -> ActuatorCommand:
+        u = limit_input(u, self.u1_min, self.u1_max, self.acc_max)
+        w_des = self.mixer.rotor_speeds(u, euler, rate)
+        w_cmd = self.lag.command(stamp_s, w_des, self.dt_s)
+        self._last_u = u
+        self._last_stamp = stamp_s
+        return ActuatorCommand(stamp_s, w_cmd)
+
+    def step(self, state: VehicleState) -> ActuatorCommand:
+        """The command for the tick at ``state.stamp_s`` (held until the next tick).
+
+        A non-finite state gives the failsafe command (see :meth:`failsafe_step`).
+        """
+        stamp = float(state.stamp_s)
+        if not state.is_finite():
+            if not math.isfinite(stamp):
+                raise ControllerError(f"state stamp: expected a finite time, got {stamp}")
+            return self.failsafe_step(stamp)
+        x = state.as_vector()
+        if self._hold is None:
+            self._set_hold(
+                HoldTarget(
+                    (float(state.pos_w_m[0]), float(state.pos_w_m[1]), float(state.pos_w_m[2])),
+                    float(state.euler_rad[2]),
+                    "first_state",
+                )
+            )
+        previous = self._source
+        source = self._select_source(stamp)
+        u_ff, u_fb = self._law(source, x, stamp)
+        u = u_ff + u_fb
+        if self._mode == "failsafe" and self._last_u is not None:
+            self._start_blend(stamp, self._last_u, u)  # recovery: no jump either
+        elif previous is not None and source is not previous:
+            # Only the feedback is blended: the new feedforward is what the trajectory needs
+            # from its first tick on (blending it away would be a lasting error, since the
+            # horizontal loop of the paper's weights barely corrects).
+            self._start_blend(stamp, self._law(previous, x, stamp)[1], u_fb)
+        self._source = source
+        self._mode = "hold" if source is self._hold_source else "track"
+        self._last_x = x
+        return self._command(stamp, u + self._blend(stamp), state.euler_rad, state.euler_rate_rad_s)
+
+    def failsafe_step(self, stamp_s: float) -> ActuatorCommand:
+        """Blind command: level, zero rates, descend at ``failsafe_descent_mps``.
+
+        The last good state is dead-reckoned to ``stamp_s`` with the held model and the
+        commands already sent; the stiff nominal gain levels that prediction (it is the
+        controller's own model, so there is no noise to amplify). With no state ever seen,
+        the rotors get the hover speed.
+        """
+        if self._last_x is None or self._last_stamp is None or self._last_u is None:
+            self._mode = "failsafe"
+            w = np.full(4, self.vehicle.hover_rotor_speed_rad_s)
+            return ActuatorCommand(stamp_s, self.lag.command(stamp_s, w, self.dt_s))
+        elapsed = stamp_s - self._last_stamp
+        x = self._last_x
+        if elapsed > STAMP_EPS_S:
+            x = self._model.step(x, self._last_u, elapsed)
+        x_ref = x.copy()
+        x_ref[3:6] = (0.0, 0.0, -self.profile.failsafe_descent_mps)
+        x_ref[6:8] = 0.0
+        x_ref[9:12] = 0.0
+        u_ff = np.array([self.vehicle.gravity_mps2, 0.0, 0.0, 0.0])
+        u = u_ff - self.K_nominal @ tracking_error(x, x_ref)
+        if self._mode != "failsafe":
+            self._start_blend(stamp_s, self._last_u, u)
+        self._mode = "failsafe"
+        self._last_x = x
+        euler, rate = x[6:9], x[9:12]
+        return self._command(stamp_s, u + self._blend(stamp_s), euler, rate)

@@ -1,0 +1,48 @@
+"""The tracking law of eq. 5, ``u = u_ref - K (x - x_traj)``, with its input limits.
+
+The gain ``K`` is designed on eq. 18 at hover and ``psi = 0`` where a pitch moves the vehicle
+along world x and a roll along world -y. At another heading the same gain is right in the
+heading frame (the model is invariant to a rotation about the vertical), so the horizontal
+position and velocity errors are rotated by ``Rz(-psi_ref)`` before the gain; the Euler-angle
+errors already live in that frame. The yaw error is wrapped to [-pi, pi).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from quad_lqr.model import PSI
+
+FloatArray = NDArray[np.float64]
+TWO_PI = 2.0 * math.pi
+
+
+def tracking_error(x: FloatArray, x_ref: FloatArray) -> FloatArray:
+    """``x - x_traj`` (12,) with the yaw error wrapped and the horizontal position and
+    velocity errors expressed in the reference heading frame."""
+    e = x - x_ref
+    e[PSI] = (e[PSI] + math.pi) % TWO_PI - math.pi
+    c, s = math.cos(x_ref[PSI]), math.sin(x_ref[PSI])
+    for i in (0, 3):  # position, velocity: Rz(-psi) on the horizontal components
+        ex, ey = e[i], e[i + 1]
+        e[i] = c * ex + s * ey
+        e[i + 1] = -s * ex + c * ey
+    return e
+
+
+def tracking_input(u_ref: FloatArray, gain: FloatArray, error: FloatArray) -> FloatArray:
+    """Eq. 5: ``u = u_ref - K e`` (4,)."""
+    return np.asarray(u_ref - gain @ error, dtype=float)
+
+
+def limit_input(
+    u: FloatArray, u1_min_mps2: float, u1_max_mps2: float, euler_acc_max_rad_s2: FloatArray
+) -> FloatArray:
+    """Thrust within ``[u1_min, u1_max]`` and each Euler acceleration within its bound."""
+    out = u.copy()
+    out[0] = min(max(out[0], u1_min_mps2), u1_max_mps2)
+    np.clip(out[1:], -euler_acc_max_rad_s2, euler_acc_max_rad_s2, out=out[1:])
+    return out

@@ -1,0 +1,137 @@
+"""From the control input of eq. 12 to four rotor-speed commands (eqs. 6-9, 13-14).
+
+``u = [u1, phi_dd, theta_dd, psi_dd]`` becomes
+
+1. the body angular acceleration ``omega_dot_b = W eta_dd + W_dot eta_dot`` (the kinematic
+   part of eq. 14, :func:`quad_msgs_py.attitude.body_acc_from_euler_acc`);
+2. the body torques of Euler's equation ``tau = J omega_dot + omega x J omega`` and the
+   thrust ``T = m u1``;
+3. squared rotor speeds through the inverse of the mixer of eqs. 6-9
+   (:attr:`quad_msgs_py.vehicle.VehicleParams.mixer`), with a saturation policy that keeps
+   the thrust first, then roll/pitch, and gives up yaw torque first;
+4. rotor speeds ``sqrt`` of those, optionally with a lead that cancels the first-order motor
+   lag on average over each hold interval (:class:`MotorLagCompensator`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from quad_msgs_py import attitude
+from quad_msgs_py.vehicle import VehicleParams
+
+FloatArray = NDArray[np.float64]
+
+
+def _max_scale(base: FloatArray, delta: FloatArray, lo: float, hi: float) -> float:
+    """Largest ``s`` in [0, 1] with ``lo <= base + s delta <= hi`` (``base`` inside)."""
+    s = 1.0
+    for b, d in zip(base, delta, strict=True):
+        if d > 0.0 and b + d > hi:
+            s = min(s, max(hi - b, 0.0) / d)
+        elif d < 0.0 and b + d < lo:
+            s = min(s, max(b - lo, 0.0) / -d)
+    return s
+
+
+class RotorMixer:
+    """Eqs. 6-9 and 14 for one vehicle: ``(u, attitude, rates) -> squared rotor speeds``."""
+
+    def __init__(self, vehicle: VehicleParams) -> None:
+        self.vehicle = vehicle
+        self.mass_kg = vehicle.mass_kg
+        self.inertia = np.asarray(vehicle.inertia_kg_m2, dtype=float)
+        mixer_inv = np.linalg.inv(np.asarray(vehicle.mixer, dtype=float))
+        # Columns: squared speeds per unit thrust, roll-pitch torque and yaw torque.
+        self._thrust_col = mixer_inv[:, 0].copy()
+        self._rp_cols = mixer_inv[:, 1:3].copy()
+        self._yaw_col = mixer_inv[:, 3].copy()
+        self.w2_min = vehicle.rotor_speed_min_rad_s**2
+        self.w2_max = vehicle.rotor_speed_max_rad_s**2
+
+    def torque(
+        self, euler_rad: FloatArray, euler_rate_rad_s: FloatArray, euler_acc_rad_s2: FloatArray
+    ) -> FloatArray:
+        """Body torque [N m] that gives the Euler accelerations at this attitude and rate."""
+        omega = attitude.body_rates_from_euler_rates(euler_rad, euler_rate_rad_s)
+        omega_dot = attitude.body_acc_from_euler_acc(euler_rad, euler_rate_rad_s, euler_acc_rad_s2)
+        jw = self.inertia @ omega
+        return np.asarray(self.inertia @ omega_dot + np.cross(omega, jw), dtype=float)
+
+    def squared_speeds(self, thrust_N: float, torque_Nm: FloatArray) -> FloatArray:
+        """Inverse mixer with saturation: yaw torque is reduced first, then roll/pitch.
+
+        Thrust is kept whenever the four rotors can give it with zero torque; the result is
+        finally clipped to the rotor-speed range.
+        """
+        base = self._thrust_col * thrust_N
+        np.clip(base, self.w2_min, self.w2_max, out=base)
+        rp = self._rp_cols @ torque_Nm[:2]
+        s_rp = _max_scale(base, rp, self.w2_min, self.w2_max)
+        base = base + s_rp * rp
+        yaw = self._yaw_col * torque_Nm[2]
+        s_yaw = _max_scale(base, yaw, self.w2_min, self.w2_max)
+        out = base + s_yaw * yaw
+        return np.asarray(np.clip(out, self.w2_min, self.w2_max), dtype=float)
+
+    def rotor_speeds(
+        self,
+        u: FloatArray,
+        euler_rad: FloatArray,
+        euler_rate_rad_s: FloatArray,
+    ) -> FloatArray:
+        """Rotor speeds [rad/s] (4,) for the input ``u`` of eq. 12 at the current attitude."""
+        tau = self.torque(euler_rad, euler_rate_rad_s, u[1:4])
+        w2 = self.squared_speeds(self.mass_kg * float(u[0]), tau)
+        return np.sqrt(w2)
+
+
+class MotorLagCompensator:
+    """Lead for the first-order motor ``w_dot = (w_cmd - w) / tau``.
+
+    Over a hold of length ``dt`` from speed ``w0`` towards command ``c`` the mean speed is
+    ``c + (w0 - c) beta`` with ``beta = (tau / dt)(1 - exp(-dt / tau))``; commanding
+    ``c = (w_des - beta w0) / (1 - beta)`` makes the mean the desired ``w_des``. The speeds at
+    the ticks are not measured, so they are predicted from the commands sent (after the
+    rotor-speed limits, as the motors see them).
+    """
+
+    def __init__(self, vehicle: VehicleParams, enabled: bool = True) -> None:
+        self.tau_s = vehicle.motor_time_constant_s
+        self.enabled = enabled and self.tau_s > 0.0
+        self.w_min = vehicle.rotor_speed_min_rad_s
+        self.w_max = vehicle.rotor_speed_max_rad_s
+        self._w_pred: FloatArray | None = None
+        self._last_cmd: FloatArray | None = None
+        self._last_stamp: float | None = None
+
+    def reset(self) -> None:
+        self._w_pred = None
+        self._last_cmd = None
+        self._last_stamp = None
+
+    def _advance(self, stamp_s: float) -> None:
+        """Predict the rotor speeds at ``stamp_s`` from the last command."""
+        if self._w_pred is None or self._last_cmd is None or self._last_stamp is None:
+            return
+        elapsed = max(stamp_s - self._last_stamp, 0.0)
+        decay = math.exp(-elapsed / self.tau_s) if self.tau_s > 0.0 else 0.0
+        self._w_pred = self._last_cmd + (self._w_pred - self._last_cmd) * decay
+        self._last_stamp = stamp_s
+
+    def command(self, stamp_s: float, w_des: FloatArray, dt_s: float) -> FloatArray:
+        """The rotor command for the hold ``[stamp_s, stamp_s + dt_s)``."""
+        self._advance(stamp_s)
+        if not self.enabled or self._w_pred is None:
+            cmd = np.clip(w_des, self.w_min, self.w_max)
+            if self._w_pred is None:
+                self._w_pred = cmd.copy()  # first command: assume the rotors are there
+        else:
+            beta = (self.tau_s / dt_s) * (1.0 - math.exp(-dt_s / self.tau_s))
+            cmd = np.clip((w_des - beta * self._w_pred) / (1.0 - beta), self.w_min, self.w_max)
+        self._last_cmd = np.asarray(cmd, dtype=float)
+        self._last_stamp = stamp_s
+        return self._last_cmd.copy()
