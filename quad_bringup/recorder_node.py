@@ -188,6 +188,7 @@ class RecorderNode(Node):
         self._write_errors = 0
         self._wall_start_s = time.time()
         self._finalized = False
+        self._wall_end_s = 0.0
         self.stop_reason = "shutdown"
 
         for name, msgtype in topics.TOPIC_TYPES.items():
@@ -327,7 +328,7 @@ class RecorderNode(Node):
             topics={name: t.counts() for name, t in self._tallies.items()},
             log_time=self._log_time,
             wall_start_s=self._wall_start_s,
-            wall_end_s=time.time(),
+            wall_end_s=self._wall_end_s or time.time(),
             write_errors=self._write_errors,
         )
 
@@ -351,6 +352,7 @@ class RecorderNode(Node):
                         print(f"[WARN] [quad_recorder]: {name} not listed: {exc}", file=sys.stderr)
             self._bag.close()
             self._finalized = True
+            self._wall_end_s = time.time()
             self._write_summary()
             counts = ", ".join(f"{n}={t.written}" for n, t in sorted(self._tallies.items()))
             line = (
