@@ -13,8 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from quad_msgs_py import attitude
 from quad_msgs_py.mission import MissionSpec, Obstacle
 from quad_msgs_py.types import ReferenceTrajectory
+from quad_msgs_py.vehicle import VehicleParams
 
 FloatArray = NDArray[np.float64]
 
@@ -87,3 +89,125 @@ def flight_metrics(
         min_clearance_m=float(clear.min()) if clear.size else math.inf,
         sim_time_s=float(np.asarray(stamp_s)[-1]),
     )
+
+
+# --- extensions for `quad report` (pure, array in, array out) ----------------------------
+
+
+def reference_at(traj: ReferenceTrajectory, stamp_s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Reference states (N, 12, eq. 10) and inputs (N, 4, eq. 12) at absolute sim times.
+
+    Linear interpolation between samples, held at the ends (as the LQR holds the final point
+    once the horizon is over).
+    """
+    rel = np.clip(np.asarray(stamp_s, dtype=float) - traj.start_stamp_s, 0.0, traj.duration_s)
+    states, inputs = traj.states, traj.inputs
+    x = np.column_stack([np.interp(rel, traj.t_s, states[:, i]) for i in range(12)])
+    u = np.column_stack([np.interp(rel, traj.t_s, inputs[:, i]) for i in range(4)])
+    return x.reshape(-1, 12), u.reshape(-1, 4)
+
+
+def reference_in_force(
+    trajs: Sequence[ReferenceTrajectory], stamp_s: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Reference states (N, 12) and inputs (N, 4) of the trajectory in force at each time.
+
+    Same switching rule as :func:`tracking_errors_m`: NaN rows before the first trajectory.
+    """
+    stamp = np.asarray(stamp_s, dtype=float).reshape(-1)
+    x = np.full((stamp.size, 12), np.nan)
+    u = np.full((stamp.size, 4), np.nan)
+    ordered = sorted(trajs, key=lambda t: t.start_stamp_s)
+    for i, traj in enumerate(ordered):
+        until = ordered[i + 1].start_stamp_s if i + 1 < len(ordered) else math.inf
+        mask = (stamp >= traj.start_stamp_s) & (stamp < until)
+        if np.any(mask):
+            x[mask], u[mask] = reference_at(traj, stamp[mask])
+    return x, u
+
+
+def attitude_errors_rad(euler_rad: FloatArray, euler_ref_rad: FloatArray) -> FloatArray:
+    """Norm of the Euler-angle error per sample, each angle wrapped to [-pi, pi) first."""
+    diff = np.asarray(euler_rad, dtype=float) - np.asarray(euler_ref_rad, dtype=float)
+    wrapped = (diff + np.pi) % (2.0 * np.pi) - np.pi
+    return np.asarray(np.linalg.norm(wrapped, axis=-1), dtype=float)
+
+
+def tolerance_times_s(
+    stamp_s: FloatArray, distance_m: FloatArray, tolerance_m: float
+) -> tuple[float, float]:
+    """``(first_entry_s, settled_s)``: sim time of the first sample within ``tolerance_m``,
+    and the time after which every later sample stays within it (NaN when never / not at the
+    end)."""
+    stamp = np.asarray(stamp_s, dtype=float)
+    inside = np.asarray(distance_m, dtype=float) <= tolerance_m
+    if not np.any(inside):
+        return math.nan, math.nan
+    first = float(stamp[np.argmax(inside)])
+    if not inside[-1]:
+        return first, math.nan
+    outside = np.flatnonzero(~inside)
+    settled = float(stamp[0]) if outside.size == 0 else float(stamp[outside[-1] + 1])
+    return first, settled
+
+
+def inputs_from_rotor_speeds(
+    vehicle: VehicleParams, rotor_speed_rad_s: FloatArray, states: FloatArray
+) -> FloatArray:
+    """The paper's inputs ``[u1, phi_dd, theta_dd, psi_dd]`` (eq. 12) a rotor command gives.
+
+    Forward model of the sim's rigid body: the mixer (eqs. 6-9) gives thrust and body
+    torques from the squared speeds, ``u1 = T / m``; Euler's equation gives the body angular
+    acceleration ``J^-1 (tau - omega x J omega)`` and the kinematics of eq. 14 turn it into
+    Euler-angle accelerations at the given (N, 12) states. Motor lag and drag are left out:
+    these are the *commanded* inputs, what the LQR asked for after the rotor-speed limits.
+    """
+    w = np.asarray(rotor_speed_rad_s, dtype=float).reshape(-1, 4)
+    x = np.asarray(states, dtype=float).reshape(-1, 12)
+    wrench = (np.asarray(vehicle.mixer) @ (w**2).T).T  # [T, tau_x, tau_y, tau_z]
+    inertia = np.asarray(vehicle.inertia_kg_m2, dtype=float)
+    inertia_inv = np.linalg.inv(inertia)
+    out = np.full((w.shape[0], 4), np.nan)
+    out[:, 0] = wrench[:, 0] / vehicle.mass_kg
+    for k in range(w.shape[0]):
+        euler, rate = x[k, 6:9], x[k, 9:12]
+        if not (np.all(np.isfinite(euler)) and np.all(np.isfinite(rate))):
+            continue
+        omega = attitude.body_rates_from_euler_rates(euler, rate)
+        omega_dot = inertia_inv @ (wrench[k, 1:4] - np.cross(omega, inertia @ omega))
+        out[k, 1:4] = attitude.euler_acc_from_body_acc(euler, rate, omega_dot)
+    return out
+
+
+def time_at_limits_s(
+    stamp_s: FloatArray,
+    rotor_speed_rad_s: FloatArray,
+    min_rad_s: float,
+    max_rad_s: float,
+    atol_rad_s: float = 1e-6,
+) -> tuple[float, FloatArray]:
+    """Time the commands spent with any rotor at a limit, and the time per rotor (4,).
+
+    Commands are held until the next one (zero-order hold), so each command counts for the
+    interval to its successor; the last one counts for the median interval.
+    """
+    stamp = np.asarray(stamp_s, dtype=float).reshape(-1)
+    w = np.asarray(rotor_speed_rad_s, dtype=float).reshape(-1, 4)
+    if stamp.size == 0:
+        return 0.0, np.zeros(4)
+    gaps = np.diff(stamp)
+    last = float(np.median(gaps)) if gaps.size else 0.0
+    hold = np.append(gaps, last)
+    at = (w <= min_rad_s + atol_rad_s) | (w >= max_rad_s - atol_rad_s)
+    per_rotor = np.asarray((at * hold[:, None]).sum(axis=0), dtype=float)
+    return float((np.any(at, axis=1) * hold).sum()), per_rotor
+
+
+def rms(values: FloatArray, axis: int | None = None) -> FloatArray:
+    """Root mean square ignoring NaN (NaN when there is nothing)."""
+    v = np.asarray(values, dtype=float)
+    finite = np.isfinite(v)
+    count = finite.sum(axis=axis)
+    total = np.where(finite, v**2, 0.0).sum(axis=axis)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(np.sqrt(total / count), dtype=float)

@@ -1,0 +1,677 @@
+"""Recorded runs as arrays: read a rosbag2 MCAP bag, convert its messages, compute metrics.
+
+The bag is read with the ``mcap`` stream reader and mcap-ros2-support's CDR decoder (both
+runtime dependencies), record by record, so that a bag from a killed run (an ``.mcap``
+without its summary and footer, possibly cut in the middle of a chunk) yields every message
+before the cut; the run is then marked partial and the report says why.
+
+Decoded messages are duck-typed objects with the ROS field names. The ``*_from_decoded``
+adapters below mirror :mod:`quad_msgs_py.convert` exactly (same formulas, same attitude
+helpers) without importing rclpy; ``tests/bringup/test_report.py`` checks that they agree
+with ``convert`` on the same messages.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from quad_bringup import metrics as m
+from quad_msgs_py import attitude, topics
+from quad_msgs_py.errors import MissionError, QuadError
+from quad_msgs_py.mission import (
+    Cylinder,
+    MissionSpec,
+    Obstacle,
+    Shaft,
+    Sphere,
+    load_catalog,
+    parse_mission,
+)
+from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent, VehicleState
+from quad_msgs_py.vehicle import VehicleParams, load_vehicle
+
+FloatArray = NDArray[np.float64]
+
+
+class BagError(QuadError):
+    """A path that is not a readable rosbag2 MCAP bag."""
+
+
+# --- adapters: decoded CDR message -> quad records (mirror quad_msgs_py.convert) ---------
+
+
+def time_from_decoded(stamp: Any) -> float:
+    """builtin_interfaces/Time or Duration -> seconds (as ``convert.time_from_msg``)."""
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def _arr3(vec: Any) -> FloatArray:
+    return np.array([vec.x, vec.y, vec.z], dtype=float)
+
+
+def _euler(quat: Any) -> FloatArray:
+    return attitude.euler_from_quaternion([quat.x, quat.y, quat.z, quat.w])
+
+
+def state_from_decoded(msg: Any) -> VehicleState:
+    """nav_msgs/Odometry -> VehicleState: pose in world, twist in base_link (REP 105/147).
+
+    World velocity ``R v_b``; Euler rates ``W^-1 omega_b`` (as ``convert.state_from_msg``).
+    """
+    euler = _euler(msg.pose.pose.orientation)
+    rot = attitude.rotation_matrix(euler)
+    pos = msg.pose.pose.position
+    return VehicleState(
+        stamp_s=time_from_decoded(msg.header.stamp),
+        pos_w_m=np.array([pos.x, pos.y, pos.z]),
+        vel_w_mps=rot @ _arr3(msg.twist.twist.linear),
+        euler_rad=euler,
+        euler_rate_rad_s=attitude.euler_rates_from_body_rates(
+            euler, _arr3(msg.twist.twist.angular)
+        ),
+    )
+
+
+def trajectory_from_decoded(msg: Any, mission: str = "") -> ReferenceTrajectory:
+    """trajectory_msgs/MultiDOFJointTrajectory -> ReferenceTrajectory (as ``convert``)."""
+    points = list(msg.points)
+    if len(points) < 2:
+        raise ValueError(f"trajectory: expected at least 2 points, got {len(points)}")
+    n = len(points)
+    t = np.empty(n)
+    pos, vel, acc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    euler, rate, eacc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    for i, point in enumerate(points):
+        if not (point.transforms and point.velocities and point.accelerations):
+            raise ValueError(f"trajectory point {i}: expected transform, velocity, acceleration")
+        t[i] = time_from_decoded(point.time_from_start)
+        pos[i] = _arr3(point.transforms[0].translation)
+        euler[i] = _euler(point.transforms[0].rotation)
+        vel[i] = _arr3(point.velocities[0].linear)
+        acc[i] = _arr3(point.accelerations[0].linear)
+    euler[:, 2] = np.unwrap(euler[:, 2])
+    for i, point in enumerate(points):
+        rate[i] = attitude.euler_rates_from_body_rates(euler[i], _arr3(point.velocities[0].angular))
+        eacc[i] = attitude.euler_acc_from_body_acc(
+            euler[i], rate[i], _arr3(point.accelerations[0].angular)
+        )
+    return ReferenceTrajectory(
+        start_stamp_s=time_from_decoded(msg.header.stamp),
+        t_s=t,
+        pos_w_m=pos,
+        vel_w_mps=vel,
+        acc_w_mps2=acc,
+        euler_rad=euler,
+        euler_rate_rad_s=rate,
+        euler_acc_rad_s2=eacc,
+        mission=mission,
+    )
+
+
+def command_from_decoded(msg: Any) -> ActuatorCommand:
+    """sensor_msgs/JointState -> ActuatorCommand (velocity = rotor speed commands, rad/s)."""
+    names, velocity = list(msg.name), list(msg.velocity)
+    if names != list(topics.ROTOR_NAMES) or len(velocity) != 4:
+        raise ValueError(
+            f"actuator command: expected names {list(topics.ROTOR_NAMES)} with 4 velocities, "
+            f"got {names} with {len(velocity)}"
+        )
+    return ActuatorCommand(time_from_decoded(msg.header.stamp), np.array(velocity, dtype=float))
+
+
+# --- reading a bag ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    """One decoded message: topic, type name, log time [ns] and the decoded object."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    msg: Any
+
+
+@dataclass
+class BagScan:
+    """What reading the files found besides the messages (filled while iterating)."""
+
+    files: list[Path] = field(default_factory=list)
+    complete: bool = True
+    problems: list[str] = field(default_factory=list)
+    topic_types: dict[str, str] = field(default_factory=dict)
+    undecodable: dict[str, int] = field(default_factory=dict)
+
+
+def mcap_files(bag: Path) -> list[Path]:
+    """The ``.mcap`` files of a bag directory (metadata order when it has one)."""
+    if bag.is_file():
+        return [bag]
+    if not bag.is_dir():
+        raise BagError(f"{bag}: expected a rosbag2 bag directory or an .mcap file, got nothing")
+    meta = bag / "metadata.yaml"
+    if meta.exists():
+        try:
+            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+            listed = [bag / str(p) for p in info.get("relative_file_paths", [])]
+        except (yaml.YAMLError, KeyError, TypeError):
+            listed = []
+        existing = [p for p in listed if p.exists()]
+        if existing:
+            return existing
+    found = sorted(bag.glob("*.mcap"))
+    if not found:
+        raise BagError(f"{bag}: expected at least one .mcap file in the bag directory, found none")
+    return found
+
+
+def iter_bag(bag: Path | str, scan: BagScan | None = None) -> Iterator[BagMessage]:
+    """Every decodable message of a bag in file order; ``scan`` collects what went wrong.
+
+    Stops at the first unreadable record of a file (a truncated recording) and records why
+    in ``scan.problems``; a file whose footer is missing also makes ``scan.complete`` false.
+    """
+    from mcap.records import Channel, Footer, Message, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap_ros2.decoder import DecoderFactory
+
+    scan = scan if scan is not None else BagScan()
+    scan.files = mcap_files(Path(bag))
+    factory = DecoderFactory()
+    for path in scan.files:
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        decoders: dict[int, Any] = {}
+        footer = False
+        count = 0
+        with path.open("rb") as stream:
+            try:
+                for record in StreamReader(stream).records:
+                    if isinstance(record, Schema):
+                        schemas[record.id] = record
+                    elif isinstance(record, Channel):
+                        channels[record.id] = record
+                    elif isinstance(record, Footer):
+                        footer = True
+                    elif isinstance(record, Message) and record.channel_id in channels:
+                        channel = channels[record.channel_id]
+                        schema = schemas.get(channel.schema_id)
+                        msgtype = schema.name if schema else ""
+                        scan.topic_types.setdefault(channel.topic, msgtype)
+                        if channel.id not in decoders:
+                            decoders[channel.id] = factory.decoder_for(
+                                channel.message_encoding, schema
+                            )
+                        decode = decoders[channel.id]
+                        if decode is None:
+                            scan.undecodable[channel.topic] = (
+                                scan.undecodable.get(channel.topic, 0) + 1
+                            )
+                            continue
+                        count += 1
+                        yield BagMessage(
+                            channel.topic, msgtype, record.log_time, decode(record.data)
+                        )
+            except Exception as exc:  # a corrupt tail raises anything (struct, zstd, EOF)
+                scan.complete = False
+                detail = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+                scan.problems.append(
+                    f"{path.name}: no MCAP footer, the file ends inside a record after "
+                    f"{count} readable messages ({detail}): the recording was cut short"
+                )
+                continue
+        if not footer:
+            scan.complete = False
+            scan.problems.append(f"{path.name}: no MCAP footer (the recording did not finish)")
+
+
+@dataclass(frozen=True)
+class RunData:
+    """The arrays of one recorded run (sorted by stamp, duplicate stamps dropped)."""
+
+    bag: Path
+    partial: bool
+    partial_reasons: tuple[str, ...]
+    topic_types: dict[str, str]
+    read_counts: dict[str, int]
+    recorded_counts: dict[str, int] | None
+    mission_texts: tuple[str, ...]
+    mission: MissionSpec | None
+    mission_error: str | None
+    state_stamp_s: FloatArray
+    states: FloatArray  # (N, 12), eq. 10
+    trajectories: tuple[ReferenceTrajectory, ...]
+    command_stamp_s: FloatArray
+    rotor_speed_cmd_rad_s: FloatArray  # (M, 4)
+    events: tuple[StatusEvent, ...]
+    wind_stamp_s: FloatArray
+    wind_w_mps: FloatArray  # (K, 3)
+    collision_stamp_s: FloatArray
+    collision_pos_w_m: FloatArray  # (C, 3)
+
+    @property
+    def label(self) -> str:
+        return self.bag.name if self.bag.is_dir() else self.bag.stem
+
+    @property
+    def pos_w_m(self) -> FloatArray:
+        return self.states[:, 0:3]
+
+    @property
+    def flight_start_s(self) -> float:
+        """Start stamp of the first trajectory (NaN without one)."""
+        if not self.trajectories:
+            return math.nan
+        return min(t.start_stamp_s for t in self.trajectories)
+
+
+def _unique_last(stamp: list[float], rows: list[FloatArray], width: int) -> tuple[Any, Any]:
+    """Sort by stamp and keep the last row of each stamp (the sim re-publishes state(0))."""
+    if not stamp:
+        return np.zeros(0), np.zeros((0, width))
+    s = np.asarray(stamp, dtype=float)
+    r = np.asarray(rows, dtype=float).reshape(-1, width)
+    order = np.argsort(s, kind="stable")
+    s, r = s[order], r[order]
+    keep = np.append(np.diff(s) > 0, True)
+    return s[keep], r[keep]
+
+
+def _recorder_counts(bag: Path) -> dict[str, int] | None:
+    summary = bag / "recorder_summary.json"
+    if not summary.is_file():
+        return None
+    try:
+        body = json.loads(summary.read_text())
+        return {str(k): int(v) for k, v in body.get("counts", {}).items()}
+    except (ValueError, AttributeError, TypeError):
+        return None
+
+
+def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
+    """Read a bag into :class:`RunData`; never fails on a truncated file (marks it partial)."""
+    bag = Path(bag)
+    vehicle = vehicle or load_vehicle()
+    scan = BagScan()
+    counts: dict[str, int] = {}
+    st_stamp: list[float] = []
+    st_rows: list[FloatArray] = []
+    cmd_stamp: list[float] = []
+    cmd_rows: list[FloatArray] = []
+    wind_stamp: list[float] = []
+    wind_rows: list[FloatArray] = []
+    col_stamp: list[float] = []
+    col_rows: list[FloatArray] = []
+    trajs: dict[float, ReferenceTrajectory] = {}
+    events: list[StatusEvent] = []
+    missions: list[str] = []
+    bad: list[str] = []
+    for item in iter_bag(bag, scan):
+        counts[item.topic] = counts.get(item.topic, 0) + 1
+        msg = item.msg
+        try:
+            if item.topic == topics.STATE:
+                s = state_from_decoded(msg)
+                st_stamp.append(s.stamp_s)
+                st_rows.append(s.as_vector())
+            elif item.topic == topics.ACTUATOR_CMD:
+                c = command_from_decoded(msg)
+                cmd_stamp.append(c.stamp_s)
+                cmd_rows.append(np.asarray(c.rotor_speed_cmd_rad_s))
+            elif item.topic == topics.TRAJECTORY:
+                traj = trajectory_from_decoded(msg)
+                trajs[traj.start_stamp_s] = traj
+            elif item.topic == topics.STATUS:
+                events.append(StatusEvent.from_json(msg.data))
+            elif item.topic == topics.MISSION:
+                missions.append(str(msg.data))
+            elif item.topic == topics.WIND:
+                wind_stamp.append(time_from_decoded(msg.header.stamp))
+                wind_rows.append(_arr3(msg.vector))
+            elif item.topic == topics.COLLISION:
+                col_stamp.append(time_from_decoded(msg.header.stamp))
+                col_rows.append(_arr3(msg.point))
+        except (ValueError, AttributeError, TypeError) as exc:
+            bad.append(f"{item.topic}: {exc}")
+    mission, mission_error = None, None
+    for text in reversed(missions):
+        try:
+            mission = parse_mission(text, load_catalog(), clearance_m=vehicle.collision_radius_m)
+            break
+        except MissionError as exc:
+            mission_error = f"mission {text[:60]!r}: {exc}"
+    recorded = _recorder_counts(bag) if bag.is_dir() else None
+    reasons = list(scan.problems)
+    if bag.is_dir() and not (bag / "metadata.yaml").exists():
+        reasons.append("no metadata.yaml (the recorder did not close the bag)")
+    if recorded is not None:
+        lost = {t: n - counts.get(t, 0) for t, n in recorded.items() if n > counts.get(t, 0)}
+        if lost:
+            reasons.append(
+                "fewer messages readable than recorded: "
+                + ", ".join(f"{t} {n}" for t, n in sorted(lost.items()))
+            )
+    if bad:
+        reasons.append(f"{len(bad)} messages could not be converted (first: {bad[0]})")
+    s_stamp, s_rows = _unique_last(st_stamp, st_rows, 12)
+    c_stamp, c_rows = _unique_last(cmd_stamp, cmd_rows, 4)
+    w_stamp, w_rows = _unique_last(wind_stamp, wind_rows, 3)
+    ordered_events = sorted(events, key=lambda e: e.stamp_s)
+    return RunData(
+        bag=bag,
+        partial=not scan.complete or bool(reasons),
+        partial_reasons=tuple(reasons),
+        topic_types=dict(scan.topic_types),
+        read_counts=counts,
+        recorded_counts=recorded,
+        mission_texts=tuple(missions),
+        mission=mission,
+        mission_error=mission_error,
+        state_stamp_s=s_stamp,
+        states=s_rows,
+        trajectories=tuple(trajs[k] for k in sorted(trajs)),
+        command_stamp_s=c_stamp,
+        rotor_speed_cmd_rad_s=c_rows,
+        events=tuple(ordered_events),
+        wind_stamp_s=w_stamp,
+        wind_w_mps=w_rows,
+        collision_stamp_s=np.asarray(col_stamp, dtype=float),
+        collision_pos_w_m=np.asarray(col_rows, dtype=float).reshape(-1, 3),
+    )
+
+
+# --- derived series -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Series:
+    """Time series derived from a run, shared by the metrics and the figures."""
+
+    ref_states: FloatArray  # (N, 12) reference in force at the state stamps (NaN before)
+    pos_error_m: FloatArray  # (N,)
+    att_error_rad: FloatArray  # (N,)
+    goal_distance_m: FloatArray  # (N,)
+    clearance_m: FloatArray  # (N, n_obstacles), vehicle radius counted
+    cmd_states: FloatArray  # (M, 12) state interpolated at the command stamps
+    inputs: FloatArray  # (M, 4) commanded [u1, phi_dd, theta_dd, psi_dd]
+    ref_inputs: FloatArray  # (M, 4) reference inputs at the command stamps
+
+
+def _interp_rows(t: FloatArray, ts: FloatArray, rows: FloatArray) -> FloatArray:
+    if ts.size == 0:
+        return np.full((t.size, rows.shape[1]), np.nan)
+    return np.column_stack([np.interp(t, ts, rows[:, i]) for i in range(rows.shape[1])])
+
+
+def derive_series(run: RunData, vehicle: VehicleParams) -> Series:
+    """Reference, errors, clearance and commanded inputs along the run."""
+    pos = run.pos_w_m
+    ref_x, _ = m.reference_in_force(run.trajectories, run.state_stamp_s)
+    pos_err = m.tracking_errors_m(run.trajectories, run.state_stamp_s, pos)
+    att_err = m.attitude_errors_rad(run.states[:, 6:9], ref_x[:, 6:9])
+    if run.mission is not None:
+        goal_dist = np.linalg.norm(pos - np.asarray(run.mission.goal_w_m), axis=1)
+        clear = m.clearance_m(run.mission.obstacles, pos, vehicle.collision_radius_m)
+    else:
+        goal_dist = np.full(pos.shape[0], np.nan)
+        clear = np.zeros((pos.shape[0], 0))
+    cmd_x = _interp_rows(run.command_stamp_s, run.state_stamp_s, run.states)
+    inputs = m.inputs_from_rotor_speeds(vehicle, run.rotor_speed_cmd_rad_s, cmd_x)
+    _, ref_u = m.reference_in_force(run.trajectories, run.command_stamp_s)
+    return Series(ref_x, pos_err, att_err, goal_dist, clear, cmd_x, inputs, ref_u)
+
+
+# --- metrics --------------------------------------------------------------------------------
+
+
+def describe_obstacle(obstacle: Obstacle) -> str:
+    """Short human name of an obstacle (used in tables and legends)."""
+    if isinstance(obstacle, Sphere):
+        c = obstacle.center_w_m
+        return f"sphere ({c[0]:g}, {c[1]:g}, {c[2]:g}) r {obstacle.radius_m:g} m"
+    if isinstance(obstacle, Shaft):
+        c2 = obstacle.center_xy_w_m
+        return f"shaft wall ({c2[0]:g}, {c2[1]:g}) r {obstacle.radius_m:g} m"
+    if isinstance(obstacle, Cylinder):
+        c2 = obstacle.center_xy_w_m
+        return f"cylinder ({c2[0]:g}, {c2[1]:g}) r {obstacle.radius_m:g} m"
+    return type(obstacle).__name__
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """Everything ``quad report`` states about one run (JSON via :meth:`to_dict`).
+
+    Times called ``*_since_start_s`` count from the start stamp of the first trajectory (the
+    paper's t = 0); ``*_at_s`` are absolute sim times.
+    """
+
+    bag: str
+    mission: str | None
+    partial: bool
+    partial_reasons: list[str]
+    goal_w_m: list[float] | None
+    tolerance_m: float | None
+    horizon_s: float | None
+    basis: str | None
+    sim_time_s: float
+    flight_start_s: float
+    num_states: int
+    num_commands: int
+    num_trajectories: int
+    terminal_pos_w_m: list[float] | None
+    terminal_error_m: float
+    time_to_tolerance_since_start_s: float
+    settled_since_start_s: float
+    rms_tracking_error_m: float
+    max_tracking_error_m: float
+    max_tracking_error_at_s: float
+    rms_attitude_error_deg: float
+    max_attitude_error_deg: float
+    min_clearance_m: float
+    clearances: list[dict[str, Any]]
+    rotor_speed_dev_rms_rad_s: float
+    input_rms: dict[str, float]
+    feedback_rms: dict[str, float]
+    time_at_limits_s: float
+    time_at_limits_per_rotor_s: list[float]
+    plans: list[dict[str, Any]]
+    plan_time_s: float | None
+    plan_iterations: int | None
+    plan_cost: float | None
+    wind_samples: int
+    wind_mean_w_mps: list[float] | None
+    wind_std_w_mps: list[float] | None
+    wind_max_speed_mps: float | None
+    event_counts: dict[str, int]
+    collisions: list[dict[str, Any]]
+    criteria: dict[str, bool | None]
+    passed: bool | None
+    messages: dict[str, dict[str, int | None]]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: NaN and inf become None."""
+        return dict(_finite(asdict(self)))
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
+INPUT_NAMES = ("u1", "phi_dd", "theta_dd", "psi_dd")
+
+
+def _maybe_float(value: Any) -> float | None:
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
+
+
+def _maybe_int(value: Any) -> int | None:
+    return int(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
+
+
+def compute_metrics(
+    run: RunData, vehicle: VehicleParams | None = None, series: Series | None = None
+) -> RunMetrics:
+    """Every number of the report, from the run's arrays."""
+    vehicle = vehicle or load_vehicle()
+    ser = series or derive_series(run, vehicle)
+    spec = run.mission
+    n = run.state_stamp_s.size
+    pos = run.pos_w_m
+    start = run.flight_start_s
+    valid_err = np.isfinite(ser.pos_error_m)
+    if np.any(valid_err):
+        k_max = int(np.nanargmax(np.where(valid_err, ser.pos_error_m, -np.inf)))
+        max_err, max_err_at = float(ser.pos_error_m[k_max]), float(run.state_stamp_s[k_max])
+    else:
+        max_err, max_err_at = math.nan, math.nan
+    terminal_error = math.nan
+    first_in, settled = math.nan, math.nan
+    if spec is not None and n:
+        terminal_error = float(ser.goal_distance_m[-1])
+        flying = run.state_stamp_s >= (start if math.isfinite(start) else -math.inf)
+        if np.any(flying):
+            first_in, settled = m.tolerance_times_s(
+                run.state_stamp_s[flying], ser.goal_distance_m[flying], spec.tolerance_m
+            )
+            first_in -= start if math.isfinite(start) else 0.0
+            settled -= start if math.isfinite(start) else 0.0
+    clearances: list[dict[str, Any]] = []
+    if spec is not None:
+        for j, obstacle in enumerate(spec.obstacles):
+            col = ser.clearance_m[:, j] if n else np.zeros(0)
+            finite = np.isfinite(col)
+            k = int(np.argmin(np.where(finite, col, np.inf))) if np.any(finite) else -1
+            clearances.append(
+                {
+                    "obstacle": describe_obstacle(obstacle),
+                    "min_clearance_m": float(col[k]) if k >= 0 else math.inf,
+                    "at_s": float(run.state_stamp_s[k]) if k >= 0 else math.nan,
+                }
+            )
+    min_clear = min((c["min_clearance_m"] for c in clearances), default=math.inf)
+    hover = vehicle.hover_rotor_speed_rad_s
+    cmd = run.rotor_speed_cmd_rad_s
+    lim_total, lim_rotor = m.time_at_limits_s(
+        run.command_stamp_s, cmd, vehicle.rotor_speed_min_rad_s, vehicle.rotor_speed_max_rad_s
+    )
+    hover_u = np.array([vehicle.gravity_mps2, 0.0, 0.0, 0.0])
+    input_rms = m.rms(ser.inputs - hover_u, axis=0) if cmd.size else np.full(4, np.nan)
+    fb_rms = m.rms(ser.inputs - ser.ref_inputs, axis=0) if cmd.size else np.full(4, np.nan)
+    plans = [
+        {
+            "stamp_s": e.stamp_s,
+            "solve_time_s": _maybe_float(e.metrics.get("solve_time_s")),
+            "iterations": _maybe_int(e.metrics.get("iterations")),
+            "cost": _maybe_float(e.metrics.get("cost")),
+            "cost_bound": _maybe_float(e.metrics.get("cost_bound")),
+            "basis": e.metrics.get("basis"),
+        }
+        for e in run.events
+        if e.event == "planned"
+    ]
+    event_counts: dict[str, int] = {}
+    for e in run.events:
+        event_counts[e.event] = event_counts.get(e.event, 0) + 1
+    collisions = [
+        {"stamp_s": e.stamp_s, "reason": e.reason, **e.metrics}
+        for e in run.events
+        if e.event == "collision"
+    ]
+    collisions += [
+        {"stamp_s": float(t), "pos_w_m": p.tolist(), "reason": "/quad/collision"}
+        for t, p in zip(run.collision_stamp_s, run.collision_pos_w_m, strict=True)
+        if not any(abs(c["stamp_s"] - t) < 1e-6 for c in collisions)
+    ]
+    wind = run.wind_w_mps
+    criteria: dict[str, bool | None] = {"no_collision": None, "within_tolerance": None}
+    criteria["reached"] = None
+    passed: bool | None = None
+    if spec is not None:
+        criteria["no_collision"] = not collisions and not min_clear < 0.0
+        criteria["within_tolerance"] = bool(terminal_error <= spec.tolerance_m)
+        criteria["reached"] = event_counts.get("reached", 0) > 0
+        passed = all(bool(v) for v in criteria.values())
+    topics_seen = sorted(set(run.read_counts) | set(run.recorded_counts or {}))
+    messages: dict[str, dict[str, int | None]] = {
+        t: {
+            "read": run.read_counts.get(t, 0),
+            "recorded": None if run.recorded_counts is None else run.recorded_counts.get(t),
+        }
+        for t in topics_seen
+    }
+    return RunMetrics(
+        bag=str(run.bag),
+        mission=spec.name if spec else None,
+        partial=run.partial,
+        partial_reasons=list(run.partial_reasons),
+        goal_w_m=list(spec.goal_w_m) if spec else None,
+        tolerance_m=spec.tolerance_m if spec else None,
+        horizon_s=spec.horizon_s if spec else None,
+        basis=spec.basis if spec else None,
+        sim_time_s=float(run.state_stamp_s[-1]) if n else math.nan,
+        flight_start_s=start,
+        num_states=n,
+        num_commands=int(run.command_stamp_s.size),
+        num_trajectories=len(run.trajectories),
+        terminal_pos_w_m=pos[-1].tolist() if n else None,
+        terminal_error_m=terminal_error,
+        time_to_tolerance_since_start_s=first_in,
+        settled_since_start_s=settled,
+        rms_tracking_error_m=float(m.rms(ser.pos_error_m)),
+        max_tracking_error_m=max_err,
+        max_tracking_error_at_s=max_err_at,
+        rms_attitude_error_deg=float(np.degrees(m.rms(ser.att_error_rad))),
+        max_attitude_error_deg=float(np.degrees(np.nanmax(ser.att_error_rad)))
+        if np.any(np.isfinite(ser.att_error_rad))
+        else math.nan,
+        min_clearance_m=float(min_clear),
+        clearances=clearances,
+        rotor_speed_dev_rms_rad_s=float(m.rms(cmd - hover)) if cmd.size else math.nan,
+        input_rms=dict(zip(INPUT_NAMES, map(float, input_rms), strict=True)),
+        feedback_rms=dict(zip(INPUT_NAMES, map(float, fb_rms), strict=True)),
+        time_at_limits_s=lim_total,
+        time_at_limits_per_rotor_s=[float(v) for v in lim_rotor],
+        plans=plans,
+        plan_time_s=plans[0]["solve_time_s"] if plans else None,
+        plan_iterations=_maybe_int(plans[0]["iterations"]) if plans else None,
+        plan_cost=plans[0]["cost"] if plans else None,
+        wind_samples=int(wind.shape[0]),
+        wind_mean_w_mps=wind.mean(axis=0).tolist() if wind.size else None,
+        wind_std_w_mps=wind.std(axis=0).tolist() if wind.size else None,
+        wind_max_speed_mps=float(np.linalg.norm(wind, axis=1).max()) if wind.size else None,
+        event_counts=event_counts,
+        collisions=collisions,
+        criteria=criteria,
+        passed=passed,
+        messages=messages,
+    )
+
+
+def analyse(
+    bag: Path | str, vehicle: VehicleParams | None = None
+) -> tuple[RunData, Series, RunMetrics]:
+    """Load a bag and compute its series and metrics in one call."""
+    vehicle = vehicle or load_vehicle()
+    run = load_run(bag, vehicle)
+    series = derive_series(run, vehicle)
+    return run, series, compute_metrics(run, vehicle, series)
+
+
+def obstacles_of(run: RunData) -> Sequence[Obstacle]:
+    return run.mission.obstacles if run.mission else ()

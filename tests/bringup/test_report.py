@@ -1,0 +1,592 @@
+"""`quad report` on bags of real CDR messages.
+
+A known synthetic flight (an exact flat reference, a flown path off it by a known
+perturbation, rotor commands made from known inputs through the vehicle model) is turned into
+messages with :mod:`quad_msgs_py.convert`, serialised by rclpy and written as a rosbag2 MCAP
+bag by the rosbags Writer. The report's numbers are checked against the same quantities
+computed here by hand from the synthetic arrays; the figures are checked pixel by pixel.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.polynomial import Polynomial
+
+from quad_bringup import analysis, figures, report
+from quad_msgs_py import attitude, load_catalog, load_vehicle, parse_mission, topics
+from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
+from quad_planner.flatness import attitude_from_flat, reference_from_flat
+
+VEHICLE = load_vehicle()
+START_S = 0.1  # the planner's start delay: trajectory t = 0 is sim time 0.1 s
+STATE_DT_S = 0.02
+CMD_DT_S = 0.1
+SATURATED_TICKS = (30, 31, 32)  # rotor 1 commanded at its maximum speed there
+#: 9th-order rest-to-rest profile s(tau): derivatives 1..4 vanish at both ends
+S9 = Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
+PLANNED = {"solve_time_s": 0.42, "iterations": 21, "cost": 0.4521, "cost_bound": 0.5}
+
+
+@dataclass(frozen=True)
+class Flight:
+    """A synthetic run: the arrays the messages are made from."""
+
+    mission_text: str
+    horizon_s: float
+    traj: ReferenceTrajectory
+    t_state: np.ndarray
+    states: np.ndarray  # flown (N, 12)
+    ref_states: np.ndarray  # exact reference at t_state (N, 12)
+    t_cmd: np.ndarray
+    rotor: np.ndarray  # (M, 4) commands
+    u_chosen: np.ndarray  # (M, 4) inputs the commands were made from
+    t_wind: np.ndarray
+    wind: np.ndarray
+    events: tuple[StatusEvent, ...]
+    collision_at: float | None
+
+
+def _flat_derivs(mission: str, t_rel: np.ndarray, horizon_s: float, amp: float) -> np.ndarray:
+    """(5, N, 3) position derivatives 0..4 of the synthetic reference (held at the ends)."""
+    tau = np.clip(t_rel / horizon_s, 0.0, 1.0)
+    zero = Polynomial([0.0])
+    if mission == "vertical":
+        axes = (zero, zero, 5.0 * S9)
+    else:  # obstacle: around the sphere at (3, 0, 0) on the +y side, peak offset amp at x = 3
+        axes = (6.0 * S9, 4.0 * amp * S9 * (1.0 - S9), zero)
+    out = np.empty((5, tau.size, 3))
+    for k in range(5):
+        for i, p in enumerate(axes):
+            out[k, :, i] = p.deriv(k)(tau) / horizon_s**k if k else p(tau)
+    return out
+
+
+def _exact_reference(mission: str, t_abs: np.ndarray, horizon_s: float, amp: float) -> Any:
+    d = _flat_derivs(mission, t_abs - START_S, horizon_s, amp)
+    u1, euler, rate, acc = attitude_from_flat(d, np.zeros((3, t_abs.size)))
+    states = np.hstack([d[0], d[1], euler, rate])
+    return states, np.column_stack([u1, acc])
+
+
+def _perturbation(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Known offsets of the flown state from the reference and their time derivatives."""
+    e = np.column_stack(
+        [
+            0.05 * np.sin(0.8 * t),
+            0.04 * (1.0 - np.cos(0.6 * t)),
+            0.03 * np.sin(0.3 * t),
+            0.02 * np.sin(1.1 * t),
+            0.015 * (np.cos(0.7 * t) - 1.0),
+            0.01 * np.sin(0.4 * t),
+        ]
+    )
+    de = np.column_stack(
+        [
+            0.04 * np.cos(0.8 * t),
+            0.024 * np.sin(0.6 * t),
+            0.009 * np.cos(0.3 * t),
+            0.022 * np.cos(1.1 * t),
+            -0.0105 * np.sin(0.7 * t),
+            0.004 * np.cos(0.4 * t),
+        ]
+    )
+    return e, de
+
+
+def rotor_speeds_for_inputs(u: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """Rotor speeds that produce inputs ``u`` (eq. 12) at ``state``: eq. 14, then mixer^-1."""
+    euler, rate = state[6:9], state[9:12]
+    inertia = np.asarray(VEHICLE.inertia_kg_m2)
+    omega = attitude.body_rates_from_euler_rates(euler, rate)
+    omega_dot = attitude.body_acc_from_euler_acc(euler, rate, u[1:4])
+    torque = inertia @ omega_dot + np.cross(omega, inertia @ omega)
+    wrench = np.concatenate([[VEHICLE.mass_kg * u[0]], torque])
+    return np.sqrt(np.linalg.solve(np.asarray(VEHICLE.mixer), wrench))
+
+
+def synthetic_flight(mission: str = "obstacle", amp: float = 1.5) -> Flight:
+    spec = parse_mission(f"name: {mission}", load_catalog())
+    horizon = spec.horizon_s
+    t_ref = np.linspace(0.0, horizon, round(horizon / 0.05) + 1)
+    traj = reference_from_flat(
+        t_ref,
+        _flat_derivs(mission, t_ref, horizon, amp),
+        np.zeros((3, t_ref.size)),
+        START_S,
+        mission,
+    )
+    end = horizon + START_S + 2.9
+    t_state = np.round(np.arange(0.0, end + 1e-9, STATE_DT_S), 9)
+    ref_states, _ = _exact_reference(mission, t_state, horizon, amp)
+    e, de = _perturbation(t_state)
+    states = ref_states.copy()
+    states[:, 0:3] += e[:, 0:3]
+    states[:, 3:6] += de[:, 0:3]
+    states[:, 6:9] += e[:, 3:6]
+    states[:, 9:12] += de[:, 3:6]
+    t_cmd = np.round(np.arange(0.0, end + 1e-9, CMD_DT_S), 9)
+    _, ref_u = _exact_reference(mission, t_cmd, horizon, amp)
+    u = ref_u + np.column_stack(
+        [
+            0.2 * np.sin(0.9 * t_cmd),
+            0.3 * np.cos(1.3 * t_cmd),
+            -0.2 * np.sin(0.5 * t_cmd),
+            0.1 * np.cos(0.2 * t_cmd),
+        ]
+    )
+    index = np.searchsorted(t_state, t_cmd)
+    rotor = np.array([rotor_speeds_for_inputs(u[k], states[index[k]]) for k in range(t_cmd.size)])
+    for k in SATURATED_TICKS:
+        rotor[k, 0] = VEHICLE.rotor_speed_max_rad_s
+    t_wind = t_cmd
+    wind = np.column_stack(
+        [0.01 + 0.005 * np.sin(t_wind), 0.002 * np.cos(2.0 * t_wind), np.zeros_like(t_wind)]
+    )
+    events = [
+        StatusEvent("accepted", mission, 0.0, "planner"),
+        StatusEvent("planned", mission, 0.0, "planner", metrics=dict(PLANNED)),
+    ]
+    collision_at = None
+    clear = (
+        np.array([spec.obstacles[0].clearance_m(tuple(p)) for p in states[:, 0:3]])
+        if (spec.obstacles)
+        else np.ones(t_state.size)
+    )
+    touching = np.flatnonzero(clear - VEHICLE.collision_radius_m < 0.0)
+    if touching.size:
+        collision_at = float(t_state[touching[0]])
+        events.append(
+            StatusEvent(
+                "collision",
+                mission,
+                collision_at,
+                "sim",
+                "touched obstacles[0]",
+                {"obstacle": 0},
+            )
+        )
+    else:
+        events.append(StatusEvent("reached", mission, horizon + START_S + 1.5, "planner"))
+    return Flight(
+        f"name: {mission}",
+        horizon,
+        traj,
+        t_state,
+        states,
+        ref_states,
+        t_cmd,
+        rotor,
+        u,
+        t_wind,
+        wind,
+        tuple(events),
+        collision_at,
+    )
+
+
+def flight_messages(flight: Flight) -> Iterator[tuple[str, float, Any]]:
+    """(topic, log time s, rclpy message) of the flight, in time order."""
+    from geometry_msgs.msg import PointStamped, Vector3Stamped
+
+    from quad_msgs_py import convert
+    from quad_msgs_py.types import ActuatorCommand
+
+    out: list[tuple[str, float, Any]] = []
+    out.append((topics.MISSION, 0.0, convert.mission_to_msg(flight.mission_text)))
+    out.append((topics.TRAJECTORY, 0.0, convert.trajectory_to_msg(flight.traj)))
+    for _ in range(3):  # the paused sim re-publishes state(0) until it starts
+        out.append(
+            (topics.STATE, 0.0, convert.state_to_msg(VehicleState.from_vector(flight.states[0])))
+        )
+    for t, x in zip(flight.t_state, flight.states, strict=True):
+        out.append((topics.STATE, t, convert.state_to_msg(VehicleState.from_vector(x, t))))
+    for t, w in zip(flight.t_cmd, flight.rotor, strict=True):
+        out.append((topics.ACTUATOR_CMD, t, convert.command_to_msg(ActuatorCommand(t, w))))
+        out.append((topics.CLOCK, t, convert.clock_to_msg(t)))
+    for t, v in zip(flight.t_wind, flight.wind, strict=True):
+        msg = Vector3Stamped()
+        msg.header.stamp = convert.time_to_msg(t)
+        msg.header.frame_id = topics.WORLD_FRAME
+        msg.vector.x, msg.vector.y, msg.vector.z = map(float, v)
+        out.append((topics.WIND, t, msg))
+    for event in flight.events:
+        out.append((topics.STATUS, event.stamp_s, convert.status_to_msg(event)))
+        if event.event == "collision":
+            point = PointStamped()
+            point.header.stamp = convert.time_to_msg(event.stamp_s)
+            point.header.frame_id = topics.WORLD_FRAME
+            k = int(np.searchsorted(flight.t_state, event.stamp_s))
+            p = flight.states[k, 0:3]
+            point.point.x, point.point.y, point.point.z = map(float, p)
+            out.append((topics.COLLISION, event.stamp_s, point))
+    out.sort(key=lambda item: item[1])
+    return iter(out)
+
+
+def write_bag(path: Path, flight: Flight) -> Path:
+    """Write the flight as a rosbag2 MCAP bag (rosbags Writer, rclpy-serialised CDR)."""
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    connections: dict[str, Any] = {}
+    counts: dict[str, int] = {}
+    for topic, t, msg in flight_messages(flight):
+        if topic not in connections:
+            connections[topic] = writer.add_connection(
+                topic, topics.TOPIC_TYPES[topic], typestore=typestore
+            )
+        writer.write(connections[topic], round(t * 1e9), serialize_message(msg))
+        counts[topic] = counts.get(topic, 0) + 1
+    writer.close()
+    (path / "recorder_summary.json").write_text(json.dumps({"counts": counts}))
+    return path
+
+
+# --- fixtures -------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def obstacle_flight() -> Flight:
+    return synthetic_flight("obstacle")
+
+
+@pytest.fixture(scope="module")
+def obstacle_bag(tmp_path_factory: pytest.TempPathFactory, obstacle_flight: Flight) -> Path:
+    return write_bag(tmp_path_factory.mktemp("bags") / "obstacle-synthetic", obstacle_flight)
+
+
+@pytest.fixture(scope="module")
+def obstacle_report(obstacle_bag: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("report")
+    assert report.main([str(obstacle_bag), "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+# --- adapters agree with quad_msgs_py.convert -----------------------------------------------
+
+
+def test_decoded_messages_convert_exactly_as_quad_msgs_py_convert(
+    obstacle_bag: Path, obstacle_flight: Flight
+) -> None:
+    from quad_msgs_py import convert
+
+    originals = list(flight_messages(obstacle_flight))
+    decoded = list(analysis.iter_bag(obstacle_bag))
+    assert [d.topic for d in decoded] == [o[0] for o in originals]
+    checked = {topics.STATE: 0, topics.TRAJECTORY: 0, topics.ACTUATOR_CMD: 0}
+    for (topic, _, msg), item in zip(originals, decoded, strict=True):
+        if topic == topics.STATE:
+            ours, theirs = analysis.state_from_decoded(item.msg), convert.state_from_msg(msg)
+            assert ours.stamp_s == theirs.stamp_s
+            np.testing.assert_allclose(ours.as_vector(), theirs.as_vector(), rtol=0, atol=1e-15)
+        elif topic == topics.TRAJECTORY:
+            a, b = analysis.trajectory_from_decoded(item.msg), convert.trajectory_from_msg(msg)
+            assert a.start_stamp_s == b.start_stamp_s
+            np.testing.assert_array_equal(a.t_s, b.t_s)
+            np.testing.assert_allclose(a.states, b.states, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(a.inputs, b.inputs, rtol=0, atol=1e-12)
+        elif topic == topics.ACTUATOR_CMD:
+            c, d = analysis.command_from_decoded(item.msg), convert.command_from_msg(msg)
+            assert c.stamp_s == d.stamp_s
+            np.testing.assert_array_equal(c.rotor_speed_cmd_rad_s, d.rotor_speed_cmd_rad_s)
+        else:
+            continue
+        checked[topic] += 1
+    assert checked == {
+        topics.STATE: obstacle_flight.t_state.size + 3,
+        topics.TRAJECTORY: 1,
+        topics.ACTUATOR_CMD: obstacle_flight.t_cmd.size,
+    }
+
+
+def test_rosbags_reads_the_same_counts_and_states(obstacle_bag: Path) -> None:
+    """A second, independent reader (rosbags AnyReader) sees the same bag."""
+    from rosbags.highlevel import AnyReader
+
+    run = analysis.load_run(obstacle_bag)
+    counts: dict[str, int] = {}
+    last_state = None
+    with AnyReader([obstacle_bag]) as reader:
+        for conn, _, raw in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == topics.STATE:
+                last_state = reader.deserialize(raw, conn.msgtype)
+    assert counts == run.read_counts
+    assert last_state is not None
+    p = last_state.pose.pose.position
+    np.testing.assert_array_equal(run.pos_w_m[-1], [p.x, p.y, p.z])
+    assert not run.partial, run.partial_reasons
+
+
+# --- metrics vs hand computation -------------------------------------------------------------
+
+
+def test_loaded_arrays_are_the_synthetic_arrays(
+    obstacle_bag: Path, obstacle_flight: Flight
+) -> None:
+    run = analysis.load_run(obstacle_bag)
+    # duplicates of state(0) gone; stamps exact to the nanosecond representation
+    np.testing.assert_allclose(run.state_stamp_s, obstacle_flight.t_state, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(run.states, obstacle_flight.states, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(run.command_stamp_s, obstacle_flight.t_cmd, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(run.rotor_speed_cmd_rad_s, obstacle_flight.rotor)
+    np.testing.assert_array_equal(run.wind_w_mps, obstacle_flight.wind)
+    assert run.mission is not None and run.mission.name == "obstacle"
+    assert [e.event for e in run.events] == ["accepted", "planned", "reached"]
+    assert len(run.trajectories) == 1 and run.flight_start_s == pytest.approx(START_S)
+
+
+def test_metrics_agree_with_hand_computation(obstacle_bag: Path, obstacle_flight: Flight) -> None:
+    f = obstacle_flight
+    _, series, mt = analysis.analyse(obstacle_bag)
+    goal = np.array([6.0, 0.0, 0.0])
+    pos = f.states[:, 0:3]
+    # terminal error and the time the tolerance is first reached, from the raw arrays
+    dist = np.linalg.norm(pos - goal, axis=1)
+    assert mt.terminal_error_m == pytest.approx(dist[-1], abs=1e-12)
+    assert mt.terminal_error_m < 0.25
+    flying = f.t_state >= START_S
+    first = f.t_state[flying][np.argmax(dist[flying] <= 0.25)]
+    assert mt.time_to_tolerance_since_start_s == pytest.approx(first - START_S, abs=1e-9)
+    # tracking error against the exact (analytic) reference; the report interpolates the
+    # 0.05 s reference samples, hence the small tolerance
+    err = np.linalg.norm(pos - f.ref_states[:, 0:3], axis=1)[flying]
+    assert mt.max_tracking_error_m == pytest.approx(err.max(), abs=1e-3)
+    assert mt.rms_tracking_error_m == pytest.approx(np.sqrt(np.mean(err**2)), abs=1e-3)
+    att = np.degrees(np.linalg.norm(f.states[flying, 6:9] - f.ref_states[flying, 6:9], axis=1))
+    assert mt.max_attitude_error_deg == pytest.approx(att.max(), abs=0.02)
+    assert mt.rms_attitude_error_deg == pytest.approx(np.sqrt(np.mean(att**2)), abs=0.02)
+    # clearance to the sphere, vehicle radius counted, by brute force
+    clear = np.linalg.norm(pos - [3.0, 0.0, 0.0], axis=1) - 1.0 - VEHICLE.collision_radius_m
+    assert mt.min_clearance_m == pytest.approx(clear.min(), abs=1e-12)
+    assert mt.clearances[0]["at_s"] == pytest.approx(f.t_state[np.argmin(clear)])
+    assert 0.3 < mt.min_clearance_m < 0.5
+    # control effort: rotor deviation from hover and the time at a limit (3 ticks of 0.1 s)
+    hover = VEHICLE.hover_rotor_speed_rad_s
+    assert mt.rotor_speed_dev_rms_rad_s == pytest.approx(np.sqrt(np.mean((f.rotor - hover) ** 2)))
+    assert mt.time_at_limits_s == pytest.approx(0.3, abs=1e-9)
+    assert mt.time_at_limits_per_rotor_s == pytest.approx([0.3, 0.0, 0.0, 0.0], abs=1e-9)
+    # the inputs recovered from the rotor commands are the inputs they were made from
+    ok = np.ones(f.t_cmd.size, dtype=bool)
+    ok[list(SATURATED_TICKS)] = False
+    np.testing.assert_allclose(series.inputs[ok], f.u_chosen[ok], rtol=1e-9, atol=1e-9)
+    assert mt.input_rms["u1"] == pytest.approx(
+        np.sqrt(np.mean((series.inputs[:, 0] - VEHICLE.gravity_mps2) ** 2))
+    )
+    # planner, wind, criteria
+    assert (mt.plan_time_s, mt.plan_iterations, mt.plan_cost) == (0.42, 21, 0.4521)
+    assert mt.plans[0]["cost_bound"] == 0.5
+    np.testing.assert_allclose(mt.wind_mean_w_mps, f.wind.mean(axis=0), atol=1e-15)
+    np.testing.assert_allclose(mt.wind_std_w_mps, f.wind.std(axis=0), atol=1e-15)
+    assert mt.criteria == {"no_collision": True, "within_tolerance": True, "reached": True}
+    assert mt.passed is True and mt.partial is False
+    assert mt.messages[topics.STATE] == {"read": f.t_state.size + 3, "recorded": f.t_state.size + 3}
+
+
+def test_a_collision_fails_the_no_collision_criterion(tmp_path: Path) -> None:
+    flight = synthetic_flight("obstacle", amp=0.9)  # passes 0.1 m from the sphere's centre line
+    assert flight.collision_at is not None
+    bag = write_bag(tmp_path / "collision", flight)
+    _, _, mt = analysis.analyse(bag)
+    pos = flight.states[:, 0:3]
+    clear = np.linalg.norm(pos - [3.0, 0.0, 0.0], axis=1) - 1.0 - VEHICLE.collision_radius_m
+    assert mt.min_clearance_m == pytest.approx(clear.min(), abs=1e-12) and mt.min_clearance_m < 0
+    assert mt.criteria["no_collision"] is False and mt.criteria["reached"] is False
+    assert mt.passed is False
+    assert mt.collisions[0]["stamp_s"] == pytest.approx(flight.collision_at)
+    assert mt.collisions[0]["obstacle"] == 0
+
+
+# --- report files and figure content --------------------------------------------------------
+
+
+def _non_background_fraction(path: Path) -> float:
+    import matplotlib.image as mpimg
+
+    img = np.asarray(mpimg.imread(path))[:, :, :3]
+    return float(np.mean(np.any(img < 0.95, axis=2)))
+
+
+def test_report_writes_every_figure_and_a_page(obstacle_report: Path) -> None:
+    import matplotlib.image as mpimg
+
+    page = (obstacle_report / "report.md").read_text()
+    expected = ("altitude", "path3d", "path_views", "states", "inputs", "tracking_error", "rotors")
+    for name in expected:
+        png = obstacle_report / f"{name}.png"
+        assert png.is_file(), name
+        assert f"![{name}]({name}.png)" in page
+        img = np.asarray(mpimg.imread(png))[:, :, :3]
+        assert img.shape[0] > 300 and img.shape[1] > 500
+        assert img.std() > 0.05, name  # not blank
+        assert _non_background_fraction(png) > 0.02, name
+    assert "**Verdict: PASS**" in page and "PARTIAL" not in page
+    assert "| terminal error |" in page and "sphere (3, 0, 0) r 1 m" in page
+    body = json.loads((obstacle_report / "metrics.json").read_text())
+    assert body["passed"] is True and set(body["figures"]) == set(expected)
+
+
+def _pixels(fig: Any, ax: Any, xy: np.ndarray, path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Save ``fig`` as PNG, read it back, and map data points to (row, col) pixels."""
+    import matplotlib.image as mpimg
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig).draw()
+    display = ax.transData.transform(xy)
+    figures.save(fig, path)
+    img = np.asarray(mpimg.imread(path))[:, :, :3]
+    rows = np.round(img.shape[0] - display[:, 1]).astype(int)
+    cols = np.round(display[:, 0]).astype(int)
+    return img, np.column_stack([rows, cols])
+
+
+def _colour_near(img: np.ndarray, rc: np.ndarray, colour: str, radius: int = 2) -> np.ndarray:
+    from matplotlib.colors import to_rgb
+
+    target = np.array(to_rgb(colour))
+    hits = []
+    for r, c in rc:
+        patch = img[r - radius : r + radius + 1, c - radius : c + radius + 1]
+        hits.append(bool(np.any(np.linalg.norm(patch - target, axis=2) < 0.15)))
+    return np.array(hits)
+
+
+def test_altitude_figure_draws_the_flown_altitude_where_it_is(tmp_path: Path) -> None:
+    flight = synthetic_flight("vertical")
+    bag = write_bag(tmp_path / "vertical", flight)
+    vehicle = VEHICLE
+    run = analysis.load_run(bag, vehicle)
+    series = analysis.derive_series(run, vehicle)
+    fig = figures.altitude_figure(run, series)
+    ax = fig.axes[0]
+    k = np.arange(0, flight.t_state.size, 25)
+    on_path = np.column_stack([flight.t_state[k], flight.states[k, 2]])
+    img, rc = _pixels(fig, ax, on_path, tmp_path / "altitude.png")
+    assert _colour_near(img, rc, figures.FLOWN).mean() > 0.95
+    # 2 m above and below the path (inside the axes) there is no flown line
+    for dz in (2.0, -2.0):
+        off = on_path + np.array([0.0, dz])
+        inside = (off[:, 1] > ax.get_ylim()[0]) & (off[:, 1] < ax.get_ylim()[1])
+        _, rc_off = _pixels(fig, ax, off[inside], tmp_path / "altitude_off.png")
+        assert not _colour_near(img, rc_off, figures.FLOWN).any()
+    # the destination line at z = 5 is drawn (red) where the path is not
+    _, rc_goal = _pixels(fig, ax, np.array([[0.5, 5.0], [1.0, 5.0]]), tmp_path / "a.png")
+    assert _colour_near(img, rc_goal, figures.GOAL).all()
+
+
+def test_top_view_draws_the_path_around_the_sphere(obstacle_bag: Path, tmp_path: Path) -> None:
+    run = analysis.load_run(obstacle_bag)
+    series = analysis.derive_series(run, VEHICLE)
+    fig = figures.path_views_figure([run], [series])
+    ax_top = fig.axes[0]
+    k = np.arange(0, run.state_stamp_s.size, 20)
+    img, rc = _pixels(fig, ax_top, run.pos_w_m[k, 0:2], tmp_path / "views.png")
+    assert _colour_near(img, rc, figures.FLOWN).mean() > 0.95
+    # the sphere is shaded grey at its centre, and the path does not cross it
+    _, rc_c = _pixels(fig, ax_top, np.array([[3.0, 0.0]]), tmp_path / "v.png")
+    r, c = rc_c[0]
+    assert np.all(np.abs(img[r, c] - img[r, c].mean()) < 0.02) and img[r, c].mean() < 0.95
+    assert not _colour_near(img, rc_c, figures.FLOWN, radius=3).any()
+
+
+def test_path3d_draws_the_sphere_wireframe_and_the_path(obstacle_report: Path) -> None:
+    import matplotlib.image as mpimg
+    from matplotlib.colors import to_rgb
+
+    img = np.asarray(mpimg.imread(obstacle_report / "path3d.png"))[:, :, :3]
+    for colour, at_least in ((figures.FLOWN, 300), (figures.GOAL, 20)):
+        near = np.linalg.norm(img - np.array(to_rgb(colour)), axis=2) < 0.15
+        assert near.sum() > at_least, colour
+    grey = np.all(np.abs(img - img.mean(axis=2, keepdims=True)) < 0.03, axis=2)
+    wire = grey & (img.mean(axis=2) < 0.8) & (img.mean(axis=2) > 0.3)
+    assert wire.sum() > 500  # the sphere's wireframe
+
+
+# --- partial bags ---------------------------------------------------------------------------
+
+
+def _rechunk_and_cut(full: Path, out: Path, keep_fraction: float) -> Path:
+    """A killed recorder's bag: the same records in 16 KiB chunks, no summary or footer,
+    and the file cut in the middle of a chunk; no metadata.yaml."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    out.mkdir()
+    src = next(full.glob("*.mcap"))
+    dst = out / f"{out.name}.mcap"
+    with src.open("rb") as fin, dst.open("wb") as fout:
+        reader = make_reader(fin)
+        summary = reader.get_summary()
+        assert summary is not None
+        writer = Writer(fout, chunk_size=16 * 1024)
+        writer.start(profile="ros2", library="test")
+        schema_ids = {
+            s.id: writer.register_schema(s.name, s.encoding, s.data)
+            for s in summary.schemas.values()
+        }
+        channel_ids = {
+            c.id: writer.register_channel(c.topic, c.message_encoding, schema_ids[c.schema_id])
+            for c in summary.channels.values()
+        }
+        for _, channel, message in reader.iter_messages(log_time_order=False):
+            writer.add_message(
+                channel_ids[channel.id], message.log_time, message.data, message.publish_time
+            )
+        # no writer.finish(): the process was killed
+    data = dst.read_bytes()
+    dst.write_bytes(data[: int(len(data) * keep_fraction)])
+    return out
+
+
+def test_partial_bag_reports_what_is_there(
+    obstacle_bag: Path, obstacle_flight: Flight, tmp_path: Path
+) -> None:
+    bag = _rechunk_and_cut(obstacle_bag, tmp_path / "killed", 0.6)
+    run = analysis.load_run(bag)
+    assert run.partial
+    assert any("no MCAP footer" in r for r in run.partial_reasons)
+    assert any("metadata.yaml" in r for r in run.partial_reasons)
+    n = run.state_stamp_s.size
+    assert 100 < n < obstacle_flight.t_state.size
+    np.testing.assert_allclose(run.state_stamp_s, obstacle_flight.t_state[:n], atol=1e-12)
+    np.testing.assert_allclose(run.states, obstacle_flight.states[:n], atol=1e-12)
+    out = tmp_path / "out"
+    assert report.main([str(bag), "--out", str(out), "--quiet"]) == 0
+    page = (out / "report.md").read_text()
+    assert "PARTIAL bag" in page and "no MCAP footer" in page
+    body = json.loads((out / "metrics.json").read_text())
+    assert body["partial"] is True
+    assert body["sim_time_s"] == pytest.approx(run.state_stamp_s[-1])
+    assert body["criteria"]["reached"] is False  # the reached event was after the cut
+    assert _non_background_fraction(out / "altitude.png") > 0.02
+
+
+def test_report_json_default_output_and_errors(
+    obstacle_bag: Path, tmp_path: Path, capsys: Any
+) -> None:
+    bag = tmp_path / "copy"
+    shutil.copytree(obstacle_bag, bag)
+    assert report.main([str(bag), "--json"]) == 0
+    body = json.loads(capsys.readouterr().out)
+    assert body["mission"] == "obstacle" and body["passed"] is True
+    assert body["report"] == str(bag / "report" / "report.md")  # default: inside the bag
+    assert (bag / "report" / "report.md").is_file()
+    assert not any(isinstance(v, float) and not math.isfinite(v) for v in body.values())
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert report.main([str(empty)]) == 2
+    assert "expected at least one .mcap file" in capsys.readouterr().err
+    assert report.main([str(tmp_path / "missing")]) == 2
