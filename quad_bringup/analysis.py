@@ -1,9 +1,11 @@
 """Recorded runs as arrays: read a rosbag2 MCAP bag, convert its messages, compute metrics.
 
-The bag is read with the ``mcap`` stream reader and mcap-ros2-support's CDR decoder (both
-runtime dependencies), record by record, so that a bag from a killed run (an ``.mcap``
-without its summary and footer, possibly cut in the middle of a chunk) yields every message
-before the cut; the run is then marked partial and the report says why.
+The bag is read through :mod:`quad_bringup.bagio` (the ``mcap`` reader and
+mcap-ros2-support's CDR decoder, both runtime dependencies): a bag from a killed run (an
+``.mcap`` without its summary and footer, possibly cut in the middle of a chunk, no
+``metadata.yaml``) yields every message of its complete chunks; the run is then marked
+partial and the report says why (bagio's reason, and the recorder's own summary when it
+says it did not finalise or wrote more than is readable).
 
 Decoded messages are duck-typed objects with the ROS field names. The ``*_from_decoded``
 adapters below mirror :mod:`quad_msgs_py.convert` exactly (same formulas, same attitude
@@ -13,20 +15,19 @@ with ``convert`` on the same messages.
 
 from __future__ import annotations
 
-import json
 import math
-from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
+from quad_bringup import bagio
 from quad_bringup import metrics as m
 from quad_msgs_py import attitude, topics
-from quad_msgs_py.errors import MissionError, QuadError
+from quad_msgs_py.errors import MissionError
 from quad_msgs_py.mission import (
     Cylinder,
     MissionSpec,
@@ -40,10 +41,6 @@ from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent
 from quad_msgs_py.vehicle import VehicleParams, load_vehicle
 
 FloatArray = NDArray[np.float64]
-
-
-class BagError(QuadError):
-    """A path that is not a readable rosbag2 MCAP bag."""
 
 
 # --- adapters: decoded CDR message -> quad records (mirror quad_msgs_py.convert) ---------
@@ -128,110 +125,7 @@ def command_from_decoded(msg: Any) -> ActuatorCommand:
     return ActuatorCommand(time_from_decoded(msg.header.stamp), np.array(velocity, dtype=float))
 
 
-# --- reading a bag ----------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class BagMessage:
-    """One decoded message: topic, type name, log time [ns] and the decoded object."""
-
-    topic: str
-    msgtype: str
-    log_time_ns: int
-    msg: Any
-
-
-@dataclass
-class BagScan:
-    """What reading the files found besides the messages (filled while iterating)."""
-
-    files: list[Path] = field(default_factory=list)
-    complete: bool = True
-    problems: list[str] = field(default_factory=list)
-    topic_types: dict[str, str] = field(default_factory=dict)
-    undecodable: dict[str, int] = field(default_factory=dict)
-
-
-def mcap_files(bag: Path) -> list[Path]:
-    """The ``.mcap`` files of a bag directory (metadata order when it has one)."""
-    if bag.is_file():
-        return [bag]
-    if not bag.is_dir():
-        raise BagError(f"{bag}: expected a rosbag2 bag directory or an .mcap file, got nothing")
-    meta = bag / "metadata.yaml"
-    if meta.exists():
-        try:
-            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
-            listed = [bag / str(p) for p in info.get("relative_file_paths", [])]
-        except (yaml.YAMLError, KeyError, TypeError):
-            listed = []
-        existing = [p for p in listed if p.exists()]
-        if existing:
-            return existing
-    found = sorted(bag.glob("*.mcap"))
-    if not found:
-        raise BagError(f"{bag}: expected at least one .mcap file in the bag directory, found none")
-    return found
-
-
-def iter_bag(bag: Path | str, scan: BagScan | None = None) -> Iterator[BagMessage]:
-    """Every decodable message of a bag in file order; ``scan`` collects what went wrong.
-
-    Stops at the first unreadable record of a file (a truncated recording) and records why
-    in ``scan.problems``; a file whose footer is missing also makes ``scan.complete`` false.
-    """
-    from mcap.records import Channel, Footer, Message, Schema
-    from mcap.stream_reader import StreamReader
-    from mcap_ros2.decoder import DecoderFactory
-
-    scan = scan if scan is not None else BagScan()
-    scan.files = mcap_files(Path(bag))
-    factory = DecoderFactory()
-    for path in scan.files:
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        decoders: dict[int, Any] = {}
-        footer = False
-        count = 0
-        with path.open("rb") as stream:
-            try:
-                for record in StreamReader(stream).records:
-                    if isinstance(record, Schema):
-                        schemas[record.id] = record
-                    elif isinstance(record, Channel):
-                        channels[record.id] = record
-                    elif isinstance(record, Footer):
-                        footer = True
-                    elif isinstance(record, Message) and record.channel_id in channels:
-                        channel = channels[record.channel_id]
-                        schema = schemas.get(channel.schema_id)
-                        msgtype = schema.name if schema else ""
-                        scan.topic_types.setdefault(channel.topic, msgtype)
-                        if channel.id not in decoders:
-                            decoders[channel.id] = factory.decoder_for(
-                                channel.message_encoding, schema
-                            )
-                        decode = decoders[channel.id]
-                        if decode is None:
-                            scan.undecodable[channel.topic] = (
-                                scan.undecodable.get(channel.topic, 0) + 1
-                            )
-                            continue
-                        count += 1
-                        yield BagMessage(
-                            channel.topic, msgtype, record.log_time, decode(record.data)
-                        )
-            except Exception as exc:  # a corrupt tail raises anything (struct, zstd, EOF)
-                scan.complete = False
-                detail = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-                scan.problems.append(
-                    f"{path.name}: no MCAP footer, the file ends inside a record after "
-                    f"{count} readable messages ({detail}): the recording was cut short"
-                )
-                continue
-        if not footer:
-            scan.complete = False
-            scan.problems.append(f"{path.name}: no MCAP footer (the recording did not finish)")
+# --- reading a bag (quad_bringup.bagio) -------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -241,6 +135,7 @@ class RunData:
     bag: Path
     partial: bool
     partial_reasons: tuple[str, ...]
+    notes: tuple[str, ...]  # data-quality remarks that do not make the run partial
     topic_types: dict[str, str]
     read_counts: dict[str, int]
     recorded_counts: dict[str, int] | None
@@ -286,22 +181,46 @@ def _unique_last(stamp: list[float], rows: list[FloatArray], width: int) -> tupl
     return s[keep], r[keep]
 
 
-def _recorder_counts(bag: Path) -> dict[str, int] | None:
-    summary = bag / "recorder_summary.json"
-    if not summary.is_file():
-        return None
-    try:
-        body = json.loads(summary.read_text())
-        return {str(k): int(v) for k, v in body.get("counts", {}).items()}
-    except (ValueError, AttributeError, TypeError):
-        return None
+def _recorder_notes(
+    summary: bagio.RecorderSummary | None, read: dict[str, int]
+) -> tuple[list[str], list[str]]:
+    """(reasons the run is partial, other data-quality notes) from the recorder's summary."""
+    if summary is None:
+        return [], [f"no {bagio.SUMMARY_FILE} (not written by the quad recorder)"]
+    partial, notes = [], []
+    if not summary.finalized:
+        partial.append("the recorder did not finalise the bag (killed or crashed)")
+    lost = {t: n - read.get(t, 0) for t, n in summary.written.items() if n > read.get(t, 0)}
+    if lost:
+        partial.append(
+            "fewer messages readable than the recorder wrote: "
+            + ", ".join(f"{t} {n}" for t, n in sorted(lost.items()))
+        )
+    dropped = {t: c.received - c.written for t, c in summary.topics.items()}
+    dropped = {t: n for t, n in dropped.items() if n > 0}
+    if dropped:
+        notes.append(
+            "received but not written: " + ", ".join(f"{t} {n}" for t, n in sorted(dropped.items()))
+        )
+    gaps = {t: c.seq_gaps for t, c in summary.topics.items() if c.seq_gaps}
+    if gaps:
+        notes.append(
+            "publication sequence gaps (messages the recorder never got): "
+            + ", ".join(f"{t} {n}" for t, n in sorted(gaps.items()))
+        )
+    if summary.write_errors:
+        notes.append(f"{summary.write_errors} write errors")
+    return partial, notes
 
 
 def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
-    """Read a bag into :class:`RunData`; never fails on a truncated file (marks it partial)."""
+    """Read a bag into :class:`RunData`; never fails on a truncated file (marks it partial).
+
+    Raises :class:`quad_bringup.bagio.BagError` when ``bag`` is not a bag at all.
+    """
     bag = Path(bag)
     vehicle = vehicle or load_vehicle()
-    scan = BagScan()
+    info = bagio.bag_info(bag)
     counts: dict[str, int] = {}
     st_stamp: list[float] = []
     st_rows: list[FloatArray] = []
@@ -315,7 +234,7 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
     events: list[StatusEvent] = []
     missions: list[str] = []
     bad: list[str] = []
-    for item in iter_bag(bag, scan):
+    for item in bagio.read_bag(bag):
         counts[item.topic] = counts.get(item.topic, 0) + 1
         msg = item.msg
         try:
@@ -349,30 +268,26 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
             break
         except MissionError as exc:
             mission_error = f"mission {text[:60]!r}: {exc}"
-    recorded = _recorder_counts(bag) if bag.is_dir() else None
-    reasons = list(scan.problems)
-    if bag.is_dir() and not (bag / "metadata.yaml").exists():
-        reasons.append("no metadata.yaml (the recorder did not close the bag)")
-    if recorded is not None:
-        lost = {t: n - counts.get(t, 0) for t, n in recorded.items() if n > counts.get(t, 0)}
-        if lost:
-            reasons.append(
-                "fewer messages readable than recorded: "
-                + ", ".join(f"{t} {n}" for t, n in sorted(lost.items()))
-            )
+    summary = info.recorder
+    reasons = [info.partial_reason or "bag not finalised"] if info.partial else []
+    more, notes = _recorder_notes(summary, counts)
+    reasons += more
     if bad:
-        reasons.append(f"{len(bad)} messages could not be converted (first: {bad[0]})")
+        notes.append(f"{len(bad)} messages could not be converted (first: {bad[0]})")
+    if mission_error and mission is None:
+        notes.append(mission_error)
     s_stamp, s_rows = _unique_last(st_stamp, st_rows, 12)
     c_stamp, c_rows = _unique_last(cmd_stamp, cmd_rows, 4)
     w_stamp, w_rows = _unique_last(wind_stamp, wind_rows, 3)
     ordered_events = sorted(events, key=lambda e: e.stamp_s)
     return RunData(
         bag=bag,
-        partial=not scan.complete or bool(reasons),
+        partial=bool(reasons),
         partial_reasons=tuple(reasons),
-        topic_types=dict(scan.topic_types),
+        notes=tuple(notes),
+        topic_types=info.types,
         read_counts=counts,
-        recorded_counts=recorded,
+        recorded_counts=summary.written if summary is not None else None,
         mission_texts=tuple(missions),
         mission=mission,
         mission_error=mission_error,
@@ -459,6 +374,7 @@ class RunMetrics:
     mission: str | None
     partial: bool
     partial_reasons: list[str]
+    notes: list[str]
     goal_w_m: list[float] | None
     tolerance_m: float | None
     horizon_s: float | None
@@ -620,6 +536,7 @@ def compute_metrics(
         mission=spec.name if spec else None,
         partial=run.partial,
         partial_reasons=list(run.partial_reasons),
+        notes=list(run.notes),
         goal_w_m=list(spec.goal_w_m) if spec else None,
         tolerance_m=spec.tolerance_m if spec else None,
         horizon_s=spec.horizon_s if spec else None,

@@ -19,7 +19,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from quad_bringup.analysis import BagError, RunMetrics, analyse
+from quad_bringup.analysis import RunMetrics, analyse
+from quad_bringup.bagio import BagError
 from quad_msgs_py.vehicle import load_vehicle
 
 INPUT_UNITS = {"u1": "m/s^2", "phi_dd": "rad/s^2", "theta_dd": "rad/s^2", "psi_dd": "rad/s^2"}
@@ -101,6 +102,8 @@ def markdown(mt: RunMetrics, figures: dict[str, str]) -> str:
         lines += [f"> - {reason}" for reason in mt.partial_reasons]
         lines.append("")
     lines += [f"**Verdict: {_verdict(mt.passed)}**", ""]
+    if mt.notes:
+        lines += [f"Note: {note}" for note in mt.notes] + [""]
     labels = {
         "no_collision": "no collision (obstacles and shaft wall, vehicle radius counted)",
         "within_tolerance": "terminal error within the tolerance",

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from numpy.polynomial import Polynomial
 
-from quad_bringup import analysis, figures, report
+from quad_bringup import analysis, bagio, figures, report
 from quad_msgs_py import attitude, load_catalog, load_vehicle, parse_mission, topics
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
 from quad_planner.flatness import attitude_from_flat, reference_from_flat
@@ -251,8 +251,17 @@ def write_bag(path: Path, flight: Flight) -> Path:
         writer.write(connections[topic], round(t * 1e9), serialize_message(msg))
         counts[topic] = counts.get(topic, 0) + 1
     writer.close()
-    (path / "recorder_summary.json").write_text(json.dumps({"counts": counts}))
+    (path / bagio.SUMMARY_FILE).write_text(recorder_summary(counts, finalized=True).to_json())
     return path
+
+
+def recorder_summary(counts: dict[str, int], finalized: bool) -> bagio.RecorderSummary:
+    """The summary the quad recorder leaves beside the bag (every message received, written)."""
+    return bagio.RecorderSummary(
+        finalized=finalized,
+        stop_reason="SIGINT" if finalized else "",
+        topics={t: bagio.TopicCounts(topics.TOPIC_TYPES[t], n, n) for t, n in counts.items()},
+    )
 
 
 # --- fixtures -------------------------------------------------------------------------------
@@ -284,10 +293,15 @@ def test_decoded_messages_convert_exactly_as_quad_msgs_py_convert(
     from quad_msgs_py import convert
 
     originals = list(flight_messages(obstacle_flight))
-    decoded = list(analysis.iter_bag(obstacle_bag))
-    assert [d.topic for d in decoded] == [o[0] for o in originals]
+    decoded = list(bagio.read_bag(obstacle_bag))
+    assert sorted(d.topic for d in decoded) == sorted(o[0] for o in originals)
+    pairs = []
+    for name in (topics.STATE, topics.TRAJECTORY, topics.ACTUATOR_CMD):
+        ours = [d for d in decoded if d.topic == name]
+        theirs = [o for o in originals if o[0] == name]
+        pairs += list(zip(theirs, ours, strict=True))
     checked = {topics.STATE: 0, topics.TRAJECTORY: 0, topics.ACTUATOR_CMD: 0}
-    for (topic, _, msg), item in zip(originals, decoded, strict=True):
+    for (topic, _, msg), item in pairs:
         if topic == topics.STATE:
             ours, theirs = analysis.state_from_decoded(item.msg), convert.state_from_msg(msg)
             assert ours.stamp_s == theirs.stamp_s
@@ -302,8 +316,6 @@ def test_decoded_messages_convert_exactly_as_quad_msgs_py_convert(
             c, d = analysis.command_from_decoded(item.msg), convert.command_from_msg(msg)
             assert c.stamp_s == d.stamp_s
             np.testing.assert_array_equal(c.rotor_speed_cmd_rad_s, d.rotor_speed_cmd_rad_s)
-        else:
-            continue
         checked[topic] += 1
     assert checked == {
         topics.STATE: obstacle_flight.t_state.size + 3,
@@ -518,60 +530,71 @@ def test_path3d_draws_the_sphere_wireframe_and_the_path(obstacle_report: Path) -
 # --- partial bags ---------------------------------------------------------------------------
 
 
-def _rechunk_and_cut(full: Path, out: Path, keep_fraction: float) -> Path:
-    """A killed recorder's bag: the same records in 16 KiB chunks, no summary or footer,
-    and the file cut in the middle of a chunk; no metadata.yaml."""
-    from mcap.reader import make_reader
-    from mcap.writer import Writer
-
-    out.mkdir()
-    src = next(full.glob("*.mcap"))
-    dst = out / f"{out.name}.mcap"
-    with src.open("rb") as fin, dst.open("wb") as fout:
-        reader = make_reader(fin)
-        summary = reader.get_summary()
-        assert summary is not None
-        writer = Writer(fout, chunk_size=16 * 1024)
-        writer.start(profile="ros2", library="test")
-        schema_ids = {
-            s.id: writer.register_schema(s.name, s.encoding, s.data)
-            for s in summary.schemas.values()
-        }
-        channel_ids = {
-            c.id: writer.register_channel(c.topic, c.message_encoding, schema_ids[c.schema_id])
-            for c in summary.channels.values()
-        }
-        for _, channel, message in reader.iter_messages(log_time_order=False):
-            writer.add_message(
-                channel_ids[channel.id], message.log_time, message.data, message.publish_time
-            )
-        # no writer.finish(): the process was killed
-    data = dst.read_bytes()
-    dst.write_bytes(data[: int(len(data) * keep_fraction)])
-    return out
+KILL_AT_S = 9.0
 
 
-def test_partial_bag_reports_what_is_there(
-    obstacle_bag: Path, obstacle_flight: Flight, tmp_path: Path
-) -> None:
-    bag = _rechunk_and_cut(obstacle_bag, tmp_path / "killed", 0.6)
+def write_killed_bag(path: Path, flight: Flight, kill_at_s: float, torn_bytes: int) -> Path:
+    """What the recorder leaves when killed at sim time ``kill_at_s``: the project's
+    BagWriter flushes a chunk every sim second; the file on disk at the kill (everything up to
+    the last flush, its last ``torn_bytes`` torn off by the interrupted write), no summary or
+    footer, no metadata.yaml, and a recorder summary that says it did not finalise."""
+    from rclpy.serialization import serialize_message
+
+    staging = path.with_name(path.name + "-writing")
+    writer = bagio.BagWriter(staging, chunk_size_bytes=4 * 2**20)
+    next_flush, snapshot = 1.0, b""
+    counts: dict[str, int] = {}
+    written_at_kill: dict[str, int] = {}
+    for topic, t, msg in flight_messages(flight):
+        if t >= next_flush:
+            writer.flush()
+            next_flush = math.floor(t) + 1.0
+        if t > kill_at_s and not snapshot:
+            writer.flush()
+            snapshot, written_at_kill = writer.mcap_path.read_bytes(), dict(counts)
+        if not writer.has_topic(topic):
+            writer.add_topic(topic, topics.TOPIC_TYPES[topic])
+        writer.write(topic, serialize_message(msg), round(t * 1e9))
+        counts[topic] = counts.get(topic, 0) + 1
+    writer.close()
+    path.mkdir()
+    (path / writer.mcap_path.name).write_bytes(snapshot[:-torn_bytes])
+    summary = recorder_summary(written_at_kill, finalized=False)
+    (path / bagio.SUMMARY_FILE).write_text(summary.to_json())
+    return path
+
+
+def test_partial_bag_reports_what_is_there(obstacle_flight: Flight, tmp_path: Path) -> None:
+    f = obstacle_flight
+    bag = write_killed_bag(tmp_path / "killed", f, KILL_AT_S, torn_bytes=3000)
     run = analysis.load_run(bag)
     assert run.partial
-    assert any("no MCAP footer" in r for r in run.partial_reasons)
-    assert any("metadata.yaml" in r for r in run.partial_reasons)
+    reasons = " ".join(run.partial_reasons)
+    assert "ends inside a record" in reasons  # bagio: the torn tail
+    assert "did not finalise" in reasons  # the recorder's summary
+    assert "fewer messages readable than the recorder wrote" in reasons
+    # the torn last chunk (sim time 8..9 s) is lost; everything before it is there, exactly
     n = run.state_stamp_s.size
-    assert 100 < n < obstacle_flight.t_state.size
-    np.testing.assert_allclose(run.state_stamp_s, obstacle_flight.t_state[:n], atol=1e-12)
-    np.testing.assert_allclose(run.states, obstacle_flight.states[:n], atol=1e-12)
+    np.testing.assert_allclose(run.state_stamp_s, f.t_state[f.t_state < KILL_AT_S - 1.0], atol=1e-9)
+    np.testing.assert_allclose(run.states, f.states[:n], atol=1e-12)
     out = tmp_path / "out"
     assert report.main([str(bag), "--out", str(out), "--quiet"]) == 0
     page = (out / "report.md").read_text()
-    assert "PARTIAL bag" in page and "no MCAP footer" in page
+    assert "PARTIAL bag" in page and "ends inside a record" in page
     body = json.loads((out / "metrics.json").read_text())
     assert body["partial"] is True
-    assert body["sim_time_s"] == pytest.approx(run.state_stamp_s[-1])
-    assert body["criteria"]["reached"] is False  # the reached event was after the cut
+    assert body["sim_time_s"] == pytest.approx(KILL_AT_S - 1.0 - STATE_DT_S)
+    assert body["terminal_error_m"] == pytest.approx(
+        np.linalg.norm(f.states[n - 1, 0:3] - [6.0, 0.0, 0.0]), abs=1e-12
+    )
+    assert body["criteria"]["reached"] is False  # the reached event was after the kill
     assert _non_background_fraction(out / "altitude.png") > 0.02
+    # bagio's recovery rewrites a complete file but the run stays reported as partial
+    recovered = tmp_path / "recovered"
+    shutil.copytree(bag, recovered)
+    bagio.recover_bag(recovered)
+    again = analysis.load_run(recovered)
+    assert again.partial and again.state_stamp_s.size == n
 
 
 def test_report_json_default_output_and_errors(
@@ -588,5 +611,5 @@ def test_report_json_default_output_and_errors(
     empty = tmp_path / "empty"
     empty.mkdir()
     assert report.main([str(empty)]) == 2
-    assert "expected at least one .mcap file" in capsys.readouterr().err
+    assert "expected one .mcap file, got []" in capsys.readouterr().err
     assert report.main([str(tmp_path / "missing")]) == 2
