@@ -152,9 +152,12 @@ class RunData:
     wind_w_mps: FloatArray  # (K, 3)
     collision_stamp_s: FloatArray
     collision_pos_w_m: FloatArray  # (C, 3)
+    display_name: str = ""  # legend label; the bag's name when empty
 
     @property
     def label(self) -> str:
+        if self.display_name:
+            return self.display_name
         return self.bag.name if self.bag.is_dir() else self.bag.stem
 
     @property

@@ -188,9 +188,11 @@ def path3d_figure(runs: Sequence[RunData], series: Sequence[Series] | None = Non
                 color=REFERENCE if len(runs) == 1 else colour,
                 ls="--",
                 lw=1.0,
-                label="Reference trajectory" if i == 0 else None,
+                label="Reference trajectory" if len(runs) == 1 else None,
             )
             points.append(ref)
+    if len(runs) > 1 and series is not None:
+        ax.plot([], [], color=REFERENCE, ls="--", lw=1.0, label="references (dashed)")
     if first.mission is not None:
         g = first.mission.goal_w_m
         ax.scatter([g[0]], [g[1]], [g[2]], color=GOAL, marker="*", s=120, label="Destination")
@@ -250,8 +252,10 @@ def path_views_figure(runs: Sequence[RunData], series: Sequence[Series] | None =
                     color=REFERENCE if len(runs) == 1 else colour,
                     ls="--",
                     lw=1.0,
-                    label="Reference" if i == 0 else None,
+                    label="Reference" if len(runs) == 1 else None,
                 )
+        if len(runs) > 1 and series is not None:
+            ax.plot([], [], color=REFERENCE, ls="--", lw=1.0, label="references (dashed)")
         if first.mission is not None:
             g = first.mission.goal_w_m
             ax.plot([g[i0]], [g[i1]], "*", color=GOAL, ms=12, label="Destination", zorder=4)
