@@ -1,0 +1,162 @@
+"""rclpy shell of ``quad replay``: publishers with the recorded QoS, a wall-clock play loop.
+
+Messages are published as the recorded serialized bytes (``Publisher.publish(bytes)`` is
+rclpy's raw publish), so what subscribers receive is byte for byte what was recorded.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import rclpy
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from quad_bringup import bagio, replay
+from quad_bringup.recorder_node import message_class
+from quad_msgs_py import topics
+from quad_msgs_py.convert import QOS_STREAM
+
+_RELIABILITY = {
+    "reliable": ReliabilityPolicy.RELIABLE,
+    "best_effort": ReliabilityPolicy.BEST_EFFORT,
+}
+_DURABILITY = {
+    "transient_local": DurabilityPolicy.TRANSIENT_LOCAL,
+    "volatile": DurabilityPolicy.VOLATILE,
+}
+
+
+class ReplayNode(Node):
+    """Republishes ``chosen`` topics of a bag; :meth:`play` runs the passes."""
+
+    def __init__(
+        self,
+        options: replay.ReplayOptions,
+        info: bagio.BagInfo,
+        chosen: list[bagio.TopicInfo],
+        **kwargs: Any,
+    ) -> None:
+        super().__init__("quad_replay", **kwargs)
+        self.options = options
+        self.info = info
+        self._pubs: dict[str, Any] = {}
+        for topic in chosen:
+            reliability, durability, depth = bagio.replay_qos(topic.offered_qos)
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=depth,
+                reliability=_RELIABILITY[reliability],
+                durability=_DURABILITY[durability],
+            )
+            self._pubs[topic.name] = self.create_publisher(
+                message_class(topic.msgtype), topic.name, qos
+            )
+        self._clock_pub = None
+        if options.clock and topics.CLOCK not in info.counts:
+            self._clock_pub = self.create_publisher(Clock, topics.CLOCK, QOS_STREAM)
+        messages = list(bagio.read_bag_raw(info.path, list(self._pubs)))
+        self.items = replay.schedule(messages, options.rate)
+        self.published: dict[str, int] = dict.fromkeys(self._pubs, 0)
+        self.passes = 0
+
+    def wait_for_subscribers(self, timeout_s: float) -> bool:
+        """Wait until every publisher is matched by at least one subscription."""
+        deadline = time.monotonic() + timeout_s
+        pubs = list(self._pubs.values()) + ([self._clock_pub] if self._clock_pub else [])
+        while self.context.ok():
+            if all(p.get_subscription_count() > 0 for p in pubs):
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.02)
+        return False
+
+    def _publish_clock(self, items: list[replay.ReplayItem], elapsed_s: float) -> None:
+        if self._clock_pub is None:
+            return
+        msg = Clock()
+        ns = replay.clock_at(items, elapsed_s, self.options.rate)
+        msg.clock.sec, msg.clock.nanosec = divmod(ns, 1_000_000_000)
+        self._clock_pub.publish(msg)
+
+    def play_pass(self) -> bool:
+        """One pass through the bag; False when the context was shut down part way."""
+        start = time.monotonic()
+        clock_period_s = 1.0 / self.options.clock_hz
+        self._publish_clock(self.items, 0.0)  # the pass starts at the first log time exactly
+        next_clock = start + clock_period_s
+        for item in self.items:
+            target = start + item.offset_s
+            while True:
+                if not self.context.ok():
+                    return False
+                now = time.monotonic()
+                if self._clock_pub is not None and now >= next_clock:
+                    self._publish_clock(self.items, now - start)
+                    next_clock = now + clock_period_s
+                if now >= target:
+                    break
+                time.sleep(min(target - now, clock_period_s))
+            self._pubs[item.message.topic].publish(item.message.data)
+            self.published[item.message.topic] += 1
+        self._publish_clock(self.items, float("inf"))
+        self.passes += 1
+        return True
+
+    def play(self) -> dict[str, int]:
+        """All passes (one, or until shutdown with ``loop``); counts published per topic."""
+        try:
+            while self.items and self.play_pass() and self.options.loop:
+                pass
+            if self.context.ok():
+                for pub in self._pubs.values():  # reliable delivery of the tail before exit
+                    pub.wait_for_all_acked(Duration(seconds=2.0))
+        except Exception:
+            if self.context.ok():
+                raise
+            # else: a publish raced the shutdown (Ctrl-C, or the context closed by the caller)
+        return dict(self.published)
+
+
+def run(options: replay.ReplayOptions, info: bagio.BagInfo, chosen: list[bagio.TopicInfo]) -> int:
+    """``quad replay`` after argument checks: the ros2/examples node idiom around :meth:`play`."""
+    rclpy.init()
+    node: ReplayNode | None = None
+    started = time.monotonic()
+    try:
+        node = ReplayNode(options, info, chosen)
+        if options.wait_for_subscribers_s > 0.0 and not node.wait_for_subscribers(
+            options.wait_for_subscribers_s
+        ):
+            node.get_logger().warning(
+                f"a topic has no subscriber after {options.wait_for_subscribers_s} s; playing"
+            )
+        if options.delay_s > 0.0:
+            time.sleep(options.delay_s)
+        node.get_logger().info(
+            f"replaying {len(node.items)} messages on {sorted(node.published)} from {info.path} "
+            f"at rate {options.rate}" + (" (loop)" if options.loop else "")
+        )
+        started = time.monotonic()
+        node.play()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():  # otherwise a publish raced the shutdown by Ctrl-C
+            raise
+    finally:
+        if node is not None:
+            counts = ", ".join(f"{n}={c}" for n, c in sorted(node.published.items()))
+            print(
+                f"quad replay: published {sum(node.published.values())} messages in "
+                f"{time.monotonic() - started:.2f} s ({node.passes} pass(es)): {counts}",
+                flush=True,
+            )
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
