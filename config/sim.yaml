@@ -23,9 +23,11 @@ wind_drift: true             # the mission's mean wind vector
 gusts: true                  # Dryden gusts with the mission's sigma and length scale
 voltage_noise: true          # Gaussian noise on the motor voltages
 # Standard deviation of the noise added to each motor voltage, resampled every control tick.
-# The paper gives no number; 0.02 V is 0.8 % of the hover voltage (2.55 V), about 12 rad/s
-# of rotor speed.
-voltage_noise_sigma_V: 0.02
+# The paper gives no number; 0.01 V is 0.4 % of the hover voltage (2.55 V), about 6 rad/s of
+# rotor speed. The Crazyflie's tiny inertia makes this felt: per tick it is ~2 rad/s^2 of
+# roll/pitch acceleration, so open loop the vehicle tumbles within a couple of seconds and
+# the attitude loop must reject it.
+voltage_noise_sigma_V: 0.01
 # Dryden correlation time T = L / max(airspeed, V_min) (quad_sim/wind.py).
 gust_min_airspeed_mps: 1.0
 

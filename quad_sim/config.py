@@ -43,7 +43,7 @@ class SimConfig:
     wind_drift: bool = True
     gusts: bool = True
     voltage_noise: bool = True
-    voltage_noise_sigma_V: float = 0.02
+    voltage_noise_sigma_V: float = 0.01
     gust_min_airspeed_mps: float = 1.0
     mission: str = ""
 

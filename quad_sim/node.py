@@ -1,0 +1,404 @@
+"""The sim node: integrates the full model, publishes ``/clock``, ``/quad/state`` and more.
+
+``python -m quad_sim.node [--ros-args -p name:=value ...]``; every key of ``config/sim.yaml``
+is a parameter (plus ``vehicle_file``). Topics (DESIGN.md section 4):
+
+* in: ``/quad/actuator_cmd`` (JointState, rotor speeds), ``/quad/mission`` (String YAML: wind
+  and obstacles of the mission being flown), ``/quad/trajectory`` and ``/quad/status`` (only
+  to end the lockstep planning pause);
+* out: ``/clock``, ``/quad/state`` (Odometry), ``/quad/wind`` (Vector3Stamped, world frame,
+  the wind at the vehicle), ``/quad/collision`` (PointStamped) and a ``collision``
+  StatusEvent on ``/quad/status``.
+
+**Lockstep** (default): sim time advances past control tick ``t_k`` only once a command
+stamped ``t_k`` has arrived (the newest per stamp is kept). The sim starts paused at t = 0
+(``start_paused``) until the first command and the first mission message have arrived; after
+each mission message it stays paused until a new trajectory arrives or the planner publishes
+``rejected``/``failed`` (planning takes no sim time). While it waits it re-publishes
+``/clock`` and the state every ``paused_republish_period_s`` of wall time and logs why
+(throttled). Each tick is integrated in ``state_rate / control_rate`` chunks, publishing
+``/clock(t)`` then ``state(t)`` and the wind after each chunk.
+
+**Realtime**: a steady wall timer paces sim time at ``rate_factor`` x wall time and holds
+the newest command (ZOH); if commands stop, the last one keeps being integrated. With
+``start_paused`` it waits for the first command.
+
+A mission message sets the wind and obstacles once its plan arrives (a rejected or failed
+mission leaves the previous one in force); the ``mission`` parameter sets them from t = 0.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any
+
+import rclpy
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from quad_msgs_py import convert, topics
+from quad_msgs_py.errors import MissionError, QuadError
+from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
+from quad_msgs_py.types import StatusEvent
+from quad_msgs_py.vehicle import load_vehicle
+from quad_sim.collision import CollisionEvent
+from quad_sim.config import SimConfig, config_from_mapping, load_sim_config
+from quad_sim.core import Simulation, hover_command
+
+SOURCE = "quad_sim"
+#: Ticks integrated per callback at most, so one callback never holds the executor long.
+MAX_TICKS_PER_CALLBACK = 10
+#: Commands whose stamp is this far from the tick grid are rejected in lockstep [s].
+STAMP_TOLERANCE_S = 1e-6
+#: A plan counts for a mission if it starts no earlier than this before the mission arrived.
+PLAN_START_SLACK_TICKS = 1.5
+
+
+class SimNode(Node):
+    """ROS 2 shell around :class:`quad_sim.core.Simulation` (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("quad_sim", **kwargs)
+        self.cfg = self._declare_config()
+        vehicle_file = self.declare_parameter("vehicle_file", "").value
+        self.vehicle = load_vehicle(vehicle_file or None)
+        self.catalog = load_catalog()
+        initial_mission = self._parse(self.cfg.mission) if self.cfg.mission.strip() else None
+        if self.cfg.mission.strip() and initial_mission is None:
+            raise QuadError(f"parameter mission: not a valid mission: {self.cfg.mission[:80]!r}")
+        self.sim = Simulation(self.vehicle, self.cfg, initial_mission, seed=self.cfg.seed)
+        self.mission: MissionSpec | None = initial_mission
+        self.pending_mission: MissionSpec | None = None
+        self.lockstep = self.cfg.clock_mode == "lockstep"
+        period = self.cfg.control_period_s
+        self.chunks = max(1, round(self.cfg.state_rate_hz / self.cfg.control_rate_hz))
+        self.chunk_s = period / self.chunks
+
+        # Lockstep bookkeeping.
+        self.tick = round(self.sim.time_s * self.cfg.control_rate_hz)
+        self.commands: dict[int, Any] = {}
+        self.have_command = False
+        self.have_mission = not self.cfg.start_paused
+        self.awaiting_plan = False
+        self.mission_arrival_s = 0.0
+        self.latest_command: Any = None
+        self.latest_command_stamp_s = -math.inf
+        self.published_collisions = 0
+        self._hover = hover_command(self.vehicle)
+        self._last_warn = -math.inf
+        self._wait_since: float | None = None
+        self._last_wait_log = -math.inf
+        self._last_wait_reason = ""
+
+        qos = convert.TOPIC_QOS
+        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos[topics.CLOCK])
+        self.state_pub = self.create_publisher(Odometry, topics.STATE, qos[topics.STATE])
+        self.wind_pub = self.create_publisher(Vector3Stamped, topics.WIND, qos[topics.WIND])
+        self.collision_pub = self.create_publisher(
+            PointStamped, topics.COLLISION, qos[topics.COLLISION]
+        )
+        self.status_pub = self.create_publisher(String, topics.STATUS, qos[topics.STATUS])
+        self.create_subscription(
+            JointState, topics.ACTUATOR_CMD, self._on_command, qos[topics.ACTUATOR_CMD]
+        )
+        self.create_subscription(String, topics.MISSION, self._on_mission, qos[topics.MISSION])
+        self.create_subscription(
+            MultiDOFJointTrajectory,
+            topics.TRAJECTORY,
+            self._on_trajectory,
+            qos[topics.TRAJECTORY],
+        )
+        self.create_subscription(String, topics.STATUS, self._on_status, qos[topics.STATUS])
+
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(self.cfg.paused_republish_period_s, self._on_republish, clock=steady)
+        if not self.lockstep:
+            self._rt_wall0: float | None = None
+            self._rt_sim0 = self.sim.time_s
+            wall_period = self.chunk_s / self.cfg.rate_factor
+            self.create_timer(wall_period, self._on_realtime, clock=steady)
+        self.get_logger().info(
+            f"{self.cfg.clock_mode} sim of {self.vehicle.name}: control "
+            f"{self.cfg.control_rate_hz:g} Hz, state {self.cfg.state_rate_hz:g} Hz, "
+            f"seed {self.cfg.seed}, disturbances "
+            f"drift={self.cfg.wind_drift} gusts={self.cfg.gusts} "
+            f"voltage_noise={self.cfg.voltage_noise} (sigma {self.cfg.voltage_noise_sigma_V} V)"
+            + (f", mission {initial_mission.name}" if initial_mission else "")
+        )
+        self._publish_now()
+
+    # --- parameters ------------------------------------------------------------------------
+
+    def _declare_config(self) -> SimConfig:
+        defaults = load_sim_config()
+        raw: dict[str, Any] = {}
+        for name, default in vars(defaults).items():
+            # Numbers accept ints or floats (``-p rate_factor:=2`` is fine); checked below.
+            dynamic = isinstance(default, int | float) and not isinstance(default, bool)
+            descriptor = ParameterDescriptor(dynamic_typing=dynamic)
+            raw[name] = self.declare_parameter(name, default, descriptor).value
+        return config_from_mapping(raw, "ROS parameters")
+
+    # --- publishing --------------------------------------------------------------------------
+
+    def _publish_now(self) -> None:
+        """``/clock(t)`` first, then the state and the wind at t."""
+        t = self.sim.time_s
+        self.clock_pub.publish(convert.clock_to_msg(t))
+        self.state_pub.publish(convert.state_to_msg(self.sim.state))
+        wind = Vector3Stamped()
+        wind.header.stamp = convert.time_to_msg(t)
+        wind.header.frame_id = topics.WORLD_FRAME
+        w = self.sim.wind_w_mps
+        wind.vector.x, wind.vector.y, wind.vector.z = float(w[0]), float(w[1]), float(w[2])
+        self.wind_pub.publish(wind)
+        self._publish_collisions()
+
+    def _publish_collisions(self) -> None:
+        events = self.sim.collisions
+        for event in events[self.published_collisions :]:
+            self._publish_collision(event)
+        self.published_collisions = len(events)
+
+    def _publish_collision(self, event: CollisionEvent) -> None:
+        point = PointStamped()
+        point.header.stamp = convert.time_to_msg(event.time_s)
+        point.header.frame_id = topics.WORLD_FRAME
+        point.point.x, point.point.y, point.point.z = event.pos_w_m
+        self.collision_pub.publish(point)
+        name = self.mission.name if self.mission else ""
+        status = StatusEvent(
+            event="collision",
+            mission=name,
+            stamp_s=event.time_s,
+            source=SOURCE,
+            reason=f"touched obstacle {event.obstacle_index} ({event.kind})",
+            metrics={
+                "time_s": event.time_s,
+                "pos_w_m": list(event.pos_w_m),
+                "obstacle_index": event.obstacle_index,
+                "kind": event.kind,
+                "clearance_m": event.clearance_m,
+            },
+        )
+        self.status_pub.publish(convert.status_to_msg(status))
+        self.get_logger().warning(
+            f"collision at t={event.time_s:.3f} s with obstacle {event.obstacle_index} "
+            f"({event.kind}) at {[round(v, 3) for v in event.pos_w_m]} m, "
+            f"clearance {event.clearance_m:.3f} m"
+        )
+
+    # --- subscriptions -------------------------------------------------------------------------
+
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            cmd = convert.command_from_msg(msg)
+        except ValueError as exc:
+            self._warn_throttled(f"ignoring actuator command: {exc}")
+            return
+        self.have_command = True
+        if cmd.stamp_s >= self.latest_command_stamp_s:
+            self.latest_command = cmd.rotor_speed_cmd_rad_s
+            self.latest_command_stamp_s = cmd.stamp_s
+        if not self.lockstep:
+            return
+        k = round(cmd.stamp_s * self.cfg.control_rate_hz)
+        if abs(cmd.stamp_s - k * self.cfg.control_period_s) > STAMP_TOLERANCE_S:
+            self._warn_throttled(
+                f"ignoring command stamped {cmd.stamp_s:.9f} s: not on the "
+                f"{self.cfg.control_rate_hz:g} Hz tick grid"
+            )
+            return
+        if k < self.tick:
+            self.get_logger().debug(f"stale command for tick {k} (now at tick {self.tick})")
+            return
+        self.commands[k] = cmd.rotor_speed_cmd_rad_s  # the newest per stamp wins
+        self._step_lockstep()
+
+    def _parse(self, text: str) -> MissionSpec | None:
+        try:
+            return parse_mission(text, self.catalog, clearance_m=self.vehicle.collision_radius_m)
+        except MissionError as exc:
+            self.get_logger().warning(f"ignoring invalid mission: {exc}")
+            return None
+
+    def _on_mission(self, msg: String) -> None:
+        spec = self._parse(msg.data)
+        if spec is None:
+            return
+        self.have_mission = True
+        self.pending_mission = spec
+        self.mission_arrival_s = self.sim.time_s
+        if self.lockstep:
+            self.awaiting_plan = True
+            self.get_logger().info(
+                f"mission {spec.name!r} at t={self.sim.time_s:.3f} s: paused for planning"
+            )
+        self._step_lockstep()
+
+    def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
+        start_s = convert.time_from_msg(msg.header.stamp)
+        slack = PLAN_START_SLACK_TICKS * self.cfg.control_period_s
+        if self.pending_mission is None or start_s < self.mission_arrival_s - slack:
+            return  # an old (latched) plan, not the answer to the pending mission
+        self._apply_pending()
+        self._step_lockstep()
+
+    def _on_status(self, msg: String) -> None:
+        try:
+            event = convert.status_from_msg(msg)
+        except ValueError:
+            return
+        if event.source == SOURCE or event.event not in ("rejected", "failed"):
+            return
+        if self.pending_mission is not None or self.awaiting_plan:
+            self.get_logger().info(
+                f"planner {event.event} the mission ({event.reason}): previous wind and "
+                "obstacles stay in force"
+            )
+            self.pending_mission = None
+            self.awaiting_plan = False
+            self._step_lockstep()
+
+    def _apply_pending(self) -> None:
+        spec = self.pending_mission
+        self.pending_mission = None
+        self.awaiting_plan = False
+        if spec is None:
+            return
+        self.mission = spec
+        self.sim.set_mission(spec)
+        self.published_collisions = 0
+        self._publish_collisions()
+        self.get_logger().info(f"flying mission {spec.name!r} from t={self.sim.time_s:.3f} s")
+
+    # --- lockstep ---------------------------------------------------------------------------
+
+    def _blocked(self) -> str:
+        """Why the next tick cannot run yet ('' if it can)."""
+        if self.cfg.start_paused and not (self.have_command and self.have_mission):
+            missing = [
+                what
+                for what, ok in (("command", self.have_command), ("mission", self.have_mission))
+                if not ok
+            ]
+            waiting = " and the first ".join(missing)
+            return f"paused at t={self.sim.time_s:.3f} s until the first {waiting} arrive"
+        if self.awaiting_plan:
+            return (
+                f"paused at t={self.sim.time_s:.3f} s for planning: waiting for "
+                f"{topics.TRAJECTORY} or a rejected/failed status"
+            )
+        if self.tick not in self.commands:
+            t_k = self.tick * self.cfg.control_period_s
+            return f"waiting for the command stamped t={t_k:.3f} s on {topics.ACTUATOR_CMD}"
+        return ""
+
+    def _step_lockstep(self) -> None:
+        if not self.lockstep:
+            return
+        for _ in range(MAX_TICKS_PER_CALLBACK):
+            reason = self._blocked()
+            if reason:
+                self._note_wait(reason)
+                return
+            self._wait_since = None
+            cmd = self.commands.pop(self.tick)
+            for k in [k for k in self.commands if k < self.tick]:
+                del self.commands[k]
+            t_next = (self.tick + 1) * self.cfg.control_period_s
+            for i in range(self.chunks):
+                if i == self.chunks - 1:
+                    self.sim.advance(cmd, t_next - self.sim.time_s)  # land on the grid
+                else:
+                    self.sim.advance(cmd, self.chunk_s)
+                self._publish_now()
+            self.tick += 1
+
+    def _note_wait(self, reason: str) -> None:
+        now = time.monotonic()
+        if self._wait_since is None or reason != self._last_wait_reason:
+            self._wait_since = now
+            self._last_wait_reason = reason
+            if reason.startswith("paused"):
+                self.get_logger().info(reason)
+                self._last_wait_log = now
+            return
+        waited = now - self._wait_since
+        period = self.cfg.wait_log_period_s
+        if waited >= period and now - self._last_wait_log >= period:
+            self.get_logger().warning(f"{reason} (for {waited:.1f} s of wall time)")
+            self._last_wait_log = now
+
+    def _on_republish(self) -> None:
+        if self.lockstep:
+            reason = self._blocked()
+            if reason:
+                self._note_wait(reason)
+                self._publish_now()
+            else:
+                self._step_lockstep()
+        elif self._rt_waiting():
+            self._publish_now()
+
+    # --- realtime ---------------------------------------------------------------------------
+
+    def _rt_waiting(self) -> bool:
+        return self.cfg.start_paused and not self.have_command
+
+    def _on_realtime(self) -> None:
+        if self._rt_waiting():
+            return
+        now = time.monotonic()
+        if self._rt_wall0 is None:
+            self._rt_wall0 = now
+            self._rt_sim0 = self.sim.time_s
+        target = self._rt_sim0 + (now - self._rt_wall0) * self.cfg.rate_factor
+        # Before the first command (start_paused false) the rotors hold their hover speed.
+        cmd = self.latest_command if self.latest_command is not None else self._hover
+        for _ in range(MAX_TICKS_PER_CALLBACK):
+            if self.sim.time_s + 0.5 * self.chunk_s > target:
+                break
+            self.sim.advance(cmd, self.chunk_s)
+            self._publish_now()
+
+    # --- helpers ----------------------------------------------------------------------------
+
+    def _warn_throttled(self, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn >= self.cfg.wait_log_period_s:
+            self.get_logger().warning(text)
+            self._last_warn = now
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node: SimNode | None = None
+    code = 0
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except QuadError as exc:
+        print(f"quad_sim: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
