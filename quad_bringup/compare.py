@@ -5,7 +5,7 @@ One table and overlaid plots across recorded runs, so that "paper vs tuned gains
 as ``quad report`` does (:func:`quad_bringup.analysis.analyse`). Writes ``compare.md`` (the
 table and the figures), ``compare.json`` and the PNG figures into ``DIR`` (default
 ``compare`` beside the first bag); prints the table (markdown) unless ``--json`` or
-``--quiet``.
+``--quiet``. ``--table-only`` skips the figures (fast, for many bags).
 
 Exit status: 0 when the comparison was written, 2 when a bag cannot be read or the
 arguments do not fit.
@@ -110,7 +110,7 @@ def markdown(
 
 
 def compare(
-    bags: Sequence[Path], out_dir: Path, labels: Sequence[str]
+    bags: Sequence[Path], out_dir: Path, labels: Sequence[str], with_figures: bool = True
 ) -> tuple[list[RunMetrics], dict[str, Path]]:
     """Analyse every bag and write the overlaid figures, ``compare.md`` and ``compare.json``."""
     from quad_bringup import figures as fg
@@ -126,7 +126,7 @@ def compare(
         metrics.append(mt)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
-    if all(r.state_stamp_s.size for r in runs):
+    if with_figures and all(r.state_stamp_s.size for r in runs):
         paths = fg.write_all(fg.compare_figures(runs, series), out_dir)
     body = {
         "runs": [{"label": lb} | mt.to_dict() for lb, mt in zip(labels, metrics, strict=True)],
@@ -147,6 +147,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="output directory")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
+    parser.add_argument(
+        "--table-only", action="store_true", help="no figures: the table (and JSON) only"
+    )
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     bags: list[Path] = args.bags
     try:
@@ -156,7 +159,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     out = args.out if args.out is not None else bags[0].parent / "compare"
     try:
-        metrics, paths = compare(bags, out, labels)
+        metrics, paths = compare(bags, out, labels, with_figures=not args.table_only)
     except BagError as exc:
         print(f"quad compare: {exc}", file=sys.stderr)
         return 2
@@ -169,7 +172,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps(body, sort_keys=True))
     elif not args.quiet:
         print(markdown_table(labels, metrics))
-        print(f"\nfigures and compare.md in {out}")
+        print(f"\n{'compare.md' if args.table_only else 'figures and compare.md'} in {out}")
     return 0
 
 

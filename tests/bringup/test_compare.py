@@ -79,8 +79,10 @@ def test_compare_prints_the_table_and_checks_arguments(
     two_runs: tuple[list[Path], list[Flight]], tmp_path: Path, capsys: Any
 ) -> None:
     bags, _ = two_runs
-    assert compare.main([*map(str, bags), "--out", str(tmp_path / "c")]) == 0
+    assert compare.main([*map(str, bags), "--out", str(tmp_path / "c"), "--table-only"]) == 0
     text = capsys.readouterr().out
+    assert (tmp_path / "c" / "compare.md").is_file()
+    assert not list((tmp_path / "c").glob("*.png"))
     assert text.splitlines()[0].startswith("| run | mission | basis | verdict | terminal error |")
     assert "| wide | obstacle | laguerre | PASS |" in text
     assert "| close | obstacle | laguerre | PASS |" in text

@@ -277,11 +277,23 @@ def obstacle_bag(tmp_path_factory: pytest.TempPathFactory, obstacle_flight: Flig
     return write_bag(tmp_path_factory.mktemp("bags") / "obstacle-synthetic", obstacle_flight)
 
 
+@dataclass(frozen=True)
+class ReportRun:
+    """`quad report BAG --json` run once per module: its output directory and JSON."""
+
+    out: Path
+    printed: dict[str, Any]
+
+
 @pytest.fixture(scope="module")
-def obstacle_report(obstacle_bag: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("report")
-    assert report.main([str(obstacle_bag), "--out", str(out), "--quiet"]) == 0
-    return out
+def obstacle_report(obstacle_bag: Path) -> ReportRun:
+    import contextlib
+    import io
+
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert report.main([str(obstacle_bag), "--json"]) == 0
+    return ReportRun(obstacle_bag / "report", json.loads(printed.getvalue()))
 
 
 # --- adapters agree with quad_msgs_py.convert -----------------------------------------------
@@ -432,13 +444,14 @@ def _non_background_fraction(path: Path) -> float:
     return float(np.mean(np.any(img < 0.95, axis=2)))
 
 
-def test_report_writes_every_figure_and_a_page(obstacle_report: Path) -> None:
+def test_report_writes_every_figure_and_a_page(obstacle_report: ReportRun) -> None:
     import matplotlib.image as mpimg
 
-    page = (obstacle_report / "report.md").read_text()
+    out = obstacle_report.out
+    page = (out / "report.md").read_text()
     expected = ("altitude", "path3d", "path_views", "states", "inputs", "tracking_error", "rotors")
     for name in expected:
-        png = obstacle_report / f"{name}.png"
+        png = out / f"{name}.png"
         assert png.is_file(), name
         assert f"![{name}]({name}.png)" in page
         img = np.asarray(mpimg.imread(png))[:, :, :3]
@@ -447,7 +460,7 @@ def test_report_writes_every_figure_and_a_page(obstacle_report: Path) -> None:
         assert _non_background_fraction(png) > 0.02, name
     assert "**Verdict: PASS**" in page and "PARTIAL" not in page
     assert "| terminal error |" in page and "sphere (3, 0, 0) r 1 m" in page
-    body = json.loads((obstacle_report / "metrics.json").read_text())
+    body = json.loads((out / "metrics.json").read_text())
     assert body["passed"] is True and set(body["figures"]) == set(expected)
 
 
@@ -514,11 +527,11 @@ def test_top_view_draws_the_path_around_the_sphere(obstacle_bag: Path, tmp_path:
     assert not _colour_near(img, rc_c, figures.FLOWN, radius=3).any()
 
 
-def test_path3d_draws_the_sphere_wireframe_and_the_path(obstacle_report: Path) -> None:
+def test_path3d_draws_the_sphere_wireframe_and_the_path(obstacle_report: ReportRun) -> None:
     import matplotlib.image as mpimg
     from matplotlib.colors import to_rgb
 
-    img = np.asarray(mpimg.imread(obstacle_report / "path3d.png"))[:, :, :3]
+    img = np.asarray(mpimg.imread(obstacle_report.out / "path3d.png"))[:, :, :3]
     for colour, at_least in ((figures.FLOWN, 300), (figures.GOAL, 20)):
         near = np.linalg.norm(img - np.array(to_rgb(colour)), axis=2) < 0.15
         assert near.sum() > at_least, colour
@@ -598,16 +611,16 @@ def test_partial_bag_reports_what_is_there(obstacle_flight: Flight, tmp_path: Pa
 
 
 def test_report_json_default_output_and_errors(
-    obstacle_bag: Path, tmp_path: Path, capsys: Any
+    obstacle_bag: Path, obstacle_report: ReportRun, tmp_path: Path, capsys: Any
 ) -> None:
-    bag = tmp_path / "copy"
-    shutil.copytree(obstacle_bag, bag)
-    assert report.main([str(bag), "--json"]) == 0
-    body = json.loads(capsys.readouterr().out)
+    body = obstacle_report.printed
     assert body["mission"] == "obstacle" and body["passed"] is True
-    assert body["report"] == str(bag / "report" / "report.md")  # default: inside the bag
-    assert (bag / "report" / "report.md").is_file()
+    assert body["report"] == str(obstacle_bag / "report" / "report.md")  # default: in the bag
     assert not any(isinstance(v, float) and not math.isfinite(v) for v in body.values())
+    saved = json.loads((obstacle_report.out / "metrics.json").read_text())
+    assert {k: v for k, v in saved.items() if k != "figures"} == {
+        k: v for k, v in body.items() if k != "report"
+    }
     empty = tmp_path / "empty"
     empty.mkdir()
     assert report.main([str(empty)]) == 2
