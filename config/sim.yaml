@@ -31,5 +31,13 @@ voltage_noise_sigma_V: 0.01
 # Dryden correlation time T = L / max(airspeed, V_min) (quad_sim/wind.py).
 gust_min_airspeed_mps: 1.0
 
+# --- collisions ---------------------------------------------------------------------------
+# Obstacle clearance as in quad_msgs_py.mission (vehicle radius counted). A shaft's clearance
+# below its top is radius - distance to the axis, so with 0.0 (the contract) any dip below
+# the top plane outside the shaft -- e.g. hovering on the start pad at z = top = 0 in the
+# well mission -- is reported as a shaft collision. A positive value lowers the top plane
+# by that much for collision checks only (ground contact near the rim is not a wall hit).
+shaft_top_tolerance_m: 0.0
+
 # --- mission -----------------------------------------------------------------------------
 mission: ""                  # optional at start: a catalogue name (well) or inline YAML

@@ -44,8 +44,15 @@ def obstacle_kind(obstacle: Obstacle) -> str:
     return "shaft"
 
 
-def clearances_m(obstacle: Obstacle, pos_w_m: FloatArray) -> FloatArray:
-    """Vectorised ``obstacle.clearance_m`` for positions of shape ``(n, 3)``."""
+def clearances_m(
+    obstacle: Obstacle, pos_w_m: FloatArray, shaft_top_tolerance_m: float = 0.0
+) -> FloatArray:
+    """Vectorised ``obstacle.clearance_m`` for positions of shape ``(n, 3)``.
+
+    ``shaft_top_tolerance_m`` > 0 treats a shaft's top plane as that much lower (ground
+    contact near the rim, e.g. hovering on the start pad at z = top, is not a wall hit);
+    0 is exactly the contract's semantics.
+    """
     p = np.atleast_2d(np.asarray(pos_w_m, dtype=float))
     if isinstance(obstacle, Sphere):
         d = np.linalg.norm(p - np.asarray(obstacle.center_w_m), axis=1)
@@ -55,15 +62,21 @@ def clearances_m(obstacle: Obstacle, pos_w_m: FloatArray) -> FloatArray:
         return np.asarray(horizontal - obstacle.radius_m, dtype=float)
     assert isinstance(obstacle, Shaft)
     inside = obstacle.radius_m - horizontal
-    return np.where(p[:, 2] >= obstacle.top_z_m, np.inf, inside)
+    return np.where(p[:, 2] >= obstacle.top_z_m - shaft_top_tolerance_m, np.inf, inside)
 
 
 class CollisionMonitor:
     """Tracks contacts over a flight: one event each time the vehicle enters an obstacle."""
 
-    def __init__(self, obstacles: Sequence[Obstacle], vehicle_radius_m: float) -> None:
+    def __init__(
+        self,
+        obstacles: Sequence[Obstacle],
+        vehicle_radius_m: float,
+        shaft_top_tolerance_m: float = 0.0,
+    ) -> None:
         self.obstacles = tuple(obstacles)
         self.vehicle_radius_m = float(vehicle_radius_m)
+        self.shaft_top_tolerance_m = float(shaft_top_tolerance_m)
         self._in_contact = [False] * len(self.obstacles)
         self.events: list[CollisionEvent] = []
         self.min_margin_m = float("inf")
@@ -72,7 +85,8 @@ class CollisionMonitor:
         """Check samples (times ``(n,)``, positions ``(n, 3)``); returns the new events."""
         new: list[CollisionEvent] = []
         for index, obstacle in enumerate(self.obstacles):
-            margin = clearances_m(obstacle, pos_w_m) - self.vehicle_radius_m
+            clearance = clearances_m(obstacle, pos_w_m, self.shaft_top_tolerance_m)
+            margin = clearance - self.vehicle_radius_m
             lowest = float(np.min(margin))
             self.min_margin_m = min(self.min_margin_m, lowest)
             touching = margin < 0.0

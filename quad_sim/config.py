@@ -45,6 +45,7 @@ class SimConfig:
     voltage_noise: bool = True
     voltage_noise_sigma_V: float = 0.01
     gust_min_airspeed_mps: float = 1.0
+    shaft_top_tolerance_m: float = 0.0
     mission: str = ""
 
     def __post_init__(self) -> None:
@@ -66,11 +67,10 @@ class SimConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"{name}: expected a positive number, got {value!r}")
-        if not (math.isfinite(self.voltage_noise_sigma_V) and self.voltage_noise_sigma_V >= 0.0):
-            raise ConfigError(
-                f"voltage_noise_sigma_V: expected a non-negative number, "
-                f"got {self.voltage_noise_sigma_V!r}"
-            )
+        for name in ("voltage_noise_sigma_V", "shaft_top_tolerance_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"{name}: expected a non-negative number, got {value!r}")
         if self.state_rate_hz < self.control_rate_hz:
             raise ConfigError(
                 f"state_rate_hz: expected at least control_rate_hz ({self.control_rate_hz}), "

@@ -121,7 +121,9 @@ class Simulation:
         """
         self.mission = mission
         obstacles: Sequence[Obstacle] = mission.obstacles if mission is not None else ()
-        self._monitor = CollisionMonitor(obstacles, self.vehicle.collision_radius_m)
+        self._monitor = CollisionMonitor(
+            obstacles, self.vehicle.collision_radius_m, self.config.shaft_top_tolerance_m
+        )
         wind = mission.wind if mission is not None else None
         drift = np.asarray(wind.drift_w_mps if wind is not None else (0.0, 0.0, 0.0), dtype=float)
         self._drift_w = drift if self.config.wind_drift else np.zeros(3)

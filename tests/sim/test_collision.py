@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -193,3 +194,28 @@ def test_monitor_reports_an_initial_contact_once() -> None:
     assert len(monitor.check(times, inside)) == 1
     assert monitor.check(times + 0.3, inside) == []  # still in contact: no new event
     assert monitor.min_margin_m == pytest.approx(-1.1)
+
+
+def test_shaft_top_tolerance_ignores_ground_level_dips(
+    dragless: VehicleParams, calm: SimConfig, catalog: MissionCatalog
+) -> None:
+    """The well mission starts on the top plane: a 1 cm/s sink there is a collision under
+    the contract (tolerance 0) and not with a 5 cm tolerance; a real wall hit still is."""
+    shaft = (Shaft((10.0, 0.0), 2.0, 0.0),)
+    kwargs = {"start": (0.0, 0.0, 0.0), "velocity": (0.0, 0.0, -0.01), "duration_s": 2}
+    strict = cruise(dragless, calm, shaft, catalog, **kwargs)
+    assert len(strict.collisions) == 1
+    assert strict.collisions[0].clearance_m == pytest.approx(2.0 - 10.0 - 0.08, abs=1e-6)
+    lenient_cfg = dataclasses.replace(calm, shaft_top_tolerance_m=0.05)
+    lenient = cruise(dragless, lenient_cfg, shaft, catalog, **kwargs)
+    assert lenient.collisions == ()
+    wall = cruise(
+        dragless,
+        lenient_cfg,
+        shaft,
+        catalog,
+        start=(10.0, 0.0, -2.0),
+        velocity=(0.0, 0.5, 0.0),
+        duration_s=5,
+    )
+    assert len(wall.collisions) == 1
