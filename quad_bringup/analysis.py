@@ -320,7 +320,8 @@ class Series:
     goal_distance_m: FloatArray  # (N,)
     clearance_m: FloatArray  # (N, n_obstacles), vehicle radius counted
     cmd_states: FloatArray  # (M, 12) state interpolated at the command stamps
-    inputs: FloatArray  # (M, 4) commanded [u1, phi_dd, theta_dd, psi_dd]
+    inputs: FloatArray  # (M, 4) [u1, phi_dd, theta_dd, psi_dd] delivered, hold mean (motor lag)
+    inputs_cmd: FloatArray  # (M, 4) the same from the raw commands (no motor lag)
     ref_inputs: FloatArray  # (M, 4) reference inputs at the command stamps
 
 
@@ -343,9 +344,13 @@ def derive_series(run: RunData, vehicle: VehicleParams) -> Series:
         goal_dist = np.full(pos.shape[0], np.nan)
         clear = np.zeros((pos.shape[0], 0))
     cmd_x = _interp_rows(run.command_stamp_s, run.state_stamp_s, run.states)
-    inputs = m.inputs_from_rotor_speeds(vehicle, run.rotor_speed_cmd_rad_s, cmd_x)
+    inputs_cmd = m.inputs_from_rotor_speeds(vehicle, run.rotor_speed_cmd_rad_s, cmd_x)
+    w2_mean = m.hold_mean_squared_speeds(
+        run.command_stamp_s, run.rotor_speed_cmd_rad_s, vehicle.motor_time_constant_s
+    )
+    inputs = m.inputs_from_squared_speeds(vehicle, w2_mean, cmd_x)
     _, ref_u = m.reference_in_force(run.trajectories, run.command_stamp_s)
-    return Series(ref_x, pos_err, att_err, goal_dist, clear, cmd_x, inputs, ref_u)
+    return Series(ref_x, pos_err, att_err, goal_dist, clear, cmd_x, inputs, inputs_cmd, ref_u)
 
 
 # --- metrics --------------------------------------------------------------------------------

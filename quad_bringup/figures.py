@@ -6,8 +6,11 @@
 * ``path_views``: the same path seen from above (x-y) and from the side (x-z), obstacle
   outlines inflated by nothing (the clearance numbers count the vehicle radius);
 * ``states``: the 12 states of eq. 10 vs time, reference dashed, flown solid;
-* ``inputs``: the 4 inputs of eq. 12, reference dashed, commanded solid (derived from the
-  rotor commands, :func:`quad_bringup.metrics.inputs_from_rotor_speeds`);
+* ``inputs``: the 4 inputs of eq. 12, reference dashed; solid, what the rotors deliver on
+  average over each control period (the recorded rotor commands through first-order motors,
+  the mixer of eqs. 6-9 and eq. 14 at the recorded state,
+  :func:`quad_bringup.metrics.hold_mean_squared_speeds`); light grey, the same map applied
+  to the raw commands (which include the LQR's motor-lag lead);
 * ``tracking_error``: position and attitude error to the reference, distance to the goal;
 * ``rotors``: the four rotor speed commands with the hover speed and the limits.
 
@@ -38,6 +41,7 @@ FLOWN = "tab:blue"
 REFERENCE = "black"
 GOAL = "tab:red"
 OBSTACLE = "tab:gray"
+RAW = "#b0b0b0"
 DPI = 100
 RUN_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 
@@ -295,20 +299,22 @@ def states_figure(run: RunData, series: Series) -> Figure:
 
 
 def inputs_figure(run: RunData, series: Series) -> Figure:
-    """The inputs of eq. 12: reference dashed, commanded solid (from the rotor commands)."""
+    """The inputs of eq. 12: reference dashed, delivered solid, raw commands light grey."""
     fig = _figure(10.0, 7.0)
     axes = fig.subplots(2, 2, sharex=True)
     t = run.command_stamp_s
     scale = np.array([1.0, 180.0 / np.pi, 180.0 / np.pi, 180.0 / np.pi])
     for i in range(4):
         ax = axes[i // 2, i % 2]
+        ax.step(t, series.inputs_cmd[:, i] * scale[i], where="post", color=RAW, lw=0.8)
         ax.plot(t, series.ref_inputs[:, i] * scale[i], color=REFERENCE, ls="--", lw=1.0)
-        ax.step(t, series.inputs[:, i] * scale[i], where="post", color=FLOWN, lw=1.2)
+        ax.step(t, series.inputs[:, i] * scale[i], where="post", color=FLOWN, lw=1.4)
         ax.set_ylabel(INPUT_LABELS[i])
         ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("Time (seconds)")
-    axes[0, 0].plot([], [], color=FLOWN, label="commanded (rotor commands, mixer^-1, eq. 14)")
+    axes[0, 0].plot([], [], color=FLOWN, label="delivered: hold mean with motor lag")
+    axes[0, 0].plot([], [], color=RAW, label="raw rotor commands (LQR lead included)")
     axes[0, 0].plot([], [], color=REFERENCE, ls="--", label="reference (flatness)")
     axes[0, 0].legend(loc="best", fontsize=8)
     fig.suptitle(_title(run, "Inputs (eq. 12)"))

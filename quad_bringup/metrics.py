@@ -151,31 +151,77 @@ def tolerance_times_s(
     return first, settled
 
 
-def inputs_from_rotor_speeds(
-    vehicle: VehicleParams, rotor_speed_rad_s: FloatArray, states: FloatArray
+def inputs_from_squared_speeds(
+    vehicle: VehicleParams, squared_speed_rad2_s2: FloatArray, states: FloatArray
 ) -> FloatArray:
-    """The paper's inputs ``[u1, phi_dd, theta_dd, psi_dd]`` (eq. 12) a rotor command gives.
+    """The paper's inputs ``[u1, phi_dd, theta_dd, psi_dd]`` (eq. 12) from squared rotor speeds.
 
     Forward model of the sim's rigid body: the mixer (eqs. 6-9) gives thrust and body
     torques from the squared speeds, ``u1 = T / m``; Euler's equation gives the body angular
     acceleration ``J^-1 (tau - omega x J omega)`` and the kinematics of eq. 14 turn it into
-    Euler-angle accelerations at the given (N, 12) states. Motor lag and drag are left out:
-    these are the *commanded* inputs, what the LQR asked for after the rotor-speed limits.
+    Euler-angle accelerations at the given (N, 12) states. Drag and voltage noise are left
+    out (nominal model).
     """
-    w = np.asarray(rotor_speed_rad_s, dtype=float).reshape(-1, 4)
+    w2 = np.asarray(squared_speed_rad2_s2, dtype=float).reshape(-1, 4)
     x = np.asarray(states, dtype=float).reshape(-1, 12)
-    wrench = (np.asarray(vehicle.mixer) @ (w**2).T).T  # [T, tau_x, tau_y, tau_z]
+    wrench = (np.asarray(vehicle.mixer) @ w2.T).T  # [T, tau_x, tau_y, tau_z]
     inertia = np.asarray(vehicle.inertia_kg_m2, dtype=float)
     inertia_inv = np.linalg.inv(inertia)
-    out = np.full((w.shape[0], 4), np.nan)
+    out = np.full((w2.shape[0], 4), np.nan)
     out[:, 0] = wrench[:, 0] / vehicle.mass_kg
-    for k in range(w.shape[0]):
+    for k in range(w2.shape[0]):
         euler, rate = x[k, 6:9], x[k, 9:12]
         if not (np.all(np.isfinite(euler)) and np.all(np.isfinite(rate))):
             continue
         omega = attitude.body_rates_from_euler_rates(euler, rate)
         omega_dot = inertia_inv @ (wrench[k, 1:4] - np.cross(omega, inertia @ omega))
         out[k, 1:4] = attitude.euler_acc_from_body_acc(euler, rate, omega_dot)
+    return out
+
+
+def inputs_from_rotor_speeds(
+    vehicle: VehicleParams, rotor_speed_rad_s: FloatArray, states: FloatArray
+) -> FloatArray:
+    """Inputs (eq. 12) that rotor speeds give at the states (see
+    :func:`inputs_from_squared_speeds`); with the *commands*, this inverts the LQR's mixer."""
+    w = np.asarray(rotor_speed_rad_s, dtype=float)
+    return inputs_from_squared_speeds(vehicle, w**2, states)
+
+
+def hold_intervals_s(stamp_s: FloatArray) -> FloatArray:
+    """Length of each zero-order hold: to the next command, the median for the last one."""
+    stamp = np.asarray(stamp_s, dtype=float).reshape(-1)
+    gaps = np.diff(stamp)
+    last = float(np.median(gaps)) if gaps.size else 0.0
+    return np.append(gaps, last)
+
+
+def hold_mean_squared_speeds(
+    stamp_s: FloatArray, rotor_speed_cmd_rad_s: FloatArray, time_constant_s: float
+) -> FloatArray:
+    """Mean of ``w^2`` over each hold for first-order motors ``w' = (c - w) / tau``.
+
+    The rotors start at the first command (as the LQR's lag compensator assumes) and follow
+    the exact solution ``w(t) = c + (w0 - c) e^(-t/tau)`` over each hold, whose square
+    averages to ``c^2 + 2 c (w0 - c) b1 + (w0 - c)^2 b2`` with
+    ``b_n = tau / (n dt) (1 - e^(-n dt / tau))``. Thrust and torques are linear in ``w^2``,
+    so these give the inputs the rotors deliver on average over each control period (the
+    LQR commands a lead to cancel the lag, so the raw commands overstate the changes).
+    """
+    c = np.asarray(rotor_speed_cmd_rad_s, dtype=float).reshape(-1, 4)
+    if c.shape[0] == 0 or time_constant_s <= 0.0:
+        return np.asarray(c**2, dtype=float)
+    dt = hold_intervals_s(stamp_s)
+    out = np.empty_like(c)
+    w0 = c[0].copy()
+    for k in range(c.shape[0]):
+        h = max(float(dt[k]), 1e-12)
+        r = h / time_constant_s
+        b1 = (1.0 - math.exp(-r)) / r
+        b2 = (1.0 - math.exp(-2.0 * r)) / (2.0 * r)
+        d = w0 - c[k]
+        out[k] = c[k] ** 2 + 2.0 * c[k] * d * b1 + d**2 * b2
+        w0 = c[k] + d * math.exp(-r)
     return out
 
 
@@ -195,9 +241,7 @@ def time_at_limits_s(
     w = np.asarray(rotor_speed_rad_s, dtype=float).reshape(-1, 4)
     if stamp.size == 0:
         return 0.0, np.zeros(4)
-    gaps = np.diff(stamp)
-    last = float(np.median(gaps)) if gaps.size else 0.0
-    hold = np.append(gaps, last)
+    hold = hold_intervals_s(stamp)
     at = (w <= min_rad_s + atol_rad_s) | (w >= max_rad_s - atol_rad_s)
     per_rotor = np.asarray((at * hold[:, None]).sum(axis=0), dtype=float)
     return float((np.any(at, axis=1) * hold).sum()), per_rotor

@@ -153,8 +153,10 @@ def markdown(mt: RunMetrics, figures: dict[str, str]) -> str:
         "path_views": "Flight path seen from above and from the side",
         "states": "The 12 states of eq. 10 (reference dashed, flown solid)",
         "inputs": (
-            "The inputs of eq. 12: reference dashed; solid = inputs the rotor commands give "
-            "through the mixer (eqs. 6-9) and eq. 14 at the recorded state (motor lag ignored)"
+            "The inputs of eq. 12: reference dashed; solid = what the rotors deliver on average "
+            "over each control period (recorded commands through the first-order motor model, "
+            "the mixer of eqs. 6-9 and eq. 14 at the recorded state); grey = the same map on "
+            "the raw commands"
         ),
         "tracking_error": "Tracking error and distance to the goal",
         "rotors": "Rotor speed commands with hover speed and limits",

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from numpy.polynomial import Polynomial
 
-from quad_bringup import analysis, bagio, figures, report
+from quad_bringup import analysis, bagio, figures, metrics, report
 from quad_msgs_py import attitude, load_catalog, load_vehicle, parse_mission, topics
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
 from quad_planner.flatness import attitude_from_flat, reference_from_flat
@@ -406,7 +406,20 @@ def test_metrics_agree_with_hand_computation(obstacle_bag: Path, obstacle_flight
     # the inputs recovered from the rotor commands are the inputs they were made from
     ok = np.ones(f.t_cmd.size, dtype=bool)
     ok[list(SATURATED_TICKS)] = False
-    np.testing.assert_allclose(series.inputs[ok], f.u_chosen[ok], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(series.inputs_cmd[ok], f.u_chosen[ok], rtol=1e-9, atol=1e-9)
+    # delivered inputs: w^2 of first-order motors averaged numerically over each hold
+    tau = VEHICLE.motor_time_constant_s
+    w0, w2_mean = f.rotor[0].copy(), np.empty_like(f.rotor)
+    for k in range(f.t_cmd.size):
+        s = np.linspace(0.0, CMD_DT_S, 4001)[:, None]
+        w = f.rotor[k] + (w0 - f.rotor[k]) * np.exp(-s / tau)
+        w2_mean[k] = np.trapezoid(w**2, s[:, 0], axis=0) / CMD_DT_S
+        w0 = w[-1]
+    kt = VEHICLE.thrust_coeff_N_s2_per_rad2
+    u1 = kt * w2_mean.sum(axis=1) / VEHICLE.mass_kg
+    np.testing.assert_allclose(series.inputs[:, 0], u1, rtol=1e-7)
+    delivered = metrics.inputs_from_squared_speeds(VEHICLE, w2_mean, f.states[::5])
+    np.testing.assert_allclose(series.inputs, delivered, rtol=1e-6, atol=1e-6)
     assert mt.input_rms["u1"] == pytest.approx(
         np.sqrt(np.mean((series.inputs[:, 0] - VEHICLE.gravity_mps2) ** 2))
     )
