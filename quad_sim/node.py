@@ -20,8 +20,9 @@ each mission message it stays paused until a new trajectory arrives or the plann
 ``/clock(t)`` then ``state(t)`` and the wind after each chunk.
 
 **Realtime**: a steady wall timer paces sim time at ``rate_factor`` x wall time and holds
-the newest command (ZOH); if commands stop, the last one keeps being integrated. With
-``start_paused`` it waits for the first command.
+the newest command (ZOH); if commands stop, the last one keeps being integrated. It starts
+at once (``start_paused`` is a lockstep setting): until the first command arrives the
+rotors are held at hover speed, so a controller whose timer runs on ``/clock`` can start.
 
 A mission message sets the wind and obstacles once its plan arrives (a rejected or failed
 mission leaves the previous one in force); the ``mission`` parameter sets them from t = 0.
@@ -261,6 +262,9 @@ class SimNode(Node):
             return
         if event.source == SOURCE or event.event not in ("rejected", "failed"):
             return
+        pending = self.pending_mission
+        if pending is not None and event.mission and event.mission != pending.name:
+            return  # about another request (e.g. an invalid one this node ignored)
         if self.pending_mission is not None or self.awaiting_plan:
             self.get_logger().info(
                 f"planner {event.event} the mission ({event.reason}): previous wind and "
@@ -348,17 +352,10 @@ class SimNode(Node):
                 self._publish_now()
             else:
                 self._step_lockstep()
-        elif self._rt_waiting():
-            self._publish_now()
 
     # --- realtime ---------------------------------------------------------------------------
 
-    def _rt_waiting(self) -> bool:
-        return self.cfg.start_paused and not self.have_command
-
     def _on_realtime(self) -> None:
-        if self._rt_waiting():
-            return
         now = time.monotonic()
         if self._rt_wall0 is None:
             self._rt_wall0 = now

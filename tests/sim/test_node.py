@@ -23,7 +23,6 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_msgs_py import convert, topics
-from quad_msgs_py.mission import load_catalog, parse_mission
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_sim.core import Simulation, hover_command, load_sim_config
@@ -202,8 +201,6 @@ def test_mission_applies_with_its_plan_and_collisions_are_reported(graph: Any) -
 
 
 def test_wind_follows_the_mission_in_realtime(graph: Any) -> None:
-    catalog = load_catalog()
-    well = parse_mission("well", catalog)
     sim, driver, ex = graph(
         clock_mode="realtime",
         rate_factor=4,  # an integer: numeric parameters take ints or floats
@@ -218,7 +215,13 @@ def test_wind_follows_the_mission_in_realtime(graph: Any) -> None:
     assert 0.3 < wall < 2.0  # 2 s of sim time at 4x real time is ~0.5 s of wall time
     # No command was ever sent: the rotors hold hover; the vertical mission's wind blows.
     assert driver.winds[-1][1] == pytest.approx(0.01, abs=0.05)
-    del well
+    assert abs(driver.states[-1].pos_w_m[2]) < 0.02  # carried by the vertical gusts only
+    # One command, then silence: the sim keeps integrating it (climbing), paced by the wall.
+    driver.command(driver.latest_clock(), hover_command(load_vehicle()) * 1.02)
+    assert spin_until(ex, lambda: driver.latest_clock() >= 4.0, timeout_s=5.0)
+    climb = [s.pos_w_m[2] for s in driver.states if s.stamp_s > 3.0]
+    assert climb[-1] > 0.1
+    assert np.all(np.diff(climb) > 0.0)
 
 
 def test_cross_process_lockstep_and_clean_signal_exit() -> None:
