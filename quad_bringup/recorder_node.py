@@ -18,14 +18,16 @@ What it does, and why:
 * **Log time = receive time**, as ``ros2 bag record`` does, on the ROS clock. With
   ``use_sim_time`` (always, in simulation) that is sim time: a run's bag is on the sim's
   timeline, lockstep runs at any wall speed give the same timeline, and replay at rate 1
-  takes the flight's duration. The sim time used is the newest ``/clock`` message *this
-  recorder has processed* (a ``/clock`` message is logged at its own time), not the node
+  takes the flight's duration. The sim time of a message is the newest ``/clock`` that
+  *arrived before it* (a ``/clock`` message is logged at its own time), not the node
   clock: the node clock is updated by a separate depth-1 subscription and runs ahead of a
-  backlog, which would stamp queued messages late. So log times never run backwards in the
-  file and messages keep their order relative to ``/clock``. Without sim time (or before
-  the first ``/clock``) it is the node clock. **Publish time** = the header stamp of
-  messages that begin with a Header (or a Time: ``/clock``), else the log time; for
-  analysis use the header stamps (deterministic in lockstep), for ordering the log time.
+  backlog. Messages are recorded in the order of the middleware's reception timestamps
+  (see ``_on_message``), so even when the recorder lags, a state published right after
+  ``/clock(t)`` is logged at t (its header stamp). Without sim time the log time is that
+  reception timestamp (system time). Log times never run backwards in the file.
+  **Publish time** = the header stamp of messages that begin with a Header (or a Time:
+  ``/clock``), else the log time; for analysis use the header stamps (deterministic in
+  lockstep), for ordering and replay the log time.
 * **No silent loss**: per topic the number of messages received and written and a check of
   the DDS publication sequence numbers (gaps = samples that never arrived) go to
   ``recorder_summary.json`` (rewritten every ``summary_period_s``, final at exit with
@@ -80,6 +82,7 @@ class RecorderConfig:
     summary_period_s: float = 1.0
     discovery_period_s: float = 0.25
     queue_depth: int = 1000
+    max_batch: int = 2000
 
     def __post_init__(self) -> None:
         if self.compression not in bagio.COMPRESSIONS:
@@ -90,10 +93,10 @@ class RecorderConfig:
         for name in ("flush_period_s", "summary_period_s", "discovery_period_s"):
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f"{name}: expected > 0 s, got {getattr(self, name)}")
-        if self.chunk_size_bytes <= 0 or self.queue_depth <= 0:
+        if min(self.chunk_size_bytes, self.queue_depth, self.max_batch) <= 0:
             raise ConfigError(
-                "chunk_size_bytes, queue_depth: expected > 0, got "
-                f"{self.chunk_size_bytes}, {self.queue_depth}"
+                "chunk_size_bytes, queue_depth, max_batch: expected > 0, got "
+                f"{self.chunk_size_bytes}, {self.queue_depth}, {self.max_batch}"
             )
         try:
             re.compile(self.topics_regex)
@@ -287,27 +290,60 @@ class RecorderNode(Node):
         self._stamped[name] = bagio.definition_has_leading_stamp(msgdef)
 
     def _on_message(self, name: str, data: bytes, info: dict[str, Any]) -> None:
+        """Executor callback: record this message and every other one already queued.
+
+        rclpy's executor costs far more per message than recording does (a wait set and a
+        coroutine each), so once woken the recorder takes the backlog of all its
+        subscriptions itself, round-robin, and records the batch in order of the
+        middleware's reception timestamps: arrival order across topics even when the
+        recorder lags, hence the right sim time for each message.
+        """
+        batch = [(name, data, info)]
+        self._take_backlog(batch)
+        if len(batch) > 1:
+            batch.sort(key=lambda item: item[2].get("received_timestamp") or 0)
+        for item in batch:
+            self._record(*item)
+        if time.monotonic() - self._last_flush >= self.config.flush_period_s:
+            self._flush()
+
+    def _take_backlog(self, batch: list[tuple[str, bytes, dict[str, Any]]]) -> None:
+        subs = [(n, s) for n, s in self._subs.items() if s is not None]
+        while len(batch) < self.config.max_batch:
+            taken = 0
+            for name, sub in subs:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                if got is not None:
+                    batch.append((name, got[0], got[1]))
+                    taken += 1
+            if not taken:
+                return
+
+    def _record(self, name: str, data: bytes, info: dict[str, Any]) -> None:
         tally = self._tallies[name]
         tally.received += 1
-        tally.on_sequence(info.get("publication_sequence_number"))
+        seq = info.get("publication_sequence_number")
+        tally.on_sequence(seq)
         try:
             if not self._bag.has_topic(name):
                 self._register(name)
             stamp_ns = bagio.leading_stamp_ns(data) if self._stamped[name] else None
-            if self._sim_time and name == topics.CLOCK and stamp_ns is not None:
-                self._clock_ns = max(self._clock_ns if self._clock_seen else 0, stamp_ns)
-                self._clock_seen = True
-            log_ns = self._clock_ns if self._clock_seen else self.get_clock().now().nanoseconds
+            if self._sim_time:
+                if name == topics.CLOCK and stamp_ns is not None:
+                    self._clock_ns = max(self._clock_ns if self._clock_seen else 0, stamp_ns)
+                    self._clock_seen = True
+                log_ns = self._clock_ns if self._clock_seen else self.get_clock().now().nanoseconds
+            else:
+                log_ns = info.get("received_timestamp") or self.get_clock().now().nanoseconds
             # Receive order is the truth: never let a log time run backwards in the file.
             log_ns = self._last_log_ns = max(self._last_log_ns, log_ns)
-            self._bag.write(name, data, log_ns, stamp_ns, info.get("publication_sequence_number"))
+            self._bag.write(name, data, log_ns, stamp_ns, seq)
             tally.written += 1
             self._dirty = True
         except Exception as exc:  # never let one bad message stop the recording
             self._write_errors += 1
             self.get_logger().error(f"{name}: message not written: {exc}")
-        if time.monotonic() - self._last_flush >= self.config.flush_period_s:
-            self._flush()
 
     def _flush(self) -> None:
         if self._dirty and not self._bag.closed:

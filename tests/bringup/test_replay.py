@@ -109,6 +109,10 @@ def test_replay_into_a_running_subscriber_matches_the_bag(ros_context: Any, tmp_
     info = bagio.bag_info(bag_dir)
     recorded = list(bagio.read_bag_raw(bag_dir))
     assert not info.partial and len(recorded) == 2 * STEPS + 4 + 1
+    # Sim-time log times: a state published right after /clock(t) is logged at t.
+    states = [m for m in recorded if m.topic == topics.STATE]
+    assert [m.log_time_ns for m in states] == [m.publish_time_ns for m in states]
+    assert states[-1].log_time_ns == round((STEPS - 1) * SIM_STEP_S * 1e9)
 
     listener = Node("replay_listener", context=ros_context)
     arrivals: list[tuple[float, str, bytes]] = []
