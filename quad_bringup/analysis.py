@@ -396,6 +396,7 @@ class RunMetrics:
     terminal_error_m: float
     time_to_tolerance_since_start_s: float
     settled_since_start_s: float
+    reached_since_start_s: float
     rms_tracking_error_m: float
     max_tracking_error_m: float
     max_tracking_error_at_s: float
@@ -558,6 +559,9 @@ def compute_metrics(
         terminal_error_m=terminal_error,
         time_to_tolerance_since_start_s=first_in,
         settled_since_start_s=settled,
+        reached_since_start_s=next(
+            (e.stamp_s - start for e in run.events if e.event == "reached"), math.nan
+        ),
         rms_tracking_error_m=float(m.rms(ser.pos_error_m)),
         max_tracking_error_m=max_err,
         max_tracking_error_at_s=max_err_at,

@@ -60,6 +60,7 @@ def metric_rows(mt: RunMetrics) -> list[tuple[str, str]]:
         ("terminal error", fmt(mt.terminal_error_m, ".3f", "m")),
         ("time to reach the tolerance", fmt(mt.time_to_tolerance_since_start_s, ".2f", "s")),
         ("settled within the tolerance from", fmt(mt.settled_since_start_s, ".2f", "s")),
+        ("planner reported reached at", fmt(mt.reached_since_start_s, ".2f", "s")),
         ("RMS position tracking error", fmt(mt.rms_tracking_error_m, ".3f", "m")),
         ("max position tracking error", fmt(mt.max_tracking_error_m, ".3f", "m")),
         ("max position tracking error at", fmt(mt.max_tracking_error_at_s, ".2f", "s")),

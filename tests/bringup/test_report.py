@@ -385,6 +385,7 @@ def test_metrics_agree_with_hand_computation(obstacle_bag: Path, obstacle_flight
     flying = f.t_state >= START_S
     first = f.t_state[flying][np.argmax(dist[flying] <= 0.25)]
     assert mt.time_to_tolerance_since_start_s == pytest.approx(first - START_S, abs=1e-9)
+    assert mt.reached_since_start_s == pytest.approx(f.horizon_s + 1.5)
     # tracking error against the exact (analytic) reference; the report interpolates the
     # 0.05 s reference samples, hence the small tolerance
     err = np.linalg.norm(pos - f.ref_states[:, 0:3], axis=1)[flying]
