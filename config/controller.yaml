@@ -29,6 +29,12 @@ defaults:
     u1_min_mps2: 1.0                      # paper section 4.2: keep u1 > 1 (never free fall)
     u1_max_mps2: null                     # null = the vehicle's u1_max (all rotors at max)
     euler_acc_max_rad_s2: [60.0, 60.0, 15.0]
+  # Saturation of large errors before the gain (recovery after a failsafe, a far target):
+  # the law is exactly eq. 5 inside these bounds, and a bounded tilt/thrust request outside.
+  error_limits:
+    horizontal_m: 0.5
+    vertical_m: 0.3
+    velocity_mps: 1.0
   # First-order 25 ms motor lag: command a lead so that the mean rotor speed over each hold
   # interval is the one the tracking law asked for (rotor speeds predicted from the commands).
   motor_lag_compensation: true
@@ -51,12 +57,34 @@ profiles:
     r_diag: [1.0e-5, 1.0e+8, 1.0e+8, 1.0e+8]
   tuned:
     description: >-
-      Bryson's rule: Q_ii = 1 / (allowed error_i)^2, R_jj = 1 / (allowed input_j)^2. Position
-      errors of 10 cm and tilt errors of 0.1 rad are weighed against 3 m/s^2 of extra thrust
-      and 8 rad/s^2 of angular acceleration. This trades actuator activity (and noise
-      amplification) for disturbance rejection: the attitude loop closes at about 3-4 rad/s
-      and the position loop near 1 rad/s, well below the 31 rad/s Nyquist rate of the 10 Hz
-      hold and the 40 rad/s motor bandwidth, so the 10 Hz design keeps its margins, while
-      wind drift, gusts, rotor drag and voltage noise are corrected within a second.
-    allowed_state_error: [0.1, 0.1, 0.1, 0.3, 0.3, 0.3, 0.1, 0.1, 0.1, 0.5, 0.5, 0.5]
-    allowed_input: [3.0, 8.0, 8.0, 4.0]
+      Bryson's rule, Q_ii = 1 / (allowed error_i)^2 and R_jj = 1 / (allowed input_j)^2, for
+      the disturbances of the sim (wind drift, Dryden gusts, voltage noise of about 2 rad/s^2
+      of angular acceleration per 10 Hz tick on this 27 g vehicle). Allowed: 5 cm of
+      horizontal and 3 cm of vertical position error, 0.3 m/s of velocity, 0.1 rad of tilt
+      and 0.5 rad/s of rate, against 3 m/s^2 of extra thrust and 15 rad/s^2 of roll/pitch
+      acceleration (4 for yaw). What it trades: tighter position weights reject the
+      noise-driven wander better (a 10 cm design tracked the planned missions about twice as
+      loosely) but make the sampled loop less tolerant of the thrust-dependent gain of
+      eq. 18 (the tilt disc of eq. 22 of the 10 Hz loop shrinks: 29 deg for the 10 cm
+      design, 20 deg for this one, 0 for a 1 cm one at u1 = 21.3 m/s^2); tighter tilt
+      weights fight the tilt that corrects position and made tracking worse. This choice keeps
+      the tracking error within a few centimetres on the paper's missions and a tilt disc
+      wide enough for them (their plans tilt less than 10 deg). The discrete design at 10 Hz
+      closes the attitude loop at about 8-12 rad/s and the position loop at 3-4 rad/s,
+      below the 31 rad/s Nyquist rate of the hold and the 40 rad/s motor bandwidth.
+    allowed_state_error: [0.05, 0.05, 0.03, 0.3, 0.3, 0.3, 0.1, 0.1, 0.1, 0.5, 0.5, 0.5]
+    allowed_input: [3.0, 15.0, 15.0, 4.0]
+
+# Stability region of eq. 21 and the tilt disc of eq. 22 (`quad stability`; --write-config
+# puts the result in config/stability.yaml, which the planner reads).
+stability:
+  # S is taken over 0.5 < u1 < u1_max with u1_max = this fraction of the vehicle's maximum
+  # thrust per mass: the planner caps the reference thrust at the same fraction (its
+  # thrust_max_fraction, feedback headroom), so these are the operating points a planned
+  # reference can reach. With the full thrust (26.7 m/s^2) the paper's weights are unstable
+  # even level (their horizontal loop loses stability above u1 = 23.7 m/s^2).
+  u1_max_fraction: 0.8
+  grid_step_deg: 2.0        # (theta, phi) grid of the picture and the cross-check
+  u1_samples: 25            # thrust samples over (0.5, u1_max)
+  # r is also tabulated against the upper thrust bound (how r depends on u1_max).
+  u1_max_table_mps2: [10.0, 12.0, 14.0, 16.0, 18.0, 20.0, 22.0, 24.0, 26.67]

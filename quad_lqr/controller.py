@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from quad_lqr.errors import ControllerError
 from quad_lqr.feedforward import Feedforward, HeldModel, build_feedforward
 from quad_lqr.gains import ControllerProfile, GainDesign, design_gains, nominal_gain
-from quad_lqr.law import limit_input, tracking_error
+from quad_lqr.law import limit_input, saturate_error, tracking_error
 from quad_lqr.mixing import MotorLagCompensator, RotorMixer
 from quad_lqr.model import NX, PSI
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
@@ -178,7 +178,16 @@ class TrackingController:
     def _law(self, source: Source, x: FloatArray, stamp_s: float) -> tuple[FloatArray, FloatArray]:
         """Eq. 5 split into ``(u_ff, -K (x - x_ref))``."""
         x_ref, u_ff = source.at(stamp_s)
-        return u_ff, np.asarray(-(self.K @ tracking_error(x, x_ref)), dtype=float)
+        return u_ff, np.asarray(-(self.K @ self._error(x, x_ref)), dtype=float)
+
+    def _error(self, x: FloatArray, x_ref: FloatArray) -> FloatArray:
+        p = self.profile
+        return saturate_error(
+            tracking_error(x, x_ref),
+            p.max_horizontal_error_m,
+            p.max_vertical_error_m,
+            p.max_velocity_error_mps,
+        )
 
     def _blend(self, stamp_s: float) -> FloatArray:
         tau = self.profile.switch_blend_s
@@ -259,7 +268,7 @@ class TrackingController:
         x_ref[6:8] = 0.0
         x_ref[9:12] = 0.0
         u_ff = np.array([self.vehicle.gravity_mps2, 0.0, 0.0, 0.0])
-        u = u_ff - self.K_nominal @ tracking_error(x, x_ref)
+        u = u_ff - self.K_nominal @ self._error(x, x_ref)
         if self._mode != "failsafe":
             self._start_blend(stamp_s, self._last_u, u)
         self._mode = "failsafe"

@@ -62,6 +62,9 @@ class ControllerProfile:
         default_factory=lambda: _frozen([60.0, 60.0, 15.0], (3,))
     )
     motor_lag_compensation: bool = True
+    max_horizontal_error_m: float = 0.5
+    max_vertical_error_m: float = 0.3
+    max_velocity_error_mps: float = 1.0
     switch_blend_s: float = 0.3
     failsafe_descent_mps: float = 0.3
     description: str = ""
@@ -80,6 +83,14 @@ class ControllerProfile:
                 raise ProfileError(f"profile {self.name!r}: {name}: {exc}") from None
         if np.any(self.q_diag < 0) or not np.all(np.isfinite(self.q_diag)):
             raise ProfileError(f"profile {self.name!r}: q_diag: expected finite values >= 0")
+        for name in (
+            "max_horizontal_error_m",
+            "max_vertical_error_m",
+            "max_velocity_error_mps",
+        ):
+            value = getattr(self, name)
+            if not (isinstance(value, float | int) and value > 0):
+                raise ProfileError(f"profile {self.name!r}: {name}: expected a number > 0")
         for name in ("r_diag", "nominal_r_diag", "euler_acc_max_rad_s2"):
             values = getattr(self, name)
             if np.any(values <= 0) or not np.all(np.isfinite(values)):
@@ -196,6 +207,7 @@ def load_profile(name: str | None = None, path: Path | str | None = None) -> Con
         "nominal",
         "limits",
         "motor_lag_compensation",
+        "error_limits",
         "switch_blend_s",
         "failsafe_descent_mps",
     }
@@ -203,6 +215,7 @@ def load_profile(name: str | None = None, path: Path | str | None = None) -> Con
     if unknown:
         raise ProfileError(f"{where}: unknown keys {sorted(unknown)}")
     u1_max = limits.get("u1_max_mps2")
+    err = {**(defaults.get("error_limits", {}) or {}), **(body.get("error_limits", {}) or {})}
     try:
         return ControllerProfile(
             name=name,
@@ -217,6 +230,9 @@ def load_profile(name: str | None = None, path: Path | str | None = None) -> Con
             u1_max_mps2=None if u1_max is None else float(u1_max),
             euler_acc_max_rad_s2=limits.get("euler_acc_max_rad_s2", [60.0, 60.0, 15.0]),
             motor_lag_compensation=bool(body.get("motor_lag_compensation", True)),
+            max_horizontal_error_m=float(err.get("horizontal_m", 0.5)),
+            max_vertical_error_m=float(err.get("vertical_m", 0.3)),
+            max_velocity_error_mps=float(err.get("velocity_mps", 1.0)),
             switch_blend_s=float(body.get("switch_blend_s", 0.3)),
             failsafe_descent_mps=float(body.get("failsafe_descent_mps", 0.3)),
             description=str(body.get("description", "")).strip(),

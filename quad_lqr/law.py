@@ -5,6 +5,11 @@ along world x and a roll along world -y. At another heading the same gain is rig
 heading frame (the model is invariant to a rotation about the vertical), so the horizontal
 position and velocity errors are rotated by ``Rz(-psi_ref)`` before the gain; the Euler-angle
 errors already live in that frame. The yaw error is wrapped to [-pi, pi).
+
+Large errors (a recovery after the failsafe, a far hold target) are saturated before the
+gain (:func:`saturate_error`): the linear law would otherwise ask for a tilt and a thrust
+change proportional to metres of error and leave the region where eq. 18 holds. Within the
+limits (decimetres; tracking errors are centimetres) the law is exactly eq. 5.
 """
 
 from __future__ import annotations
@@ -30,6 +35,21 @@ def tracking_error(x: FloatArray, x_ref: FloatArray) -> FloatArray:
         ex, ey = e[i], e[i + 1]
         e[i] = c * ex + s * ey
         e[i + 1] = -s * ex + c * ey
+    return e
+
+
+def saturate_error(
+    e: FloatArray, horizontal_m: float, vertical_m: float, speed_mps: float
+) -> FloatArray:
+    """Clip the horizontal position error to a norm, the vertical one to a magnitude, and
+    the velocity error to a norm (in place; returns ``e``)."""
+    h = math.hypot(e[0], e[1])
+    if h > horizontal_m:
+        e[0:2] *= horizontal_m / h
+    e[2] = min(max(e[2], -vertical_m), vertical_m)
+    v = math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
+    if v > speed_mps:
+        e[3:6] *= speed_mps / v
     return e
 
 

@@ -1,0 +1,105 @@
+# Written by `quad stability --write-config` (quad_lqr/stability_cli.py); do not
+# edit by hand. tilt_disc_radius_deg is r of eq. 22 (the smallest over the
+# profiles and over the continuous eq. 21 and the sampled-loop analyses); it
+# holds for references with 0.5 < u1 < u1_max_mps2. The planner reads it.
+tilt_disc_radius_deg: 19.98
+u1_min_mps2: 0.5
+u1_max_mps2: 21.333
+vehicle_u1_max_mps2: 26.667
+rate_hz: 10.0
+grid_step_deg: 2.0
+u1_samples: 25
+paper:
+  radius_deg: 48.0
+  u1_max_giving_48_deg_mps2:
+    paper: 15.78
+    tuned: 18.8
+profiles:
+  paper:
+    radius_deg: 25.22
+    eq21_continuous:
+      radius_deg: 25.61
+      nearest_unstable_grid_point_deg: 26.0
+      stable_fraction_of_grid: 0.0905
+    sampled_loop:
+      radius_deg: 25.22
+      nearest_unstable_grid_point_deg: 26.0
+      stable_fraction_of_grid: 0.0885
+    max_level_u1_mps2:
+      continuous: 23.68
+      sampled: 23.61
+    radius_vs_u1_max_deg:
+      u1_max_mps2:
+      - 10.0
+      - 12.0
+      - 14.0
+      - 16.0
+      - 18.0
+      - 20.0
+      - 22.0
+      - 24.0
+      - 26.67
+      continuous:
+      - 64.8
+      - 59.3
+      - 53.5
+      - 47.3
+      - 40.3
+      - 32.2
+      - 21.6
+      - 0.0
+      - 0.0
+      sampled:
+      - 64.7
+      - 59.2
+      - 53.4
+      - 47.1
+      - 40.1
+      - 31.9
+      - 21.2
+      - 0.0
+      - 0.0
+  tuned:
+    radius_deg: 19.98
+    eq21_continuous:
+      radius_deg: 45.89
+      nearest_unstable_grid_point_deg: 46.0
+      stable_fraction_of_grid: 0.2188
+    sampled_loop:
+      radius_deg: 19.98
+      nearest_unstable_grid_point_deg: 20.0
+      stable_fraction_of_grid: 0.04
+    max_level_u1_mps2:
+      continuous: 77.35
+      sampled: 26.16
+    radius_vs_u1_max_deg:
+      u1_max_mps2:
+      - 10.0
+      - 12.0
+      - 14.0
+      - 16.0
+      - 18.0
+      - 20.0
+      - 22.0
+      - 24.0
+      - 26.67
+      continuous:
+      - 57.8
+      - 55.1
+      - 52.8
+      - 50.7
+      - 48.8
+      - 47.0
+      - 45.3
+      - 43.8
+      - 41.8
+      sampled:
+      - 43.0
+      - 38.6
+      - 34.5
+      - 30.6
+      - 26.8
+      - 22.8
+      - 18.5
+      - 13.2
+      - 0.0

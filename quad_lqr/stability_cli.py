@@ -1,0 +1,236 @@
+"""``quad stability``: the stability set S of eq. 21, the tilt disc r of eq. 22, Fig. 2.
+
+For each profile of ``config/controller.yaml`` (or ``--profile``) it computes S twice: as
+printed in the paper (continuous ``A - B K_c``) and for the loop actually flown (the gain
+``K`` at the control rate on a zero-order hold), the largest disc inside each, and r
+against the upper thrust bound ``u1_max``. It prints r, writes the Fig. 2 picture (PNG: the
+boundary of S and the disc), ``--json`` prints everything machine-readable, and
+``--write-config`` writes ``config/stability.yaml`` whose top-level ``tilt_disc_radius_deg``
+(the smallest r over profiles and analyses) the planner reads as its tilt constraint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from quad_lqr.gains import design_gains, load_profile, profile_names, read_controller_config
+from quad_lqr.stability import (
+    U1_MIN_MPS2,
+    ProfileStability,
+    StabilityRegion,
+    analyse_profile,
+    u1_max_for_radius,
+)
+from quad_msgs_py.errors import QuadError
+from quad_msgs_py.vehicle import CONFIG_DIR, load_vehicle
+
+PAPER_RADIUS_DEG = 48.0
+STABILITY_CONFIG = CONFIG_DIR / "stability.yaml"
+
+
+def _settings(raw: dict[str, Any]) -> dict[str, Any]:
+    section = raw.get("stability", {}) or {}
+    return {
+        "u1_max_fraction": float(section.get("u1_max_fraction", 0.8)),
+        "grid_step_deg": float(section.get("grid_step_deg", 2.0)),
+        "u1_samples": int(section.get("u1_samples", 25)),
+        "u1_max_table_mps2": [float(v) for v in section.get("u1_max_table_mps2", [])],
+    }
+
+
+def _region_dict(region: StabilityRegion) -> dict[str, Any]:
+    return {
+        "radius_deg": round(region.radius_deg, 2),
+        "nearest_unstable_grid_point_deg": (
+            None if math.isinf(region.grid_radius_deg) else round(region.grid_radius_deg, 2)
+        ),
+        "stable_fraction_of_grid": round(region.stable_fraction, 4),
+    }
+
+
+def _profile_dict(ps: ProfileStability) -> dict[str, Any]:
+    return {
+        "radius_deg": round(ps.radius_deg, 2),
+        "eq21_continuous": _region_dict(ps.continuous),
+        "sampled_loop": _region_dict(ps.sampled),
+        "max_level_u1_mps2": {
+            "continuous": round(ps.max_level_u1_continuous_mps2, 2),
+            "sampled": round(ps.max_level_u1_sampled_mps2, 2),
+        },
+        "radius_vs_u1_max_deg": {
+            "u1_max_mps2": [round(float(u), 2) for u in ps.u1_max_table_mps2],
+            "continuous": [round(float(r), 1) for r in ps.radius_table_continuous_deg],
+            "sampled": [round(float(r), 1) for r in ps.radius_table_sampled_deg],
+        },
+    }
+
+
+def plot_regions(results: Sequence[ProfileStability], path: Path) -> None:
+    """Fig. 2: boundary of S (both analyses) and the disc S_c, pitch up, roll across."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(results), figsize=(5.2 * len(results), 5.0), squeeze=False)
+    circle = np.linspace(0.0, 2.0 * math.pi, 361)
+    for ax, ps in zip(axes[0], results, strict=True):
+        for region, color, label in (
+            (ps.continuous, "tab:blue", "boundary of S (eq. 21, continuous)"),
+            (ps.sampled, "tab:orange", f"boundary of S ({ps.rate_hz:g} Hz hold)"),
+        ):
+            phi_g, theta_g = np.meshgrid(region.phi_deg, region.theta_deg)
+            if np.any(region.alpha >= 0) and np.any(region.alpha < 0):
+                ax.contour(phi_g, theta_g, region.alpha, levels=[0.0], colors=[color])
+            ax.plot([], [], color=color, label=label)
+        r = ps.radius_deg
+        ax.plot(
+            r * np.cos(circle), r * np.sin(circle), "k--", label=f"boundary of S_c, r = {r:.1f} deg"
+        )
+        ax.set_xlabel("phi (roll) [deg]")
+        ax.set_ylabel("theta (pitch) [deg]")
+        ax.set_title(f"{ps.profile}: {U1_MIN_MPS2} < u1 < {ps.continuous.u1_max_mps2:.2f} m/s^2")
+        ax.set_aspect("equal")
+        lim = float(ps.continuous.theta_deg[-1])
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="lower left", fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="quad stability",
+        description="Stability set S of eq. 21, the tilt disc r of eq. 22 and Fig. 2.",
+    )
+    parser.add_argument("--profile", action="append", help="profile (repeatable; default all)")
+    parser.add_argument("--config", type=Path, default=None, help="controller YAML")
+    parser.add_argument("--rate-hz", type=float, default=None, help="control rate of the hold")
+    parser.add_argument("--u1-max", type=float, default=None, help="upper thrust bound [m/s^2]")
+    parser.add_argument("--step-deg", type=float, default=None, help="grid step [deg]")
+    parser.add_argument("--u1-samples", type=int, default=None, help="thrust samples")
+    parser.add_argument("--png", type=Path, default=Path("stability.png"), help="picture path")
+    parser.add_argument("--no-png", action="store_true", help="do not write the picture")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+    parser.add_argument(
+        "--write-config",
+        nargs="?",
+        const=STABILITY_CONFIG,
+        type=Path,
+        default=None,
+        help="write the result to config/stability.yaml (or the given path)",
+    )
+    args = parser.parse_args(list(argv) if argv is not None else None)
+    try:
+        raw = read_controller_config(args.config)
+        settings = _settings(raw)
+        vehicle = load_vehicle()
+        rate = float(args.rate_hz if args.rate_hz is not None else raw.get("rate_hz", 10.0))
+        u1_max = (
+            args.u1_max
+            if args.u1_max is not None
+            else settings["u1_max_fraction"] * vehicle.u1_max_mps2
+        )
+        step = args.step_deg if args.step_deg is not None else settings["grid_step_deg"]
+        samples = args.u1_samples if args.u1_samples is not None else settings["u1_samples"]
+        names = args.profile or list(profile_names(args.config))
+        results = []
+        paper_u1: dict[str, float] = {}
+        for name in names:
+            design = design_gains(load_profile(name, args.config), rate, vehicle.gravity_mps2)
+            paper_u1[name] = u1_max_for_radius(design.K_c, PAPER_RADIUS_DEG)
+            results.append(
+                analyse_profile(
+                    name,
+                    design.K_c,
+                    design.K,
+                    rate,
+                    u1_max,
+                    step_deg=step,
+                    u1_count=samples,
+                    u1_max_table_mps2=settings["u1_max_table_mps2"],
+                )
+            )
+    except (QuadError, ValueError) as exc:
+        print(f"quad stability: {exc}", file=sys.stderr)
+        return 2
+    radius = min(ps.radius_deg for ps in results)
+    body: dict[str, Any] = {
+        "tilt_disc_radius_deg": round(radius, 2),
+        "u1_min_mps2": U1_MIN_MPS2,
+        "u1_max_mps2": round(u1_max, 3),
+        "vehicle_u1_max_mps2": round(vehicle.u1_max_mps2, 3),
+        "rate_hz": rate,
+        "grid_step_deg": step,
+        "u1_samples": samples,
+        "paper": {
+            "radius_deg": PAPER_RADIUS_DEG,
+            "u1_max_giving_48_deg_mps2": {
+                k: (None if math.isnan(v) else round(v, 2)) for k, v in paper_u1.items()
+            },
+        },
+        "profiles": {ps.profile: _profile_dict(ps) for ps in results},
+    }
+    if not args.no_png:
+        plot_regions(results, args.png)
+        body["png"] = str(args.png)
+    if args.write_config is not None:
+        header = (
+            "# Written by `quad stability --write-config` (quad_lqr/stability_cli.py); do not\n"
+            "# edit by hand. tilt_disc_radius_deg is r of eq. 22 (the smallest over the\n"
+            "# profiles and over the continuous eq. 21 and the sampled-loop analyses); it\n"
+            "# holds for references with 0.5 < u1 < u1_max_mps2. The planner reads it.\n"
+        )
+        args.write_config.write_text(header + yaml.safe_dump(body, sort_keys=False))
+    if args.json:
+        print(json.dumps(body, indent=2))
+        return 0
+    print(
+        f"S of eq. 21 for {U1_MIN_MPS2} < u1 < {u1_max:.2f} m/s^2 "
+        f"(vehicle maximum {vehicle.u1_max_mps2:.2f}), control rate {rate:g} Hz"
+    )
+    for ps in results:
+        print(
+            f"  {ps.profile:>8}: r = {ps.radius_deg:5.1f} deg  (eq. 21 continuous "
+            f"{ps.continuous.radius_deg:.1f}, sampled loop {ps.sampled.radius_deg:.1f}; "
+            f"paper: {PAPER_RADIUS_DEG:.0f} deg)"
+        )
+        print(
+            f"            level attitude stable up to u1 = "
+            f"{ps.max_level_u1_continuous_mps2:.2f} (continuous) / "
+            f"{ps.max_level_u1_sampled_mps2:.2f} (sampled) m/s^2"
+        )
+        print("            r [deg] vs u1_max [m/s^2] (continuous / sampled):")
+        for u, rc, rs in zip(
+            ps.u1_max_table_mps2,
+            ps.radius_table_continuous_deg,
+            ps.radius_table_sampled_deg,
+            strict=True,
+        ):
+            print(f"              {u:6.2f}: {rc:5.1f} / {rs:5.1f}")
+        u48 = paper_u1[ps.profile]
+        if not math.isnan(u48):
+            print(f"            r = 48 deg (the paper's) at u1_max = {u48:.2f} m/s^2 (eq. 21)")
+    print(f"tilt_disc_radius_deg = {radius:.2f} (smallest over profiles and analyses)")
+    if not args.no_png:
+        print(f"picture: {args.png}")
+    if args.write_config is not None:
+        print(f"wrote {args.write_config}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
