@@ -180,7 +180,7 @@ def stability_region(
     horizontal one. ``extent_deg`` stays below 90 deg where the Euler kinematics are singular.
     """
     n = math.floor(extent_deg / step_deg + 1e-9)
-    grid = step_deg * np.arange(-n, n + 1)
+    grid = np.asarray(step_deg * np.arange(-n, n + 1), dtype=np.float64)
     alpha = np.empty((grid.size, grid.size))
     if symmetric:
         # One quadrant, mirrored (see disc_radius for the symmetry).
