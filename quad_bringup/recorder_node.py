@@ -81,7 +81,7 @@ class RecorderConfig:
     flush_period_s: float = 0.5
     summary_period_s: float = 1.0
     discovery_period_s: float = 0.25
-    queue_depth: int = 1000
+    queue_depth: int = 10000
     max_batch: int = 2000
 
     def __post_init__(self) -> None:
@@ -298,14 +298,18 @@ class RecorderNode(Node):
         middleware's reception timestamps: arrival order across topics even when the
         recorder lags, hence the right sim time for each message.
         """
-        batch = [(name, data, info)]
+        self._record_batch([(name, data, info)])
+        if time.monotonic() - self._last_flush >= self.config.flush_period_s:
+            self._flush()
+
+    def _record_batch(self, batch: list[tuple[str, bytes, dict[str, Any]]]) -> int:
+        """Add the queued backlog to ``batch``, record all in reception order; how many."""
         self._take_backlog(batch)
         if len(batch) > 1:
             batch.sort(key=lambda item: item[2].get("received_timestamp") or 0)
         for item in batch:
             self._record(*item)
-        if time.monotonic() - self._last_flush >= self.config.flush_period_s:
-            self._flush()
+        return len(batch)
 
     def _take_backlog(self, batch: list[tuple[str, bytes, dict[str, Any]]]) -> None:
         subs = [(n, s) for n, s in self._subs.items() if s is not None]
@@ -376,6 +380,10 @@ class RecorderNode(Node):
         if reason:
             self.stop_reason = reason
         if not self._finalized:
+            # What arrived before the stop but was not taken yet still belongs to the run
+            # (taking works after a signal has shut the context down).
+            while self._record_batch([]) >= self.config.max_batch:
+                pass
             # Topics that had publishers but no message still belong in the bag (count 0),
             # as rosbag2 lists every topic it subscribed to.
             for name, offers in self._offers.items():
