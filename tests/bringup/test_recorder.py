@@ -304,3 +304,31 @@ def test_sigint_sigterm_finalise_and_sigkill_leaves_a_readable_partial_bag(
     with Reader(killed) as reader:
         assert {c.topic: c.msgcount for c in reader.connections} == recovered.counts
     assert recovered.partial and recovered.counts == info.counts
+
+
+def test_messages_queued_at_the_stop_are_recorded(ros_context: Any, tmp_path: Path) -> None:
+    """finalize() takes what has arrived but was never spun for, before closing the bag."""
+    talker = Node("burst_talker", context=ros_context)
+    pub = talker.create_publisher(Odometry, topics.STATE, convert.QOS_STREAM)
+    recorder = RecorderNode(
+        context=ros_context, parameter_overrides=[Parameter("bag_dir", value=str(tmp_path / "b"))]
+    )
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(recorder)
+    try:
+        _spin_until(executor, lambda: pub.get_subscription_count() == 1, 10.0, "the match")
+        for i in range(300):  # a burst the executor never gets to see
+            msg = Odometry()
+            msg.header.stamp.nanosec = i
+            pub.publish(msg)
+        time.sleep(0.5)  # delivered into the recorder's DDS queue, not taken
+        assert recorder.summary().received.get(topics.STATE, 0) == 0
+        summary = recorder.finalize("test")
+    finally:
+        executor.shutdown()
+        recorder.destroy_node()
+        talker.destroy_node()
+    assert summary.topics[topics.STATE].received == 300
+    assert summary.topics[topics.STATE].seq_gaps == 0
+    stamps = [m.publish_time_ns for m in bagio.read_bag_raw(tmp_path / "b")]
+    assert stamps == list(range(300))
