@@ -37,7 +37,10 @@ gust_min_airspeed_mps: 1.0
 # the top plane outside the shaft -- e.g. hovering on the start pad at z = top = 0 in the
 # well mission -- is reported as a shaft collision. A positive value lowers the top plane
 # by that much for collision checks only (ground contact near the rim is not a wall hit).
-shaft_top_tolerance_m: 0.0
+# The paper's well mission flies at the rim height (z = 0) and models no ground, so a dip
+# of up to the vehicle radius below the rim plane outside the shaft is counted as skimming the
+# ground, not hitting the wall; inside the shaft every wall contact counts.
+shaft_top_tolerance_m: 0.08
 
 # --- mission -----------------------------------------------------------------------------
 mission: ""                  # optional at start: a catalogue name (well) or inline YAML

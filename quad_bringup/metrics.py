@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from quad_msgs_py import attitude
-from quad_msgs_py.mission import MissionSpec, Obstacle
+from quad_msgs_py.mission import MissionSpec, Obstacle, Shaft
 from quad_msgs_py.types import ReferenceTrajectory
 from quad_msgs_py.vehicle import VehicleParams
 
@@ -47,12 +47,25 @@ def tracking_errors_m(
     return err
 
 
-def clearance_m(obstacles: Sequence[Obstacle], pos_w_m: FloatArray, radius_m: float) -> FloatArray:
-    """(N, n_obstacles) clearance of the vehicle's sphere to each obstacle (negative = contact)."""
+def clearance_m(
+    obstacles: Sequence[Obstacle],
+    pos_w_m: FloatArray,
+    radius_m: float,
+    shaft_top_tolerance_m: float = 0.0,
+) -> FloatArray:
+    """(N, n_obstacles) clearance of the vehicle's sphere to each obstacle (negative = contact).
+
+    ``shaft_top_tolerance_m`` lowers a shaft's top plane as the sim's collision check does
+    (config/sim.yaml), so the summary and the sim agree on what a wall hit is.
+    """
     pos = np.asarray(pos_w_m, dtype=float)
     out = np.empty((pos.shape[0], len(obstacles)))
     for j, obstacle in enumerate(obstacles):
-        out[:, j] = [obstacle.clearance_m((p[0], p[1], p[2])) - radius_m for p in pos]
+        checked = obstacle
+        if isinstance(obstacle, Shaft):
+            lowered_top = obstacle.top_z_m - shaft_top_tolerance_m
+            checked = Shaft(obstacle.center_xy_w_m, obstacle.radius_m, lowered_top)
+        out[:, j] = [checked.clearance_m((p[0], p[1], p[2])) - radius_m for p in pos]
     return out
 
 
@@ -73,6 +86,8 @@ def flight_metrics(
     stamp_s: FloatArray,
     pos_w_m: FloatArray,
     radius_m: float,
+    *,
+    shaft_top_tolerance_m: float = 0.0,
 ) -> FlightMetrics:
     """Metrics of a flight sampled at ``stamp_s`` (at least one sample)."""
     pos = np.asarray(pos_w_m, dtype=float).reshape(-1, 3)
@@ -81,7 +96,7 @@ def flight_metrics(
         return FlightMetrics(nan, nan, nan, nan, 0.0)
     err = tracking_errors_m(trajs, stamp_s, pos)
     valid = err[np.isfinite(err)]
-    clear = clearance_m(mission.obstacles, pos, radius_m)
+    clear = clearance_m(mission.obstacles, pos, radius_m, shaft_top_tolerance_m)
     return FlightMetrics(
         terminal_error_m=float(np.linalg.norm(pos[-1] - np.array(mission.goal_w_m))),
         max_tracking_error_m=float(valid.max()) if valid.size else math.nan,

@@ -254,7 +254,12 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
             signal.signal(sig, handler)
     result.wall_time_s = time.monotonic() - started
     if spec is not None:
-        fm = flight_metrics(spec, trajs, stamps, pos, vehicle.collision_radius_m)
+        from quad_sim.config import load_sim_config
+
+        rim = load_sim_config().shaft_top_tolerance_m
+        fm = flight_metrics(
+            spec, trajs, stamps, pos, vehicle.collision_radius_m, shaft_top_tolerance_m=rim
+        )
         planned = [e for e in events if e.event == "planned"]
         result.metrics = {
             "terminal_error_m": fm.terminal_error_m,

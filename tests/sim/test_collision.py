@@ -203,7 +203,8 @@ def test_shaft_top_tolerance_ignores_ground_level_dips(
     the contract (tolerance 0) and not with a 5 cm tolerance; a real wall hit still is."""
     shaft = (Shaft((10.0, 0.0), 2.0, 0.0),)
     kwargs = {"start": (0.0, 0.0, 0.0), "velocity": (0.0, 0.0, -0.01), "duration_s": 2}
-    strict = cruise(dragless, calm, shaft, catalog, **kwargs)
+    strict_cfg = dataclasses.replace(calm, shaft_top_tolerance_m=0.0)
+    strict = cruise(dragless, strict_cfg, shaft, catalog, **kwargs)
     assert len(strict.collisions) == 1
     assert strict.collisions[0].clearance_m == pytest.approx(2.0 - 10.0 - 0.08, abs=1e-6)
     lenient_cfg = dataclasses.replace(calm, shaft_top_tolerance_m=0.05)
