@@ -45,7 +45,7 @@ class SimConfig:
     voltage_noise: bool = True
     voltage_noise_sigma_V: float = 0.01
     gust_min_airspeed_mps: float = 1.0
-    shaft_top_tolerance_m: float = 0.0
+    shaft_top_tolerance_m: float = 0.08
     mission: str = ""
 
     def __post_init__(self) -> None:
