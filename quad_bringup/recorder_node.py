@@ -64,7 +64,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from quad_bringup import bagio
 from quad_msgs_py import topics
 from quad_msgs_py.convert import TOPIC_QOS
-from quad_msgs_py.errors import ConfigError
+from quad_msgs_py.errors import ConfigError, QuadError
 from quad_msgs_py.vehicle import CONFIG_DIR
 
 CONFIG_FILE = CONFIG_DIR / "recorder.yaml"
@@ -382,8 +382,14 @@ class RecorderNode(Node):
         if not self._finalized:
             # What arrived before the stop but was not taken yet still belongs to the run
             # (taking works after a signal has shut the context down).
-            while self._record_batch([]) >= self.config.max_batch:
-                pass
+            try:
+                for _ in range(20):  # bounded: publishers may still be going
+                    if self._record_batch([]) < self.config.max_batch:
+                        break
+            except Exception as exc:  # closing the bag matters more
+                print(
+                    f"[WARN] [quad_recorder]: backlog not taken at the stop: {exc}", file=sys.stderr
+                )
             # Topics that had publishers but no message still belong in the bag (count 0),
             # as rosbag2 lists every topic it subscribed to.
             for name, offers in self._offers.items():
@@ -422,11 +428,15 @@ def main(args: list[str] | None = None) -> int:
         signal.signal(sig, lambda signum, _frame: caught.append(signal.Signals(signum).name))
     rclpy.init(args=args)
     node: RecorderNode | None = None
+    code = 0
     try:
         node = RecorderNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except QuadError as exc:  # a bad bag_dir or parameter: say so, no traceback
+        print(f"quad_recorder: {exc}", file=sys.stderr)
+        code = 2
     except Exception:
         # A signal can shut the context down inside the executor's wait, which then raises
         # RCLError ("context is not valid") instead of ExternalShutdownException.
@@ -437,7 +447,7 @@ def main(args: list[str] | None = None) -> int:
             node.stop_reason = caught[0] if caught else "shutdown"
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == "__main__":
