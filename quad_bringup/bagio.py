@@ -799,13 +799,6 @@ def _load_metadata(meta: Path) -> dict[str, Any]:
     return info
 
 
-class _Scan(NamedTuple):
-    schemas: dict[int, Schema]
-    channels: dict[int, Channel]
-    complete: bool
-    reason: str
-
-
 def _mcap_is_complete(mcap: Path) -> tuple[bool, str]:
     """Whether the MCAP file ends with a footer and a readable summary (recorder finished)."""
     with mcap.open("rb") as f:
