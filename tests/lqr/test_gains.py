@@ -1,0 +1,115 @@
+"""Gain profiles against python-control directly (eqs. 1-4, 19-20)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+import yaml
+
+from quad_lqr.errors import ProfileError
+from quad_lqr.gains import CONTROLLER_CONFIG, design_gains, load_profile, profile_names
+from quad_lqr.model import hover_model
+
+PAPER_Q = 1e-5 * np.eye(12)  # eq. 19
+PAPER_R = np.diag([1e-5, 1e8, 1e8, 1e8])  # eq. 20
+
+
+def _weights(name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Q and R written out from the YAML independently of quad_lqr.gains."""
+    if name == "paper":
+        return PAPER_Q, PAPER_R
+    body = yaml.safe_load(CONTROLLER_CONFIG.read_text())["profiles"][name]
+    q = 1.0 / np.asarray(body["allowed_state_error"], dtype=float) ** 2  # Bryson's rule
+    r = 1.0 / np.asarray(body["allowed_input"], dtype=float) ** 2
+    return np.diag(q), np.diag(r)
+
+
+def test_both_profiles_exist_and_paper_is_eqs_19_20() -> None:
+    assert {"paper", "tuned"} <= set(profile_names())
+    paper = load_profile("paper")
+    np.testing.assert_array_equal(paper.Q, PAPER_Q)
+    np.testing.assert_array_equal(paper.R, PAPER_R)
+    assert "Bryson" in load_profile("tuned").description
+
+
+@pytest.mark.parametrize("name", ["paper", "tuned"])
+def test_gains_against_python_control(name: str) -> None:
+    q, r = _weights(name)
+    a_mat, b_mat = hover_model()
+    design = design_gains(load_profile(name), rate_hz=10.0)
+    k_c, _, e_c = control.lqr(a_mat, b_mat, q, r)
+    sysd = control.c2d(control.ss(a_mat, b_mat, np.eye(12), np.zeros((12, 4))), 0.1, "zoh")
+    k_d, _, e_d = control.dlqr(sysd.A, sysd.B, q, r)
+    scale = np.abs(k_c).max()
+    np.testing.assert_allclose(design.K_c, k_c, rtol=1e-9, atol=1e-12 * scale)
+    np.testing.assert_allclose(design.K_d, k_d, rtol=1e-9, atol=1e-12 * scale)
+    # The tracking law uses the discrete gain (the 10 Hz hold) by default.
+    assert design.K is design.K_d
+    # Closed loops stable: continuous eigenvalues in the left half plane, discrete inside
+    # the unit circle, and they are the eigenvalues of A - B K.
+    assert np.all(design.eig_c.real < 0)
+    assert np.all(np.abs(design.eig_d) < 1)
+    np.testing.assert_allclose(
+        np.sort_complex(np.linalg.eigvals(a_mat - b_mat @ design.K_c)),
+        np.sort_complex(e_c),
+        rtol=1e-6,
+        atol=1e-9,
+    )
+    np.testing.assert_allclose(
+        np.sort(np.abs(np.linalg.eigvals(sysd.A - sysd.B @ design.K_d))),
+        np.sort(np.abs(e_d)),
+        rtol=1e-6,
+    )
+
+
+def test_paper_gains_have_the_implied_structure() -> None:
+    """Eqs. 19-20: horizontal position and yaw gains sqrt(q/r) = sqrt(1e-13) ~ 3.2e-7 (the
+    tiny gains of DESIGN.md section 6); the altitude loop, with r = q, has gain 1."""
+    design = design_gains(load_profile("paper"))
+    tiny = np.sqrt(1e-5 / 1e8)
+    for k in (design.K_c, design.K_d):
+        assert k[2, 0] == pytest.approx(tiny, rel=0.01)  # theta_dd from x error
+        assert k[1, 1] == pytest.approx(-tiny, rel=0.01)  # phi_dd from y error (roll -> -y)
+        assert k[3, 8] == pytest.approx(tiny, rel=0.01)  # psi_dd from yaw error
+    assert design.K_c[0, 2] == pytest.approx(1.0, rel=1e-6)  # u1 from z error
+    assert design.K_c[0, 5] == pytest.approx(np.sqrt(3.0), rel=1e-6)  # u1 from z rate
+    # Slowest poles: the yaw loop at sqrt(tiny) * (1 +- j) / sqrt(2), near 4e-4 rad/s.
+    assert np.abs(design.eig_c).min() == pytest.approx(np.sqrt(tiny), rel=0.01)
+
+
+def test_tuned_gains_are_decoupled_and_much_stiffer() -> None:
+    design = design_gains(load_profile("tuned"))
+    k = design.K_d
+    assert k[2, 0] > 10.0 and k[1, 1] < -10.0  # position gains of order 10-100
+    # The axes decouple: u1 only sees z, roll only y/phi, pitch only x/theta, yaw only psi.
+    mask = np.zeros_like(k, dtype=bool)
+    mask[0, [2, 5]] = True
+    mask[1, [1, 4, 6, 9]] = True
+    mask[2, [0, 3, 7, 10]] = True
+    mask[3, [8, 11]] = True
+    assert np.abs(k[~mask]).max() < 1e-9 * np.abs(k).max()
+
+
+def test_discrete_gain_tends_to_the_continuous_one_as_the_rate_grows() -> None:
+    profile = load_profile("tuned")
+    k_c = design_gains(profile, 10.0).K_c
+    errors = [np.abs(design_gains(profile, rate).K_d - k_c).max() for rate in (10, 100, 1000)]
+    assert errors[0] > errors[1] > errors[2]
+    assert errors[2] < 0.03 * np.abs(k_c).max()  # O(dt): 1.8 % at 1 kHz
+
+
+def test_profile_errors_name_the_problem(tmp_path: Path) -> None:
+    with pytest.raises(ProfileError, match="expected one of"):
+        load_profile("nonexistent")
+    bad = tmp_path / "controller.yaml"
+    bad.write_text(yaml.safe_dump({"profiles": {"x": {"q_diag": [1.0] * 11, "r_diag": [1.0] * 4}}}))
+    with pytest.raises(ProfileError, match="q_diag"):
+        load_profile("x", bad)
+    bad.write_text(yaml.safe_dump({"profiles": {"x": {"allowed_input": [1, 1, 1, 1]}}}))
+    with pytest.raises(ProfileError, match="Bryson"):
+        load_profile("x", bad)
+    with pytest.raises(ProfileError, match="rate_hz"):
+        design_gains(load_profile("tuned"), rate_hz=0.0)

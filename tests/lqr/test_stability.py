@@ -1,0 +1,120 @@
+"""Stability set S (eq. 21), the tilt disc (eq. 22), and ``quad stability``."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from quad_lqr.gains import design_gains, load_profile
+from quad_lqr.model import discretise, linearise
+from quad_lqr.stability import (
+    _zoh,
+    disc_radius,
+    max_stable_u1,
+    spectral_abscissa,
+    stability_region,
+    u1_samples,
+    worst_abscissa,
+)
+from quad_lqr.stability_cli import main
+from quad_msgs_py.vehicle import CONFIG_DIR, load_vehicle
+from quad_planner.config import read_tilt_disc_deg
+
+PAPER = design_gains(load_profile("paper"))
+TUNED = design_gains(load_profile("tuned"))
+
+
+def test_abscissa_at_hover_is_that_of_the_design() -> None:
+    g = 9.81
+    for d in (PAPER, TUNED):
+        assert spectral_abscissa(0.0, 0.0, g, d.K_c) == pytest.approx(d.eig_c.real.max(), abs=1e-9)
+        sampled = spectral_abscissa(0.0, 0.0, g, d.K_d, dt_s=0.1)
+        assert sampled == pytest.approx(math.log(np.abs(d.eig_d).max()) / 0.1, abs=1e-6)
+
+
+def test_batched_hold_is_the_matrix_exponential() -> None:
+    a_mat, b_mat = linearise(np.array([0.3, -0.7]), np.array([0.2, 0.5]), np.array([4.0, 20.0]))
+    ad, bd = _zoh(a_mat, b_mat, 0.1)
+    for i in range(2):
+        ad_i, bd_i = discretise(a_mat[i], b_mat[i], 0.1)
+        np.testing.assert_allclose(ad[i], ad_i, atol=1e-12)
+        np.testing.assert_allclose(bd[i], bd_i, atol=1e-12)
+
+
+def test_region_is_symmetric_in_roll_and_pitch() -> None:
+    """The quadrant shortcut of the grid and the rays rests on this symmetry."""
+    for gain, dt in ((PAPER.K_c, None), (TUNED.K_d, 0.1)):
+        full = stability_region(gain, 21.0, step_deg=8.0, u1_count=6, symmetric=False, dt_s=dt)
+        np.testing.assert_allclose(full.alpha, full.alpha[::-1, :], atol=1e-9)
+        np.testing.assert_allclose(full.alpha, full.alpha[:, ::-1], atol=1e-9)
+        quad = stability_region(gain, 21.0, step_deg=8.0, u1_count=6, dt_s=dt)
+        np.testing.assert_allclose(quad.alpha, full.alpha, atol=1e-12)
+
+
+def test_paper_weights_lose_level_stability_at_the_routh_hurwitz_bound() -> None:
+    """With eqs. 19-20 the x chain closes as s^4 + k_td s^3 + k_t s^2 + u1 (k_xd s + k_x);
+    Hurwitz fails above u1* = (k_td k_t k_xd - k_td^2 k_x) / k_xd^2 (about 23.7 m/s^2, below
+    the Crazyflie's 26.7), so S is empty for the full thrust range."""
+    k = PAPER.K_c
+    k_x, k_xd, k_t, k_td = k[2, 0], k[2, 3], k[2, 7], k[2, 10]
+    u1_star = (k_td * k_t * k_xd - k_td**2 * k_x) / k_xd**2
+    assert u1_star == pytest.approx(max_stable_u1(k), abs=0.02)
+    assert 23.0 < u1_star < load_vehicle().u1_max_mps2
+    assert disc_radius(k, load_vehicle().u1_max_mps2, u1_count=8, rays=4)[0] == 0.0
+
+
+def test_disc_is_inside_s_and_touches_its_boundary() -> None:
+    gain, u1_max = PAPER.K_c, 16.0
+    r_deg, _, _ = disc_radius(gain, u1_max, u1_count=12, rays=10)
+    assert 45.0 < r_deg < 50.0  # the paper's 48 deg is reached for u1_max near 16 m/s^2
+    u1 = u1_samples(u1_max, 12)
+    ring = np.linspace(0.0, 2.0 * math.pi, 48, endpoint=False)
+    inside = worst_abscissa(
+        np.radians(0.98 * r_deg) * np.cos(ring), np.radians(0.98 * r_deg) * np.sin(ring), u1, gain
+    )
+    outside = worst_abscissa(
+        np.radians(1.05 * r_deg) * np.cos(ring), np.radians(1.05 * r_deg) * np.sin(ring), u1, gain
+    )
+    assert np.all(inside < 0.0)
+    assert np.any(outside >= 0.0)
+
+
+def test_radius_shrinks_as_the_thrust_bound_grows() -> None:
+    radii = [disc_radius(PAPER.K_c, u, u1_count=10, rays=6)[0] for u in (12.0, 16.0, 20.0)]
+    assert radii[0] > radii[1] > radii[2] > 0.0
+
+
+def test_committed_stability_config_matches_the_gains() -> None:
+    """config/stability.yaml (written by `quad stability --write-config`) is up to date: its
+    radius is the smallest over profiles and analyses, recomputed here more coarsely."""
+    body = yaml.safe_load((CONFIG_DIR / "stability.yaml").read_text())
+    assert read_tilt_disc_deg() == body["tilt_disc_radius_deg"]
+    per_profile = [p["radius_deg"] for p in body["profiles"].values()]
+    assert body["tilt_disc_radius_deg"] == pytest.approx(min(per_profile), abs=0.01)
+    u1_max = body["u1_max_mps2"]
+    assert u1_max == pytest.approx(0.8 * load_vehicle().u1_max_mps2, abs=1e-3)
+    fresh = min(disc_radius(d.K_c, u1_max, u1_count=12, rays=10)[0] for d in (PAPER, TUNED))
+    fresh = min(
+        fresh,
+        *(disc_radius(d.K_d, u1_max, u1_count=12, rays=10, dt_s=0.1)[0] for d in (PAPER, TUNED)),
+    )
+    assert body["tilt_disc_radius_deg"] == pytest.approx(fresh, abs=1.0)
+
+
+def test_cli_json_picture_and_config(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    png, cfg = tmp_path / "fig2.png", tmp_path / "stability.yaml"
+    argv = ["--profile", "paper", "--step-deg", "10", "--u1-samples", "6", "--u1-max", "16"]
+    code = main([*argv, "--json", "--png", str(png), "--write-config", str(cfg)])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    r = out["tilt_disc_radius_deg"]
+    assert 45.0 < r < 50.0 and out["u1_max_mps2"] == 16.0
+    assert out["profiles"]["paper"]["radius_deg"] == r
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert read_tilt_disc_deg(cfg) == r
+    assert main(["--profile", "nonexistent", "--no-png"]) == 2
