@@ -25,6 +25,7 @@ from typing import Any
 
 import yaml
 
+from quad_bringup.bagio import read_recorder_summary, recover_bag
 from quad_bringup.domain import acquire_domain, graph_env
 from quad_bringup.metrics import flight_metrics
 from quad_bringup.processes import Child, ChildDiedError
@@ -195,9 +196,16 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         return False
 
     try:
-        for role in ("recorder", "sim", "lqr", "planner"):
-            if role in children:
-                children[role].start()
+        if "recorder" in children and bag_dir is not None:
+            # the recorder first, and the others only once its subscriptions exist (it writes
+            # its summary file then), so nothing early goes unrecorded
+            children["recorder"].start()
+            summary_file = bag_dir / "recorder_summary.json"
+            if not spin_until(summary_file.exists, READY_TIMEOUT_S):
+                result.outcome = "recorder not ready"
+                raise _StopRunError
+        for role in ("sim", "lqr", "planner"):
+            children[role].start()
         log(f"[quad] domain {lock.domain_id}; logs in {run_dir}")
         names, exps = _expectations(opts.record)
         if not spin_until(lambda: not monitor.missing(names, exps), READY_TIMEOUT_S):
@@ -245,6 +253,8 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
                 # keep spinning while each child stops so the monitor sees its last messages
                 code = children[role].stop()
                 result.children[role] = code
+                if role == "recorder" and code == -signal.SIGKILL and bag_dir is not None:
+                    recover_bag(bag_dir)  # killed before finalising: make the bag complete
                 session.spin_once(0.05)
         events, trajs, stamps, pos = monitor.snapshot()
         counts = dict(monitor.counts)
@@ -281,18 +291,22 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
 
 
 def _compare_counts(seen: dict[str, int], bag_dir: Path | None) -> dict[str, dict[str, int | None]]:
-    """Per topic: messages the monitor saw vs messages the recorder wrote."""
-    recorded: dict[str, int] = {}
-    if bag_dir is not None:
-        summary = bag_dir / "recorder_summary.json"
-        if summary.exists():
-            recorded = {
-                str(k): int(v) for k, v in json.loads(summary.read_text()).get("counts", {}).items()
-            }
-    names = sorted(set(seen) | set(recorded))
-    return {
-        n: {"seen": seen.get(n, 0), "recorded": recorded.get(n) if bag_dir else None} for n in names
-    }
+    """Per topic: messages the monitor saw, messages the recorder wrote, and DDS sequence gaps.
+
+    The monitor is an independent subscriber started before every node, so ``seen`` is what
+    was published; ``seq_gaps`` > 0 would mean the recorder missed publications.
+    """
+    summary = read_recorder_summary(bag_dir) if bag_dir is not None else None
+    recorded = summary.topics if summary is not None else {}
+    out: dict[str, dict[str, int | None]] = {}
+    for name in sorted(set(seen) | set(recorded)):
+        counts = recorded.get(name)
+        out[name] = {
+            "seen": seen.get(name, 0),
+            "recorded": counts.written if counts else (0 if summary else None),
+            "seq_gaps": counts.seq_gaps if counts else None,
+        }
+    return out
 
 
 def _print_summary(result: RunResult) -> None:
@@ -324,16 +338,11 @@ def _print_summary(result: RunResult) -> None:
         lost = {
             t: c
             for t, c in result.message_counts.items()
-            if c["recorded"] is not None and c["recorded"] < (c["seen"] or 0)
+            if (c["recorded"] or 0) < (c["seen"] or 0) or (c["seq_gaps"] or 0) > 0
         }
-        print(
-            "  recording        "
-            + (
-                "complete (monitor count <= recorded on every topic)"
-                if not lost
-                else f"LOSS on {lost}"
-            )
-        )
+        total = sum((c["recorded"] or 0) for c in result.message_counts.values())
+        verdict = "no loss: every message seen was recorded" if not lost else f"LOSS on {lost}"
+        print(f"  recording        {total} messages, {verdict}")
 
 
 def _parser(serve: bool) -> argparse.ArgumentParser:
