@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from quad_lqr.errors import ControllerError
-from quad_lqr.feedforward import Feedforward, HeldModel, build_feedforward
+from quad_lqr.feedforward import Feedforward, HeldTorqueModel, build_feedforward
 from quad_lqr.gains import ControllerProfile, GainDesign, design_gains, nominal_gain
 from quad_lqr.law import limit_input, saturate_error, tracking_error
 from quad_lqr.mixing import MotorLagCompensator, RotorMixer
@@ -91,7 +91,7 @@ class TrackingController:
         self.acc_max = np.asarray(profile.euler_acc_max_rad_s2, dtype=float)
         self.mixer = RotorMixer(vehicle)
         self.lag = MotorLagCompensator(vehicle, profile.motor_lag_compensation)
-        self._model = HeldModel(vehicle, rotor_drag=profile.nominal_rotor_drag)
+        self._model = HeldTorqueModel(vehicle, rotor_drag=profile.nominal_rotor_drag)
         # Scheduled trajectories with the hold target of their end, sorted by start.
         self._pending: list[tuple[Feedforward, HoldTarget]] = []
         self._active: tuple[Feedforward, HoldTarget] | None = None
@@ -208,7 +208,12 @@ class TrackingController:
         u = limit_input(u, self.u1_min, self.u1_max, self.acc_max)
         w_des = self.mixer.rotor_speeds(u, euler, rate)
         w_cmd = self.lag.command(stamp_s, w_des, self.dt_s)
-        self._last_u = u
+        # What the rotors will deliver on average over the hold, after saturation and lag:
+        # the input the failsafe dead-reckons with and recovery blends from.
+        mean_sq = self.lag.last_mean_sq
+        self._last_u = (
+            u if mean_sq is None else self.mixer.input_from_squared_speeds(mean_sq, euler, rate)
+        )
         self._last_stamp = stamp_s
         return ActuatorCommand(stamp_s, w_cmd)
 

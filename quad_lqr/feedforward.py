@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from quad_lqr.law import limit_input, tracking_error
 from quad_lqr.model import NX, RATE, dynamics
 from quad_lqr.reference import ReferenceSampler
+from quad_msgs_py import attitude
 from quad_msgs_py.types import ReferenceTrajectory
 from quad_msgs_py.vehicle import VehicleParams
 
@@ -128,6 +129,53 @@ class HeldModel:
         vel = x[3:6]
         xdot[3:6] = self._acc(x[6:9], vel, float(u[0]))
         return xdot
+
+
+class HeldTorqueModel(HeldModel):
+    """The vehicle as the rotors drive it: thrust and body torque held over the interval.
+
+    What the controller really holds is the rotor wrench, not the Euler accelerations: the
+    torque that gives ``u2..u4`` at ``t_k`` (eq. 14) stays constant while the body rates and
+    the attitude move, so with large rates the Euler accelerations drift within the hold.
+    Used for dead reckoning in the failsafe, where no measurement corrects the prediction.
+    Euler's equation ``J omega_dot = tau - omega x J omega`` and ``eta_dot = W^-1 omega``
+    with RK4 substeps.
+    """
+
+    def __init__(
+        self, vehicle: VehicleParams, rotor_drag: bool = True, max_substep_s: float = 0.01
+    ) -> None:
+        super().__init__(vehicle, rotor_drag, max_substep_s)
+        self.inertia = np.asarray(vehicle.inertia_kg_m2, dtype=float)
+        self.inertia_inv = np.linalg.inv(self.inertia)
+
+    def _rhs(self, y: FloatArray, u1: float, torque: FloatArray) -> FloatArray:
+        euler, omega = y[6:9], y[9:12]
+        out = np.empty(12)
+        out[0:3] = y[3:6]
+        out[3:6] = self._acc(euler, y[3:6], u1)
+        out[6:9] = attitude.euler_rates_from_body_rates(euler, omega)
+        out[9:12] = self.inertia_inv @ (torque - np.cross(omega, self.inertia @ omega))
+        return out
+
+    def step(self, x: FloatArray, u: FloatArray, dt_s: float) -> FloatArray:
+        euler, rate = x[6:9], x[RATE]
+        omega = attitude.body_rates_from_euler_rates(euler, rate)
+        omega_dot = attitude.body_acc_from_euler_acc(euler, rate, u[1:4])
+        torque = self.inertia @ omega_dot + np.cross(omega, self.inertia @ omega)
+        y = x.copy()
+        y[9:12] = omega
+        n_sub = max(1, math.ceil(dt_s / self.max_substep_s - 1e-9))
+        h = dt_s / n_sub
+        u1 = float(u[0])
+        for _ in range(n_sub):
+            k1 = self._rhs(y, u1, torque)
+            k2 = self._rhs(y + 0.5 * h * k1, u1, torque)
+            k3 = self._rhs(y + 0.5 * h * k2, u1, torque)
+            k4 = self._rhs(y + h * k3, u1, torque)
+            y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        y[9:12] = attitude.euler_rates_from_body_rates(y[6:9], y[9:12])
+        return y
 
 
 class HoldFeedforward:

@@ -77,6 +77,21 @@ class RotorMixer:
         out = base + s_yaw * yaw
         return np.asarray(np.clip(out, self.w2_min, self.w2_max), dtype=float)
 
+    def input_from_squared_speeds(
+        self, w2: FloatArray, euler_rad: FloatArray, euler_rate_rad_s: FloatArray
+    ) -> FloatArray:
+        """The eq. 12 input that squared speeds ``w2`` give at this attitude and rate (the
+        inverse of :meth:`rotor_speeds`; what saturation actually left of a request)."""
+        wrench = np.asarray(self.vehicle.mixer, dtype=float) @ w2
+        omega = attitude.body_rates_from_euler_rates(euler_rad, euler_rate_rad_s)
+        omega_dot = np.linalg.solve(
+            self.inertia, wrench[1:4] - np.cross(omega, self.inertia @ omega)
+        )
+        out = np.empty(4)
+        out[0] = wrench[0] / self.mass_kg
+        out[1:] = attitude.euler_acc_from_body_acc(euler_rad, euler_rate_rad_s, omega_dot)
+        return out
+
     def rotor_speeds(
         self,
         u: FloatArray,
@@ -92,11 +107,15 @@ class RotorMixer:
 class MotorLagCompensator:
     """Lead for the first-order motor ``w_dot = (w_cmd - w) / tau``.
 
-    Over a hold of length ``dt`` from speed ``w0`` towards command ``c`` the mean speed is
-    ``c + (w0 - c) beta`` with ``beta = (tau / dt)(1 - exp(-dt / tau))``; commanding
-    ``c = (w_des - beta w0) / (1 - beta)`` makes the mean the desired ``w_des``. The speeds at
-    the ticks are not measured, so they are predicted from the commands sent (after the
-    rotor-speed limits, as the motors see them).
+    Thrust and torques are linear in the squared speeds (eqs. 6-9), so the lead makes the
+    *mean of w^2* over each hold the one the mixer asked for. From ``w0`` towards command
+    ``c``, ``w(t) = c + (w0 - c) e^(-t/tau)``, whose mean square over a hold ``dt`` is
+    ``c^2 (1 - 2 b1 + b2) + 2 c w0 (b1 - b2) + w0^2 b2`` with
+    ``b_n = (tau / (n dt)) (1 - exp(-n dt / tau))``; the positive root of that quadratic
+    equal to ``w_des^2`` is the command. (Matching the mean of ``w`` instead leaves a bias
+    in the sum of squares that shows up as a yaw torque.) The speeds at the ticks are not
+    measured, so they are predicted from the commands sent (after the rotor-speed limits,
+    as the motors see them).
     """
 
     def __init__(self, vehicle: VehicleParams, enabled: bool = True) -> None:
@@ -107,6 +126,8 @@ class MotorLagCompensator:
         self._w_pred: FloatArray | None = None
         self._last_cmd: FloatArray | None = None
         self._last_stamp: float | None = None
+        #: Mean squared rotor speeds the last command gives over its hold (predicted).
+        self.last_mean_sq: FloatArray | None = None
 
     def reset(self) -> None:
         self._w_pred = None
@@ -125,13 +146,24 @@ class MotorLagCompensator:
     def command(self, stamp_s: float, w_des: FloatArray, dt_s: float) -> FloatArray:
         """The rotor command for the hold ``[stamp_s, stamp_s + dt_s)``."""
         self._advance(stamp_s)
-        if not self.enabled or self._w_pred is None:
-            cmd = np.clip(w_des, self.w_min, self.w_max)
-            if self._w_pred is None:
-                self._w_pred = cmd.copy()  # first command: assume the rotors are there
+        if self._w_pred is None:
+            self._w_pred = np.clip(w_des, self.w_min, self.w_max)  # first: rotors are there
+        w0 = self._w_pred
+        if self.tau_s > 0.0:
+            r = dt_s / self.tau_s
+            b1 = (1.0 - math.exp(-r)) / r
+            b2 = (1.0 - math.exp(-2.0 * r)) / (2.0 * r)
         else:
-            beta = (self.tau_s / dt_s) * (1.0 - math.exp(-dt_s / self.tau_s))
-            cmd = np.clip((w_des - beta * self._w_pred) / (1.0 - beta), self.w_min, self.w_max)
+            b1 = b2 = 0.0
+        qa = 1.0 - 2.0 * b1 + b2
+        qb = 2.0 * w0 * (b1 - b2)
+        if self.enabled:
+            qc = w0 * w0 * b2 - w_des * w_des
+            disc = np.maximum(qb * qb - 4.0 * qa * qc, 0.0)
+            cmd = np.clip((-qb + np.sqrt(disc)) / (2.0 * qa), self.w_min, self.w_max)
+        else:
+            cmd = np.clip(w_des, self.w_min, self.w_max)
+        self.last_mean_sq = np.asarray(qa * cmd * cmd + qb * cmd + w0 * w0 * b2, dtype=float)
         self._last_cmd = np.asarray(cmd, dtype=float)
         self._last_stamp = stamp_s
         return self._last_cmd.copy()
