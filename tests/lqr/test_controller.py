@@ -223,3 +223,25 @@ def test_failsafe_levels_and_descends_blind() -> None:
     back = ctrl.step(VehicleState(3.4, s.pos_w_m, s.vel_w_mps, s.euler_rad, s.euler_rate_rad_s))
     assert ctrl.mode == "hold"
     assert np.abs(back.rotor_speed_cmd_rad_s - last.rotor_speed_cmd_rad_s).max() < 60.0
+
+
+def test_switch_to_an_offset_trajectory_is_bumpless() -> None:
+    """A new trajectory starting 0.3 m away from the current reference: with the bumpless
+    transfer the command moves no more than a normal tick; without it, it jumps."""
+    from dataclasses import replace
+
+    def steps(blend_s: float) -> tuple[float, float]:
+        ctrl = TrackingController(VEHICLE, replace(TUNED, switch_blend_s=blend_s))
+        sim = Simulation(VEHICLE, CALM)
+        a = rest_to_rest_reference([0, 0, 0], [2.0, 0, 0], 4.0, start_stamp_s=0.0)
+        b = rest_to_rest_reference([0.3, 0.3, 0.0], [0.3, 0.3, 0.0], 2.0, start_stamp_s=1.0)
+        ctrl.set_trajectory(a)
+        ctrl.set_trajectory(b)  # scheduled: replaces a at t = 1.0
+        flight = fly(ctrl, sim, 3.0)
+        d = np.abs(np.diff(flight.commands, axis=0)).max(axis=1)
+        return float(d[9]), float(np.delete(d, 9)[:9].max())  # step into t = 1.0; before
+
+    jump_blend, before_blend = steps(0.3)
+    jump_raw, _ = steps(0.0)
+    assert jump_raw > 5.0 * jump_blend
+    assert jump_blend < before_blend + 10.0

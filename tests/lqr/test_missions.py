@@ -1,0 +1,113 @@
+"""The paper's missions, planned by the real planner and flown by the controller in the real
+sim core (no ROS) with the paper's disturbances (DESIGN.md section 3; config/missions.yaml
+wind drift and gusts, config/sim.yaml voltage noise).
+
+Pass (DESIGN.md): no contact with an obstacle (vehicle radius counted) and the end within
+the mission's tolerance of the goal. The paper's weights (eqs. 19-20) leave the attitude
+loop nearly open (gains ~1e-3 on the rates), so they cannot reject the voltage noise of the
+sim: that is asserted as measured, together with what they do achieve without it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from quad_lqr.controller import TrackingController
+from quad_lqr.gains import load_profile
+from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
+from quad_msgs_py.types import ReferenceTrajectory, VehicleState
+from quad_msgs_py.vehicle import load_vehicle
+from quad_planner.planner import Planner
+from quad_sim.core import Simulation, load_sim_config
+from tests.lqr.flight import Flight, fly
+
+pytestmark = pytest.mark.slow
+VEHICLE = load_vehicle()
+MISSIONS = ("vertical", "obstacle", "well")
+SETTLE_S = 2.0  # flown past the horizon before the terminal error is taken
+_PLANS: dict[str, tuple[MissionSpec, ReferenceTrajectory]] = {}
+
+
+def planned(name: str) -> tuple[MissionSpec, ReferenceTrajectory]:
+    """The planner's reference for a catalogue mission from hover at the origin (cached)."""
+    if name not in _PLANS:
+        mission = parse_mission(name, load_catalog(), clearance_m=VEHICLE.collision_radius_m)
+        result = Planner(VEHICLE).plan(mission, VehicleState.hover(), 0.1)
+        assert result.ok and result.trajectory is not None, f"planner: {result.reason}"
+        _PLANS[name] = (mission, result.trajectory)
+    return _PLANS[name]
+
+
+def flight(name: str, profile: str, seed: int, **changes: object) -> tuple[MissionSpec, Flight]:
+    mission, traj = planned(name)
+    sim_cfg = load_sim_config()
+    if "voltage_noise" in changes:
+        sim_cfg = replace(sim_cfg, voltage_noise=bool(changes.pop("voltage_noise")))
+    ctrl = TrackingController(VEHICLE, replace(load_profile(profile), **changes))  # type: ignore[arg-type]
+    sim = Simulation(VEHICLE, sim_cfg, mission=mission, seed=seed)
+    duration = traj.end_stamp_s + SETTLE_S
+    return mission, fly(ctrl, sim, duration, traj, np.asarray(mission.goal_w_m, dtype=float))
+
+
+@pytest.mark.parametrize("name", MISSIONS)
+def test_tuned_profile_flies_every_mission_with_all_disturbances(name: str) -> None:
+    assert load_sim_config().voltage_noise and load_sim_config().gusts
+    for seed in range(3):
+        mission, f = flight(name, "tuned", seed)
+        print(
+            f"{name} tuned seed {seed}: max {f.max_error_m:.3f} m, rms {f.rms_error_m:.3f} m, "
+            f"terminal {f.terminal_error_m:.3f} m, min clearance {f.min_clearance_m:.3f} m"
+        )
+        assert f.collisions == 0
+        assert f.terminal_error_m <= mission.tolerance_m
+        assert np.linalg.norm(f.states[-1, 3:6]) < 0.1  # settled
+        assert f.max_error_m < 0.1
+
+
+@pytest.mark.parametrize("name", MISSIONS)
+def test_paper_weights_cannot_reject_the_voltage_noise(name: str) -> None:
+    """Measured, not wished: with eqs. 19-20 the rate gain is ~0.1 s^-1, so the noise's
+    ~2 rad/s^2 per tick random-walks the attitude until the vehicle tumbles."""
+    _, traj = planned(name)
+    _, f = flight(name, "paper", 0)
+    tilt = np.degrees(np.hypot(f.states[:, 6], f.states[:, 7]))
+    lost = f.stamps_s[np.argmax(tilt > 45.0)] if np.any(tilt > 45.0) else math.inf
+    print(f"{name} paper with voltage noise: tilt > 45 deg at t = {lost:.1f} s")
+    assert lost < traj.end_stamp_s
+    assert f.terminal_error_m > 1.0
+
+
+@pytest.mark.parametrize("name", MISSIONS)
+def test_paper_weights_fly_every_mission_with_wind_and_gusts(name: str) -> None:
+    """Wind drift and gusts on, voltage noise off: the paper's gains with the
+    hold-consistent feedforward end within tolerance without touching an obstacle."""
+    mission, f = flight(name, "paper", 0, voltage_noise=False)
+    print(
+        f"{name} paper (no voltage noise): max {f.max_error_m:.3f} m, rms {f.rms_error_m:.3f} m,"
+        f" terminal {f.terminal_error_m:.3f} m, min clearance {f.min_clearance_m:.3f} m"
+    )
+    assert f.collisions == 0
+    assert f.terminal_error_m <= mission.tolerance_m
+
+
+def test_hold_consistent_feedforward_beats_naive_sampling_on_the_obstacle_mission() -> None:
+    """DESIGN.md section 6: with the paper's tiny gains, tracking is the feedforward's; the
+    naive hold of u_ref(t_k) drifts into the sphere, the hold-consistent one does not."""
+    _, hold = flight("obstacle", "paper", 0, voltage_noise=False, feedforward="hold")
+    _, naive = flight("obstacle", "paper", 0, voltage_noise=False, feedforward="naive")
+    print(
+        f"obstacle paper: hold max {hold.max_error_m:.3f} rms {hold.rms_error_m:.3f} "
+        f"collisions {hold.collisions}; naive max {naive.max_error_m:.3f} "
+        f"rms {naive.rms_error_m:.3f} collisions {naive.collisions}"
+    )
+    assert hold.collisions == 0 and naive.collisions > 0
+    assert naive.max_error_m > 2.0 * hold.max_error_m
+    assert naive.rms_error_m > 2.0 * hold.rms_error_m
+    # With the tuned gains, feedback hides most of it, but the hold still tracks better.
+    _, hold_t = flight("obstacle", "tuned", 0, feedforward="hold")
+    _, naive_t = flight("obstacle", "tuned", 0, feedforward="naive")
+    assert hold_t.rms_error_m < naive_t.rms_error_m
