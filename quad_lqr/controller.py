@@ -101,6 +101,8 @@ class TrackingController:
         self._blend_offset = np.zeros(4)
         self._blend_stamp = 0.0
         self._last_u: FloatArray | None = None
+        self._last_mean_sq: FloatArray | None = None
+        self._last_attitude: tuple[FloatArray, FloatArray] | None = None
         self._last_x: FloatArray | None = None
         self._last_stamp: float | None = None
         self._mode = "idle"
@@ -209,11 +211,11 @@ class TrackingController:
         w_des = self.mixer.rotor_speeds(u, euler, rate)
         w_cmd = self.lag.command(stamp_s, w_des, self.dt_s)
         # What the rotors will deliver on average over the hold, after saturation and lag:
-        # the input the failsafe dead-reckons with and recovery blends from.
-        mean_sq = self.lag.last_mean_sq
-        self._last_u = (
-            u if mean_sq is None else self.mixer.input_from_squared_speeds(mean_sq, euler, rate)
-        )
+        # the input the failsafe dead-reckons with and recovery blends from (worked out
+        # only when needed, see _applied_input).
+        self._last_u = u
+        self._last_mean_sq = self.lag.last_mean_sq
+        self._last_attitude = (euler, rate)
         self._last_stamp = stamp_s
         return ActuatorCommand(stamp_s, w_cmd)
 
@@ -241,7 +243,9 @@ class TrackingController:
         u_ff, u_fb = self._law(source, x, stamp)
         u = u_ff + u_fb
         if self._mode == "failsafe" and self._last_u is not None:
-            self._start_blend(stamp, self._last_u, u)  # recovery: no jump either
+            applied = self._applied_input()
+            assert applied is not None
+            self._start_blend(stamp, applied, u)  # recovery: no jump either
         elif previous is not None and source is not previous:
             # Only the feedback is blended: the new feedforward is what the trajectory needs
             # from its first tick on (blending it away would be a lasting error, since the
@@ -251,6 +255,12 @@ class TrackingController:
         self._mode = "hold" if source is self._hold_source else "track"
         self._last_x = x
         return self._command(stamp, u + self._blend(stamp), state.euler_rad, state.euler_rate_rad_s)
+
+    def _applied_input(self) -> FloatArray | None:
+        """The eq. 12 input the last command actually delivers (after saturation and lag)."""
+        if self._last_u is None or self._last_mean_sq is None or self._last_attitude is None:
+            return self._last_u
+        return self.mixer.input_from_squared_speeds(self._last_mean_sq, *self._last_attitude)
 
     def failsafe_step(self, stamp_s: float) -> ActuatorCommand:
         """Blind command: level, zero rates, descend at ``failsafe_descent_mps``.
@@ -266,8 +276,10 @@ class TrackingController:
             return ActuatorCommand(stamp_s, self.lag.command(stamp_s, w, self.dt_s))
         elapsed = stamp_s - self._last_stamp
         x = self._last_x
+        applied = self._applied_input()
+        assert applied is not None
         if elapsed > STAMP_EPS_S:
-            x = self._model.step(x, self._last_u, elapsed)
+            x = self._model.step(x, applied, elapsed)
         x_ref = x.copy()
         x_ref[3:6] = (0.0, 0.0, -self.profile.failsafe_descent_mps)
         x_ref[6:8] = 0.0
@@ -275,7 +287,7 @@ class TrackingController:
         u_ff = np.array([self.vehicle.gravity_mps2, 0.0, 0.0, 0.0])
         u = u_ff - self.K_nominal @ self._error(x, x_ref)
         if self._mode != "failsafe":
-            self._start_blend(stamp_s, self._last_u, u)
+            self._start_blend(stamp_s, applied, u)
         self._mode = "failsafe"
         self._last_x = x
         euler, rate = x[6:9], x[9:12]

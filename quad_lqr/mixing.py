@@ -44,6 +44,7 @@ class RotorMixer:
         self.vehicle = vehicle
         self.mass_kg = vehicle.mass_kg
         self.inertia = np.asarray(vehicle.inertia_kg_m2, dtype=float)
+        self._j = [float(v) for v in self.inertia.reshape(-1)]
         mixer_inv = np.linalg.inv(np.asarray(vehicle.mixer, dtype=float))
         # Columns: squared speeds per unit thrust, roll-pitch torque and yaw torque.
         self._thrust_col = mixer_inv[:, 0].copy()
@@ -55,11 +56,44 @@ class RotorMixer:
     def torque(
         self, euler_rad: FloatArray, euler_rate_rad_s: FloatArray, euler_acc_rad_s2: FloatArray
     ) -> FloatArray:
-        """Body torque [N m] that gives the Euler accelerations at this attitude and rate."""
-        omega = attitude.body_rates_from_euler_rates(euler_rad, euler_rate_rad_s)
-        omega_dot = attitude.body_acc_from_euler_acc(euler_rad, euler_rate_rad_s, euler_acc_rad_s2)
-        jw = self.inertia @ omega
-        return np.asarray(self.inertia @ omega_dot + np.cross(omega, jw), dtype=float)
+        """Body torque [N m] that gives the Euler accelerations at this attitude and rate.
+
+        ``omega = W eta_dot``, ``omega_dot = W eta_dd + W_dot eta_dot`` (the same as
+        :func:`quad_msgs_py.attitude.body_acc_from_euler_acc`, written out in scalars because
+        this runs every tick), then ``tau = J omega_dot + omega x J omega``.
+        """
+        phi, theta = float(euler_rad[0]), float(euler_rad[1])
+        dphi, dtheta, dpsi = (float(v) for v in euler_rate_rad_s)
+        ddphi, ddtheta, ddpsi = (float(v) for v in euler_acc_rad_s2)
+        cf, sf = math.cos(phi), math.sin(phi)
+        ct, st = math.cos(theta), math.sin(theta)
+        p = dphi - st * dpsi
+        q = cf * dtheta + sf * ct * dpsi
+        r = -sf * dtheta + cf * ct * dpsi
+        pd = ddphi - st * ddpsi - ct * dtheta * dpsi
+        qd = (
+            cf * ddtheta
+            + sf * ct * ddpsi
+            - sf * dphi * dtheta
+            + (cf * ct * dphi - sf * st * dtheta) * dpsi
+        )
+        rd = (
+            -sf * ddtheta
+            + cf * ct * ddpsi
+            - cf * dphi * dtheta
+            + (-sf * ct * dphi - cf * st * dtheta) * dpsi
+        )
+        j = self._j
+        jw0 = j[0] * p + j[1] * q + j[2] * r
+        jw1 = j[3] * p + j[4] * q + j[5] * r
+        jw2 = j[6] * p + j[7] * q + j[8] * r
+        return np.array(
+            [
+                j[0] * pd + j[1] * qd + j[2] * rd + (q * jw2 - r * jw1),
+                j[3] * pd + j[4] * qd + j[5] * rd + (r * jw0 - p * jw2),
+                j[6] * pd + j[7] * qd + j[8] * rd + (p * jw1 - q * jw0),
+            ]
+        )
 
     def squared_speeds(self, thrust_N: float, torque_Nm: FloatArray) -> FloatArray:
         """Inverse mixer with saturation: yaw torque is reduced first, then roll/pitch.

@@ -10,6 +10,9 @@ interpolated linearly. Outside ``[0, T]`` the end samples are held.
 
 from __future__ import annotations
 
+import bisect
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -41,6 +44,7 @@ class ReferenceSampler:
     def __init__(self, traj: ReferenceTrajectory) -> None:
         self.traj = traj
         self._t = np.asarray(traj.t_s, dtype=float)
+        self._t_list = [float(v) for v in self._t]
         # [value, derivative] pairs in eq. 10 order: pos/vel, vel/acc, euler/rate, rate/acc.
         self._y = np.asarray(traj.states, dtype=float)
         self._dy = np.hstack(
@@ -72,6 +76,22 @@ class ReferenceSampler:
         return states, inputs
 
     def at(self, t_rel_s: float) -> tuple[FloatArray, FloatArray]:
-        """State (12,) and input (4,) at one relative time."""
-        states, inputs = self.sample(np.array([t_rel_s]))
-        return states[0], inputs[0]
+        """State (12,) and input (4,) at one relative time (the per-tick path of
+        :meth:`sample`, without the vectorisation overhead)."""
+        t = min(max(float(t_rel_s), self._t_list[0]), self._t_list[-1])
+        i = min(max(bisect.bisect_right(self._t_list, t) - 1, 0), len(self._t_list) - 2)
+        h = self._t_list[i + 1] - self._t_list[i]
+        s = (t - self._t_list[i]) / h
+        s2, s3 = s * s, s * s * s
+        state = (
+            (2 * s3 - 3 * s2 + 1) * self._y[i]
+            + ((s3 - 2 * s2 + s) * h) * self._dy[i]
+            + (-2 * s3 + 3 * s2) * self._y[i + 1]
+            + ((s3 - s2) * h) * self._dy[i + 1]
+        )
+        acc = (1.0 - s) * self._acc[i] + s * self._acc[i + 1]
+        u = np.empty(NU)
+        f = acc + self._g
+        u[0] = math.sqrt(float(f @ f))  # eq. 13, z up
+        u[1:] = (1.0 - s) * self._eacc[i] + s * self._eacc[i + 1]
+        return np.asarray(state, dtype=float), u

@@ -65,9 +65,15 @@ def test_reference_sampler_interpolates_the_flat_trajectory() -> None:
     states, inputs = ReferenceSampler(coarse).sample(fine.t_s)
     np.testing.assert_allclose(states, fine.states, atol=2e-5)
     np.testing.assert_allclose(inputs, fine.inputs, atol=5e-3)
-    # Held at the ends.
-    end_state, _ = ReferenceSampler(coarse).at(99.0)
+    # Held at the ends; the scalar per-tick path agrees with the vectorised one.
+    sampler = ReferenceSampler(coarse)
+    end_state, _ = sampler.at(99.0)
     np.testing.assert_allclose(end_state, coarse.states[-1])
+    for t in (-1.0, 0.0, 0.013, 2.5, 3.333, 4.99, 5.0):
+        x_one, u_one = sampler.at(t)
+        x_vec, u_vec = sampler.sample([t])
+        np.testing.assert_allclose(x_one, x_vec[0], atol=1e-12)
+        np.testing.assert_allclose(u_one, u_vec[0], atol=1e-12)
 
 
 def test_hold_feedforward_is_an_exact_held_trajectory_near_the_reference() -> None:
