@@ -57,21 +57,21 @@ profiles:
     r_diag: [1.0e-5, 1.0e+8, 1.0e+8, 1.0e+8]
   tuned:
     description: >-
-      Bryson's rule, Q_ii = 1 / (allowed error_i)^2 and R_jj = 1 / (allowed input_j)^2, for
-      the disturbances of the sim (wind drift, Dryden gusts, voltage noise of about 2 rad/s^2
-      of angular acceleration per 10 Hz tick on this 27 g vehicle). Allowed: 5 cm of
-      horizontal and 3 cm of vertical position error, 0.3 m/s of velocity, 0.1 rad of tilt
+      Bryson's rule, Q_ii = 1 / (allowed error_i)^2 and R_jj = 1 / (allowed input_j)^2, sized
+      for the sim's disturbances (wind drift, Dryden gusts, and voltage noise worth about
+      2 rad/s^2 of angular acceleration per 10 Hz tick on this 27 g vehicle). Allowed: 5 cm
+      of horizontal and 3 cm of vertical position error, 0.3 m/s of velocity, 0.1 rad of tilt
       and 0.5 rad/s of rate, against 3 m/s^2 of extra thrust and 15 rad/s^2 of roll/pitch
       acceleration (4 for yaw). What it trades: tighter position weights reject the
-      noise-driven wander better (a 10 cm design tracked the planned missions about twice as
-      loosely) but make the sampled loop less tolerant of the thrust-dependent gain of
-      eq. 18 (the tilt disc of eq. 22 of the 10 Hz loop shrinks: 29 deg for the 10 cm
-      design, 20 deg for this one, 0 for a 1 cm one at u1 = 21.3 m/s^2); tighter tilt
-      weights fight the tilt that corrects position and made tracking worse. This choice keeps
-      the tracking error within a few centimetres on the paper's missions and a tilt disc
-      wide enough for them (their plans tilt less than 10 deg). The discrete design at 10 Hz
-      closes the attitude loop at about 8-12 rad/s and the position loop at 3-4 rad/s,
-      below the 31 rad/s Nyquist rate of the hold and the 40 rad/s motor bandwidth.
+      noise-driven wander better (a 10 cm design tracked the planned missions about 1.6 times
+      more loosely), but make the sampled loop less tolerant of the thrust-dependent gain of
+      eq. 18, so the tilt disc of eq. 22 of the 10 Hz loop shrinks (for u1 up to 21.3 m/s^2:
+      29 deg with 10 cm, 20 deg with this design, none with 1 cm); tighter tilt weights fight
+      the tilt that corrects position and tracked worse. This keeps tracking within about
+      5 cm on the paper's missions and a disc wide enough for their plans (under 10 deg of
+      tilt). The 10 Hz design (dlqr) places the position modes near 4-5 rad/s, the attitude
+      modes at 6-10 rad/s and the rate modes at |z| = 0.1 (about 23 rad/s), under the
+      31 rad/s Nyquist rate of the hold; the 25 ms motor lag is cancelled by the lead.
     allowed_state_error: [0.05, 0.05, 0.03, 0.3, 0.3, 0.3, 0.1, 0.1, 0.1, 0.5, 0.5, 0.5]
     allowed_input: [3.0, 15.0, 15.0, 4.0]
 

@@ -225,11 +225,11 @@ class TrackingController:
         A non-finite state gives the failsafe command (see :meth:`failsafe_step`).
         """
         stamp = float(state.stamp_s)
-        if not state.is_finite():
-            if not math.isfinite(stamp):
-                raise ControllerError(f"state stamp: expected a finite time, got {stamp}")
-            return self.failsafe_step(stamp)
+        if not math.isfinite(stamp):
+            raise ControllerError(f"state stamp: expected a finite time, got {stamp}")
         x = state.as_vector()
+        if not np.isfinite(x).all():
+            return self.failsafe_step(stamp)
         if self._hold is None:
             self._set_hold(
                 HoldTarget(

@@ -62,7 +62,9 @@ def limit_input(
     u: FloatArray, u1_min_mps2: float, u1_max_mps2: float, euler_acc_max_rad_s2: FloatArray
 ) -> FloatArray:
     """Thrust within ``[u1_min, u1_max]`` and each Euler acceleration within its bound."""
-    out = u.copy()
-    out[0] = min(max(out[0], u1_min_mps2), u1_max_mps2)
-    np.clip(out[1:], -euler_acc_max_rad_s2, euler_acc_max_rad_s2, out=out[1:])
+    out = np.empty(4)
+    out[0] = min(max(float(u[0]), u1_min_mps2), u1_max_mps2)
+    for i in range(3):
+        bound = float(euler_acc_max_rad_s2[i])
+        out[i + 1] = min(max(float(u[i + 1]), -bound), bound)
     return out

@@ -26,7 +26,7 @@ from quad_msgs_py.vehicle import VehicleParams
 FloatArray = NDArray[np.float64]
 
 
-def _max_scale(base: FloatArray, delta: FloatArray, lo: float, hi: float) -> float:
+def _max_scale(base: list[float], delta: list[float], lo: float, hi: float) -> float:
     """Largest ``s`` in [0, 1] with ``lo <= base + s delta <= hi`` (``base`` inside)."""
     s = 1.0
     for b, d in zip(base, delta, strict=True):
@@ -50,6 +50,9 @@ class RotorMixer:
         self._thrust_col = mixer_inv[:, 0].copy()
         self._rp_cols = mixer_inv[:, 1:3].copy()
         self._yaw_col = mixer_inv[:, 3].copy()
+        self._thrust_list = [float(v) for v in self._thrust_col]
+        self._rp_list = [(float(a), float(b)) for a, b in self._rp_cols]
+        self._yaw_list = [float(v) for v in self._yaw_col]
         self.w2_min = vehicle.rotor_speed_min_rad_s**2
         self.w2_max = vehicle.rotor_speed_max_rad_s**2
 
@@ -99,17 +102,18 @@ class RotorMixer:
         """Inverse mixer with saturation: yaw torque is reduced first, then roll/pitch.
 
         Thrust is kept whenever the four rotors can give it with zero torque; the result is
-        finally clipped to the rotor-speed range.
+        finally clipped to the rotor-speed range. (Scalar code: this runs every tick.)
         """
-        base = self._thrust_col * thrust_N
-        np.clip(base, self.w2_min, self.w2_max, out=base)
-        rp = self._rp_cols @ torque_Nm[:2]
-        s_rp = _max_scale(base, rp, self.w2_min, self.w2_max)
-        base = base + s_rp * rp
-        yaw = self._yaw_col * torque_Nm[2]
-        s_yaw = _max_scale(base, yaw, self.w2_min, self.w2_max)
-        out = base + s_yaw * yaw
-        return np.asarray(np.clip(out, self.w2_min, self.w2_max), dtype=float)
+        lo, hi = self.w2_min, self.w2_max
+        t = float(thrust_N)
+        tx, ty, tz = float(torque_Nm[0]), float(torque_Nm[1]), float(torque_Nm[2])
+        base = [min(max(c * t, lo), hi) for c in self._thrust_list]
+        rp = [cx * tx + cy * ty for cx, cy in self._rp_list]
+        s_rp = _max_scale(base, rp, lo, hi)
+        base = [b + s_rp * d for b, d in zip(base, rp, strict=True)]
+        yaw = [c * tz for c in self._yaw_list]
+        s_yaw = _max_scale(base, yaw, lo, hi)
+        return np.array([min(max(b + s_yaw * d, lo), hi) for b, d in zip(base, yaw, strict=True)])
 
     def input_from_squared_speeds(
         self, w2: FloatArray, euler_rad: FloatArray, euler_rate_rad_s: FloatArray
@@ -162,6 +166,7 @@ class MotorLagCompensator:
         self._last_stamp: float | None = None
         #: Mean squared rotor speeds the last command gives over its hold (predicted).
         self.last_mean_sq: FloatArray | None = None
+        self._coeffs: tuple[float, float, float, float] | None = None
 
     def reset(self) -> None:
         self._w_pred = None
@@ -182,22 +187,27 @@ class MotorLagCompensator:
         self._advance(stamp_s)
         if self._w_pred is None:
             self._w_pred = np.clip(w_des, self.w_min, self.w_max)  # first: rotors are there
-        w0 = self._w_pred
-        if self.tau_s > 0.0:
-            r = dt_s / self.tau_s
-            b1 = (1.0 - math.exp(-r)) / r
-            b2 = (1.0 - math.exp(-2.0 * r)) / (2.0 * r)
-        else:
-            b1 = b2 = 0.0
-        qa = 1.0 - 2.0 * b1 + b2
-        qb = 2.0 * w0 * (b1 - b2)
-        if self.enabled:
-            qc = w0 * w0 * b2 - w_des * w_des
-            disc = np.maximum(qb * qb - 4.0 * qa * qc, 0.0)
-            cmd = np.clip((-qb + np.sqrt(disc)) / (2.0 * qa), self.w_min, self.w_max)
-        else:
-            cmd = np.clip(w_des, self.w_min, self.w_max)
-        self.last_mean_sq = np.asarray(qa * cmd * cmd + qb * cmd + w0 * w0 * b2, dtype=float)
-        self._last_cmd = np.asarray(cmd, dtype=float)
+        if self._coeffs is None or self._coeffs[0] != dt_s:
+            if self.tau_s > 0.0:
+                r = dt_s / self.tau_s
+                b1 = (1.0 - math.exp(-r)) / r
+                b2 = (1.0 - math.exp(-2.0 * r)) / (2.0 * r)
+            else:
+                b1 = b2 = 0.0
+            self._coeffs = (dt_s, b1, b2, 1.0 - 2.0 * b1 + b2)
+        _, b1, b2, qa = self._coeffs
+        cmd, mean_sq = [], []
+        for w0, wd in zip(self._w_pred.tolist(), w_des.tolist(), strict=True):
+            qb = 2.0 * w0 * (b1 - b2)
+            if self.enabled:
+                qc = w0 * w0 * b2 - wd * wd
+                c = (-qb + math.sqrt(max(qb * qb - 4.0 * qa * qc, 0.0))) / (2.0 * qa)
+            else:
+                c = wd
+            c = min(max(c, self.w_min), self.w_max)
+            cmd.append(c)
+            mean_sq.append(qa * c * c + qb * c + w0 * w0 * b2)
+        self.last_mean_sq = np.array(mean_sq)
+        self._last_cmd = np.array(cmd)
         self._last_stamp = stamp_s
         return self._last_cmd.copy()

@@ -18,7 +18,7 @@ import pytest
 
 from quad_lqr.controller import TrackingController
 from quad_lqr.gains import load_profile
-from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
+from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission, with_overrides
 from quad_msgs_py.types import ReferenceTrajectory, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.planner import Planner
@@ -29,21 +29,31 @@ pytestmark = pytest.mark.slow
 VEHICLE = load_vehicle()
 MISSIONS = ("vertical", "obstacle", "well")
 SETTLE_S = 2.0  # flown past the horizon before the terminal error is taken
-_PLANS: dict[str, tuple[MissionSpec, ReferenceTrajectory]] = {}
+#: Planning margin for the tracking error (mission field safety_margin). The catalogue has
+#: 0: the planner then grazes the inflated sphere at ~1 cm, less than the ~2 cm RMS
+#: noise-driven tracking error of any 10 Hz loop here (see the zero-margin test below).
+TRACKING_MARGIN_M = 0.05
+_PLANS: dict[tuple[str, float], tuple[MissionSpec, ReferenceTrajectory]] = {}
 
 
-def planned(name: str) -> tuple[MissionSpec, ReferenceTrajectory]:
-    """The planner's reference for a catalogue mission from hover at the origin (cached)."""
-    if name not in _PLANS:
+def planned(
+    name: str, margin_m: float = TRACKING_MARGIN_M
+) -> tuple[MissionSpec, ReferenceTrajectory]:
+    """The planner's reference for a catalogue mission from hover at the origin (cached);
+    the returned mission is the catalogue's own (what the sim flies against)."""
+    if (name, margin_m) not in _PLANS:
         mission = parse_mission(name, load_catalog(), clearance_m=VEHICLE.collision_radius_m)
-        result = Planner(VEHICLE).plan(mission, VehicleState.hover(), 0.1)
+        request = with_overrides(mission, safety_margin_m=max(mission.safety_margin_m, margin_m))
+        result = Planner(VEHICLE).plan(request, VehicleState.hover(), 0.1)
         assert result.ok and result.trajectory is not None, f"planner: {result.reason}"
-        _PLANS[name] = (mission, result.trajectory)
-    return _PLANS[name]
+        _PLANS[(name, margin_m)] = (mission, result.trajectory)
+    return _PLANS[(name, margin_m)]
 
 
-def flight(name: str, profile: str, seed: int, **changes: object) -> tuple[MissionSpec, Flight]:
-    mission, traj = planned(name)
+def flight(
+    name: str, profile: str, seed: int, margin_m: float = TRACKING_MARGIN_M, **changes: object
+) -> tuple[MissionSpec, Flight]:
+    mission, traj = planned(name, margin_m)
     sim_cfg = load_sim_config()
     if "voltage_noise" in changes:
         sim_cfg = replace(sim_cfg, voltage_noise=bool(changes.pop("voltage_noise")))
@@ -111,3 +121,17 @@ def test_hold_consistent_feedforward_beats_naive_sampling_on_the_obstacle_missio
     _, hold_t = flight("obstacle", "tuned", 0, feedforward="hold")
     _, naive_t = flight("obstacle", "tuned", 0, feedforward="naive")
     assert hold_t.rms_error_m < naive_t.rms_error_m
+
+
+def test_zero_margin_obstacle_plan_leaves_no_room_for_tracking() -> None:
+    """The catalogue obstacle mission as is (safety_margin 0): the plan clears the sphere
+    (inflated by the vehicle radius) by ~1 cm. Flown with all disturbances the vehicle
+    stays within the tracking error of that (never 3 cm inside), which is why the other
+    tests plan with a 5 cm margin: no 10 Hz loop here tracks to 1 cm under this noise."""
+    clearances = []
+    for seed in range(6):
+        mission, f = flight("obstacle", "tuned", seed, margin_m=0.0)
+        assert f.terminal_error_m <= mission.tolerance_m
+        clearances.append(f.min_clearance_m)
+    print(f"obstacle, zero margin: min clearances {np.round(clearances, 3).tolist()} m")
+    assert min(clearances) > -0.03
