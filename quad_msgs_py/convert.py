@@ -114,6 +114,11 @@ def _quat(euler_rad: np.ndarray) -> Quaternion:
     return Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
 
 
+def quaternion_msg(euler_rad: np.ndarray) -> Quaternion:
+    """geometry_msgs/Quaternion of Euler angles (phi, theta, psi), our convention."""
+    return _quat(np.asarray(euler_rad, dtype=float))
+
+
 def _euler(msg: Quaternion) -> np.ndarray:
     return attitude.euler_from_quaternion([msg.x, msg.y, msg.z, msg.w])
 

@@ -1,0 +1,307 @@
+"""The planner node: missions in, checked optimal trajectories out (thin rclpy shell).
+
+Subscribes ``/quad/mission`` (std_msgs/String, YAML) and ``/quad/state``; publishes
+``/quad/trajectory`` (transient_local), ``/quad/planned_path``, ``/quad/markers`` and status
+events on ``/quad/status``. Planning runs in a worker thread so the node's other callbacks
+(state, reached detection) keep running; one plan at a time, and a mission that arrives while
+planning replaces any queued one. A rejected or failed request leaves the current plan in force.
+
+Start of a plan: ``start_stamp_s`` = stamp of the latest state + ``start_delay_s``. With an
+active plan that the vehicle tracks within ``replan_from_reference_m``, the new plan starts
+from that plan's reference at the start time (its full flat state, so the reference is
+continuous and the LQR switches without a jump); otherwise from the measured state.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import String
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import Marker, MarkerArray
+
+from quad_msgs_py import convert, topics
+from quad_msgs_py.errors import MissionError, QuadError
+from quad_msgs_py.mission import Cylinder, MissionSpec, Shaft, Sphere, load_catalog, parse_mission
+from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
+from quad_msgs_py.vehicle import load_vehicle
+from quad_planner.config import load_node_defaults, load_planner_config
+from quad_planner.planner import FlatPlan, Planner, PlanResult
+
+STATE_WAIT_S = 10.0
+NODE_DEFAULTS: dict[str, Any] = {
+    "start_delay_s": 0.1,  # one control period: the sim holds time while we plan (lockstep)
+    "backend": "ipopt",
+    "replan_from_reference_m": 0.3,
+    "reached_speed_mps": 0.1,  # "settled": slower than this, inside the tolerance
+    "not_reached_after_s": 10.0,  # failed "not reached" this long after the horizon
+    "path_dt_s": 0.05,
+    "vehicle_file": "",
+    "planner_config": "",
+}
+
+
+class PlannerNode(Node):
+    """ROS 2 shell around :class:`quad_planner.planner.Planner`."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("quad_planner", **kwargs)
+        defaults = {**NODE_DEFAULTS, **load_node_defaults()}
+        params = {
+            name: self.declare_parameter(name, value).value for name, value in defaults.items()
+        }
+        self.start_delay_s = float(params["start_delay_s"])
+        self.backend = str(params["backend"])
+        self.replan_from_reference_m = float(params["replan_from_reference_m"])
+        self.reached_speed_mps = float(params["reached_speed_mps"])
+        self.not_reached_after_s = float(params["not_reached_after_s"])
+        self.path_dt_s = float(params["path_dt_s"])
+        self.vehicle = load_vehicle(params["vehicle_file"] or None)
+        self.catalog = load_catalog()
+        self.planner = Planner(self.vehicle, load_planner_config(params["planner_config"] or None))
+
+        self._lock = threading.Lock()
+        self._wake = threading.Condition(self._lock)
+        self._queued: MissionSpec | None = None
+        self._state: VehicleState | None = None
+        self._active: tuple[MissionSpec, FlatPlan, ReferenceTrajectory] | None = None
+        self._outcome_sent = True
+        self._stop = False
+
+        self.traj_pub = self.create_publisher(
+            MultiDOFJointTrajectory, topics.TRAJECTORY, convert.QOS_LATCHED
+        )
+        self.path_pub = self.create_publisher(Path, topics.PLANNED_PATH, convert.QOS_LATCHED)
+        self.marker_pub = self.create_publisher(MarkerArray, topics.MARKERS, convert.QOS_LATCHED)
+        self.status_pub = self.create_publisher(String, topics.STATUS, convert.QOS_EVENTS)
+        self.create_subscription(String, topics.MISSION, self._on_mission, convert.QOS_EVENTS)
+        self.create_subscription(Odometry, topics.STATE, self._on_state, convert.QOS_STREAM)
+        self._worker = threading.Thread(target=self._work, name="planner", daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f"planner ready: backend {self.backend}, tilt disc "
+            f"{self.planner.config.tilt_disc_radius_deg:.1f} deg, "
+            f"start delay {self.start_delay_s} s"
+        )
+
+    # --- callbacks ----------------------------------------------------------------------
+    def _status(self, event: str, mission: str, reason: Any = None, **metrics: Any) -> None:
+        with self._lock:
+            stamp = self._state.stamp_s if self._state is not None else 0.0
+        status = StatusEvent(event, mission, stamp, "planner", reason, metrics)
+        self.status_pub.publish(convert.status_to_msg(status))
+        text = f"{event} {mission}: {reason or ''}".strip()
+        # rclpy forbids one call site logging at two severities: one call per severity
+        if event in ("rejected", "failed"):
+            self.get_logger().warning(text)
+        elif event == "planned":
+            self.get_logger().info(f"{text} {metrics}")
+        else:
+            self.get_logger().info(text)
+
+    def _on_mission(self, msg: String) -> None:
+        try:
+            spec = parse_mission(
+                msg.data, self.catalog, clearance_m=self.vehicle.collision_radius_m
+            )
+        except MissionError as exc:
+            self._status("rejected", "", str(exc))
+            return
+        self._status("accepted", spec.name, goal=list(spec.goal_w_m), horizon_s=spec.horizon_s)
+        with self._wake:
+            self._queued = spec
+            self._wake.notify()
+
+    def _on_state(self, msg: Odometry) -> None:
+        state = convert.state_from_msg(msg)
+        if not state.is_finite():
+            return
+        with self._wake:
+            first = self._state is None
+            self._state = state
+            active, sent = self._active, self._outcome_sent
+            if first:
+                self._wake.notify()
+        if active is None or sent:
+            return
+        spec, _, traj = active
+        elapsed = state.stamp_s - traj.end_stamp_s
+        if elapsed < 0.0:
+            return
+        error = float(np.linalg.norm(state.pos_w_m - np.array(spec.goal_w_m)))
+        speed = float(np.linalg.norm(state.vel_w_mps))
+        if error <= spec.tolerance_m and speed < self.reached_speed_mps:
+            self._outcome_sent = True
+            self._status(
+                "reached",
+                spec.name,
+                terminal_error_m=error,
+                speed_mps=speed,
+                late_s=elapsed,
+                pos_w_m=state.pos_w_m.tolist(),
+            )
+        elif elapsed > self.not_reached_after_s:
+            self._outcome_sent = True
+            self._status(
+                "failed",
+                spec.name,
+                f"not reached: {error:.3f} m from the goal {elapsed:.1f} s after the horizon",
+                terminal_error_m=error,
+            )
+
+    # --- planning worker ------------------------------------------------------------------
+    def _work(self) -> None:
+        while True:
+            with self._wake:
+                while self._queued is None and not self._stop:
+                    self._wake.wait()
+                if self._stop:
+                    return
+                spec, self._queued = self._queued, None
+                # a mission can arrive before the first state: wait for one, briefly
+                deadline = time.monotonic() + STATE_WAIT_S
+                while self._state is None and not self._stop and time.monotonic() < deadline:
+                    self._wake.wait(timeout=0.1)
+                state, active = self._state, self._active
+            if spec is None:
+                continue
+            try:
+                self._plan(spec, state, active)
+            except QuadError as exc:
+                self._status("failed", spec.name, str(exc))
+            except Exception as exc:  # a bug in one plan must not kill the node
+                self.get_logger().error(f"planning {spec.name} raised {type(exc).__name__}: {exc}")
+                self._status("failed", spec.name, f"internal error: {type(exc).__name__}: {exc}")
+
+    def _plan(
+        self,
+        spec: MissionSpec,
+        state: VehicleState | None,
+        active: tuple[MissionSpec, FlatPlan, ReferenceTrajectory] | None,
+    ) -> None:
+        if state is None:
+            self._status(
+                "failed", spec.name, f"no vehicle state on /quad/state within {STATE_WAIT_S} s"
+            )
+            return
+        start_stamp = state.stamp_s + self.start_delay_s
+        start_flat = None
+        if active is not None:
+            _, plan, traj = active
+            ref = plan.start_at(state.stamp_s)
+            if np.linalg.norm(ref.pos_derivs[0] - state.pos_w_m) < self.replan_from_reference_m:
+                start_flat = plan.start_at(start_stamp)
+        wall0 = time.perf_counter()
+        result: PlanResult = self.planner.plan(
+            spec, state, start_stamp, self.backend, start_flat=start_flat
+        )
+        if not result.ok or result.trajectory is None or result.plan is None:
+            self._status("failed", spec.name, result.reason or "no plan", **result.metrics())
+            return
+        traj = result.trajectory
+        self.traj_pub.publish(convert.trajectory_to_msg(traj))
+        self.path_pub.publish(self._path(traj))
+        self.marker_pub.publish(self._markers(spec))
+        with self._lock:
+            self._active = (spec, result.plan, traj)
+            self._outcome_sent = False
+        self._status(
+            "planned",
+            spec.name,
+            **result.metrics(),
+            wall_time_s=time.perf_counter() - wall0,
+            start_stamp_s=start_stamp,
+            from_reference=start_flat is not None,
+        )
+
+    # --- visualisation ----------------------------------------------------------------
+    def _path(self, traj: ReferenceTrajectory) -> Path:
+        msg = Path()
+        msg.header.frame_id = topics.WORLD_FRAME
+        msg.header.stamp = convert.time_to_msg(traj.start_stamp_s)
+        step = max(1, round(self.path_dt_s / float(traj.t_s[1] - traj.t_s[0])))
+        for i in [*range(0, traj.num_samples, step), traj.num_samples - 1]:
+            pose = PoseStamped()
+            pose.header.frame_id = topics.WORLD_FRAME
+            pose.header.stamp = convert.time_to_msg(traj.start_stamp_s + float(traj.t_s[i]))
+            p = traj.pos_w_m[i]
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, p)
+            pose.pose.orientation = convert.quaternion_msg(traj.euler_rad[i])
+            msg.poses.append(pose)
+        return msg
+
+    def _markers(self, spec: MissionSpec) -> MarkerArray:
+        out = MarkerArray()
+        clear = Marker(action=Marker.DELETEALL)
+        clear.header.frame_id = topics.WORLD_FRAME
+        out.markers.append(clear)
+        goal_z = spec.goal_w_m[2]
+        for i, obstacle in enumerate(spec.obstacles):
+            m = Marker(ns="obstacles", id=i, action=Marker.ADD)
+            m.header.frame_id = topics.WORLD_FRAME
+            m.pose.orientation.w = 1.0
+            m.color.r, m.color.g, m.color.b, m.color.a = 0.8, 0.3, 0.2, 0.6
+            if isinstance(obstacle, Sphere):
+                m.type = Marker.SPHERE
+                (m.pose.position.x, m.pose.position.y, m.pose.position.z) = obstacle.center_w_m
+                m.scale.x = m.scale.y = m.scale.z = 2.0 * obstacle.radius_m
+            elif isinstance(obstacle, Cylinder):
+                m.type = Marker.CYLINDER
+                m.pose.position.x, m.pose.position.y = obstacle.center_xy_w_m
+                m.scale.x = m.scale.y = 2.0 * obstacle.radius_m
+                m.scale.z = 20.0
+            elif isinstance(obstacle, Shaft):
+                depth = max(1.0, obstacle.top_z_m - goal_z + 1.0)
+                m.type = Marker.CYLINDER
+                m.pose.position.x, m.pose.position.y = obstacle.center_xy_w_m
+                m.pose.position.z = obstacle.top_z_m - 0.5 * depth
+                m.scale.x = m.scale.y = 2.0 * obstacle.radius_m
+                m.scale.z = depth
+                m.color.a = 0.25
+            out.markers.append(m)
+        goal = Marker(ns="goal", id=0, type=Marker.SPHERE, action=Marker.ADD)
+        goal.header.frame_id = topics.WORLD_FRAME
+        goal.pose.orientation.w = 1.0
+        (goal.pose.position.x, goal.pose.position.y, goal.pose.position.z) = spec.goal_w_m
+        goal.scale.x = goal.scale.y = goal.scale.z = 2.0 * spec.tolerance_m
+        goal.color.g, goal.color.a = 0.8, 0.5
+        out.markers.append(goal)
+        return out
+
+    def destroy_node(self) -> None:
+        with self._wake:
+            self._stop = True
+            self._wake.notify()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    # SIGTERM ends the spin like Ctrl-C does (rclpy's default handler covers SIGINT)
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    node = None
+    try:
+        node = PlannerNode()
+        executor = MultiThreadedExecutor(num_threads=2)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
