@@ -46,6 +46,7 @@ NODES = {  # role -> (module, node name forced by remapping)
     "planner": ("quad_planner.node", "quad_planner"),
 }
 STOP_ORDER = ("planner", "lqr", "sim", "recorder")
+DISTURBANCES = ("all", "wind", "noise", "none")
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,8 @@ class RunOptions:
     bag: Path | None = None
     wall_timeout_s: float = 300.0
     serve: bool = False
+    #: which of the paper's disturbances the sim applies: all = drift + gusts + voltage noise
+    disturbances: str = "all"
 
 
 @dataclass
@@ -71,6 +74,8 @@ class RunResult:
     bag: str | None
     wall_time_s: float
     flight_wall_time_s: float = math.nan
+    disturbances: str = "all"
+    end_stamp_s: float = math.inf
     metrics: dict[str, Any] = field(default_factory=dict)
     message_counts: dict[str, dict[str, int | None]] = field(default_factory=dict)
     children: dict[str, int | None] = field(default_factory=dict)
@@ -82,6 +87,7 @@ class RunResult:
             "mission": self.mission,
             "profile": self.profile,
             "seed": self.seed,
+            "disturbances": self.disturbances,
             "bag": self.bag,
             "wall_time_s": round(self.wall_time_s, 3),
             "flight_wall_time_s": round(self.flight_wall_time_s, 3),
@@ -110,6 +116,9 @@ def _children(
             "rate_factor": opts.rate_factor,
             "seed": opts.seed,
             "mission": "" if opts.serve else mission_text,
+            "wind_drift": opts.disturbances in ("all", "wind"),
+            "gusts": opts.disturbances in ("all", "wind"),
+            "voltage_noise": opts.disturbances in ("all", "noise"),
         },
         "lqr": {"use_sim_time": True, "profile": opts.profile},
         "planner": {"use_sim_time": True},
@@ -173,6 +182,7 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
     result = RunResult(
         False, "error", label, opts.profile, opts.seed, str(bag_dir) if bag_dir else None, 0.0
     )
+    result.disturbances = opts.disturbances
 
     interrupted: list[int] = []
 
@@ -221,6 +231,7 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         log(f"[quad] mission sent: {opts.mission!r}")
         end_sim_s = spec.horizon_s + SETTLE_MARGIN_S + 5.0
         outcome: list[str] = []
+        end_stamp: list[float] = []  # sim time of the event that ended the run
 
         def finished() -> bool:
             for event in monitor.events:
@@ -229,9 +240,11 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
                 elif event.event in ("rejected", "failed", "collision"):
                     outcome.append(f"{event.event}: {event.reason or ''}".strip())
                 if outcome:
+                    end_stamp.append(event.stamp_s)
                     return True
             if monitor.latest_sim_time_s() > end_sim_s:
                 outcome.append(f"timeout: not reached {end_sim_s:.1f} s after start")
+                end_stamp.append(monitor.latest_sim_time_s())
                 return True
             return False
 
@@ -239,6 +252,7 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
             outcome.append(f"wall timeout after {opts.wall_timeout_s:.0f} s")
         result.outcome = outcome[0]
         result.success = outcome[0] == "reached"
+        result.end_stamp_s = end_stamp[0] if end_stamp else math.inf
         result.flight_wall_time_s = time.monotonic() - flight_started
     except ChildDiedError as died:
         result.outcome = str(died)
@@ -267,6 +281,10 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         from quad_sim.config import load_sim_config
 
         rim = load_sim_config().shaft_top_tolerance_m
+        # the flight ends at the event that ended the run; the sim keeps stepping while the
+        # children stop, and those states are recorded but are not part of the flight
+        keep = stamps <= result.end_stamp_s
+        stamps, pos = stamps[keep], pos[keep]
         fm = flight_metrics(
             spec, trajs, stamps, pos, vehicle.collision_radius_m, shaft_top_tolerance_m=rim
         )
@@ -356,6 +374,13 @@ def _parser(serve: bool) -> argparse.ArgumentParser:
         p.add_argument("--report", action="store_true", help="write the report of the bag")
         p.add_argument("--timeout", type=float, default=300.0, help="wall-clock limit [s]")
     p.add_argument("--profile", choices=("paper", "tuned"), default="paper", help="LQR gains")
+    p.add_argument(
+        "--disturbances",
+        choices=DISTURBANCES,
+        default="all",
+        help="all: drift, gusts and voltage noise (the paper's); wind: drift and gusts only; "
+        "noise: voltage noise only; none",
+    )
     p.add_argument("--rate-factor", type=float, default=1.0, help="realtime pacing factor")
     p.add_argument("--bag", type=Path, default=None, help="bag directory to write")
     return p
@@ -372,6 +397,7 @@ def main_run(argv: Sequence[str]) -> int:
         record=not args.no_record,
         bag=args.bag,
         wall_timeout_s=args.timeout,
+        disturbances=args.disturbances,
     )
     try:
         result = execute(opts, log=(lambda *_: None) if args.json else print)
@@ -392,6 +418,7 @@ def main_serve(argv: Sequence[str]) -> int:
     args = _parser(serve=True).parse_args(list(argv))
     opts = RunOptions(
         mission="",
+        disturbances=args.disturbances,
         profile=args.profile,
         rate_factor=args.rate_factor,
         bag=args.bag,
