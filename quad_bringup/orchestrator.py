@@ -121,7 +121,11 @@ def _children(
             "voltage_noise": opts.disturbances in ("all", "noise"),
         },
         "lqr": {"use_sim_time": True, "profile": opts.profile},
-        "planner": {"use_sim_time": True},
+        # realtime: the vehicle flies on while the planner solves, so a plan starts later
+        "planner": {
+            "use_sim_time": True,
+            "start_delay_s": 1.5 if clock_mode == "realtime" else 0.1,
+        },
     }
     if bag_dir is not None:
         params["recorder"] = {"use_sim_time": True, "bag_dir": str(bag_dir)}
@@ -216,14 +220,14 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
                 raise _StopRunError
         for role in ("sim", "lqr", "planner"):
             children[role].start()
-        log(f"[quad] domain {lock.domain_id}; logs in {run_dir}")
+        log(f"[quad] domain {lock.domain_id}; logs in {run_dir}", flush=True)
         names, exps = _expectations(opts.record)
         if not spin_until(lambda: not monitor.missing(names, exps), READY_TIMEOUT_S):
             result.outcome = "graph not ready: " + ", ".join(monitor.missing(names, exps))
             raise _StopRunError
-        log("[quad] graph ready: " + ", ".join(names))
+        log("[quad] graph ready: " + ", ".join(names), flush=True)
         if opts.serve:
-            log("[quad] serving: publish missions on /quad/mission; Ctrl-C to stop")
+            log("[quad] serving: publish missions on /quad/mission; Ctrl-C to stop", flush=True)
             spin_until(lambda: False, math.inf)
         assert spec is not None
         monitor.send_mission(opts.mission)
@@ -400,7 +404,7 @@ def main_run(argv: Sequence[str]) -> int:
         disturbances=args.disturbances,
     )
     try:
-        result = execute(opts, log=(lambda *_: None) if args.json else print)
+        result = execute(opts, log=(lambda *_, **__: None) if args.json else print)
     except (MissionError, QuadError) as exc:
         print(f"quad run: {exc}", file=sys.stderr)
         return 2

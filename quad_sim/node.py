@@ -20,9 +20,10 @@ each mission message it stays paused until a new trajectory arrives or the plann
 ``/clock(t)`` then ``state(t)`` and the wind after each chunk.
 
 **Realtime**: a steady wall timer paces sim time at ``rate_factor`` x wall time and holds
-the newest command (ZOH); if commands stop, the last one keeps being integrated. It starts
-at once (``start_paused`` is a lockstep setting): until the first command arrives the
-rotors are held at hover speed, so a controller whose timer runs on ``/clock`` can start.
+the newest command (ZOH); if commands stop, the last one keeps being integrated. Until the
+first command arrives the vehicle waits on the pad at t = 0 (state and ``/clock`` re-published
+every ``paused_republish_period_s``), so the LQR's first command, which it sends on the first
+state, starts the clock; flying open loop while the controller starts would tumble it.
 
 A mission message sets the wind and obstacles once its plan arrives (a rejected or failed
 mission leaves the previous one in force); the ``mission`` parameter sets them from t = 0.
@@ -352,17 +353,23 @@ class SimNode(Node):
                 self._publish_now()
             else:
                 self._step_lockstep()
+        elif self.latest_command is None:
+            self._note_wait("waiting on the pad for the first command on /quad/actuator_cmd")
+            self._publish_now()
 
     # --- realtime ---------------------------------------------------------------------------
 
     def _on_realtime(self) -> None:
+        if self.latest_command is None:
+            # on the pad until a controller speaks: flying the hover command open loop while
+            # the LQR process is still starting would tumble the vehicle under motor noise
+            return
         now = time.monotonic()
         if self._rt_wall0 is None:
             self._rt_wall0 = now
             self._rt_sim0 = self.sim.time_s
         target = self._rt_sim0 + (now - self._rt_wall0) * self.cfg.rate_factor
-        # Before the first command (start_paused false) the rotors hold their hover speed.
-        cmd = self.latest_command if self.latest_command is not None else self._hover
+        cmd = self.latest_command
         for _ in range(MAX_TICKS_PER_CALLBACK):
             if self.sim.time_s + 0.5 * self.chunk_s > target:
                 break

@@ -209,14 +209,19 @@ def test_wind_follows_the_mission_in_realtime(graph: Any) -> None:
         voltage_noise=False,
     )
     assert sim.sim.mission is not None and sim.sim.mission.name == "vertical"
+    # No command yet: the vehicle waits on the pad at t = 0 (state and clock re-published).
+    assert spin_until(ex, lambda: len(driver.states) >= 3, timeout_s=5.0)
+    assert driver.latest_clock() == 0.0
+    # The first command starts the clock, paced by the wall at 4x.
+    driver.command(0.0, hover_command(load_vehicle()))
     t0 = time.monotonic()
     assert spin_until(ex, lambda: driver.latest_clock() >= 2.0, timeout_s=5.0)
     wall = time.monotonic() - t0
     assert 0.3 < wall < 2.0  # 2 s of sim time at 4x real time is ~0.5 s of wall time
-    # No command was ever sent: the rotors hold hover; the vertical mission's wind blows.
+    # The hover command is held; the vertical mission's wind blows.
     assert driver.winds[-1][1] == pytest.approx(0.01, abs=0.05)
     assert abs(driver.states[-1].pos_w_m[2]) < 0.02  # carried by the vertical gusts only
-    # One command, then silence: the sim keeps integrating it (climbing), paced by the wall.
+    # One more command, then silence: the sim keeps integrating it (climbing).
     driver.command(driver.latest_clock(), hover_command(load_vehicle()) * 1.02)
     assert spin_until(ex, lambda: driver.latest_clock() >= 4.0, timeout_s=5.0)
     climb = [s.pos_w_m[2] for s in driver.states if s.stamp_s > 3.0]
