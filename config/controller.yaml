@@ -51,8 +51,11 @@ profiles:
     description: >-
       Exactly the paper's weights, eqs. 19-20: Q = 1e-5 I12, R = diag(1e-5, 1e8, 1e8, 1e8).
       They make the attitude and horizontal loops extremely slow (horizontal position gain
-      about 3e-7, closed-loop poles near 0.02-0.04 rad/s), so tracking rests almost entirely
-      on the feedforward; only altitude is actively held.
+      about 3e-7, closed-loop poles near 0.02-0.04 rad/s, yaw at 4e-4 rad/s), so tracking
+      rests almost entirely on the feedforward; only altitude is actively held. Measured in
+      the sim: with the voltage noise on the attitude random-walks until the vehicle tumbles
+      (~2 s); without it the vertical and obstacle missions end within tolerance, but the
+      well's 0.05 m/s tail wind pushes the vehicle ~0.8 m off (tests/lqr/test_missions.py).
     q_diag: [1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5]
     r_diag: [1.0e-5, 1.0e+8, 1.0e+8, 1.0e+8]
   tuned:

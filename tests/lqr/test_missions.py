@@ -4,8 +4,9 @@ wind drift and gusts, config/sim.yaml voltage noise).
 
 Pass (DESIGN.md): no contact with an obstacle (vehicle radius counted) and the end within
 the mission's tolerance of the goal. The paper's weights (eqs. 19-20) leave the attitude
-loop nearly open (gains ~1e-3 on the rates), so they cannot reject the voltage noise of the
-sim: that is asserted as measured, together with what they do achieve without it.
+loop nearly open (rate gain ~0.1 s^-1) and the horizontal loop open in practice (position
+gain ~3e-7), so they cannot reject the voltage noise of the sim, nor the well's steady tail
+wind: both are asserted as measured, together with what they do achieve without them.
 """
 
 from __future__ import annotations
@@ -57,6 +58,8 @@ def flight(
     sim_cfg = load_sim_config()
     if "voltage_noise" in changes:
         sim_cfg = replace(sim_cfg, voltage_noise=bool(changes.pop("voltage_noise")))
+    if "drift" in changes:
+        sim_cfg = replace(sim_cfg, wind_drift=bool(changes.pop("drift")))
     ctrl = TrackingController(VEHICLE, replace(load_profile(profile), **changes))  # type: ignore[arg-type]
     sim = Simulation(VEHICLE, sim_cfg, mission=mission, seed=seed)
     duration = traj.end_stamp_s + SETTLE_S
@@ -91,8 +94,8 @@ def test_paper_weights_cannot_reject_the_voltage_noise(name: str) -> None:
     assert f.terminal_error_m > 1.0
 
 
-@pytest.mark.parametrize("name", MISSIONS)
-def test_paper_weights_fly_every_mission_with_wind_and_gusts(name: str) -> None:
+@pytest.mark.parametrize("name", ["vertical", "obstacle"])
+def test_paper_weights_fly_vertical_and_obstacle_with_wind_and_gusts(name: str) -> None:
     """Wind drift and gusts on, voltage noise off: the paper's gains with the
     hold-consistent feedforward end within tolerance without touching an obstacle."""
     mission, f = flight(name, "paper", 0, voltage_noise=False)
@@ -102,6 +105,23 @@ def test_paper_weights_fly_every_mission_with_wind_and_gusts(name: str) -> None:
     )
     assert f.collisions == 0
     assert f.terminal_error_m <= mission.tolerance_m
+
+
+def test_paper_weights_are_blown_off_the_well_by_its_tail_wind() -> None:
+    """The well's 0.05 m/s tail wind (above ground) is a steady rotor-drag force of
+    ~0.01 m/s^2 that a horizontal gain of 3e-7 does not oppose: ~0.8 m off at the end.
+    Gusts alone stay within tolerance; the tuned gains hold the same wind to centimetres."""
+    mission, f = flight("well", "paper", 0, voltage_noise=False)
+    print(
+        f"well paper (drift + gusts): max {f.max_error_m:.3f} m, "
+        f"terminal {f.terminal_error_m:.3f} m"
+    )
+    assert f.collisions == 0
+    assert f.terminal_error_m > 2.0 * mission.tolerance_m
+    _, gusts_only = flight("well", "paper", 0, voltage_noise=False, drift=False)
+    assert gusts_only.terminal_error_m <= mission.tolerance_m
+    _, tuned = flight("well", "tuned", 0, voltage_noise=False)
+    assert tuned.terminal_error_m <= mission.tolerance_m and tuned.max_error_m < 0.05
 
 
 def test_hold_consistent_feedforward_beats_naive_sampling_on_the_obstacle_mission() -> None:
