@@ -81,10 +81,13 @@ def bench_realtime(profile_name: str, rate_hz: float, duration_s: float) -> dict
     return result
 
 
-def bench_missions(seeds: int) -> list[dict[str, Any]]:
-    """Planned missions flown in the sim core: tracking errors per mission and profile."""
+def bench_missions(seeds: int, margin_m: float = 0.0) -> list[dict[str, Any]]:
+    """Planned missions flown in the sim core: tracking errors per mission and profile.
+
+    ``margin_m`` is the planning safety margin (the catalogue has 0); the sim flies the
+    catalogue's obstacles either way."""
     from quad_lqr.reference import ReferenceSampler
-    from quad_msgs_py.mission import load_catalog, parse_mission
+    from quad_msgs_py.mission import load_catalog, parse_mission, with_overrides
     from quad_planner.planner import Planner
     from quad_sim.core import Simulation, load_sim_config
 
@@ -93,7 +96,8 @@ def bench_missions(seeds: int) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     for name in ("vertical", "obstacle", "well"):
         mission = parse_mission(name, load_catalog(), clearance_m=vehicle.collision_radius_m)
-        plan = planner.plan(mission, VehicleState.hover(), 0.1)
+        request = with_overrides(mission, safety_margin_m=max(mission.safety_margin_m, margin_m))
+        plan = planner.plan(request, VehicleState.hover(), 0.1)
         if not plan.ok or plan.trajectory is None:
             rows.append({"mission": name, "error": f"planner: {plan.reason}"})
             continue
@@ -144,6 +148,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--missions", action="store_true", help="also fly the paper missions")
     parser.add_argument("--seeds", type=int, default=1, help="seeds per mission and profile")
+    parser.add_argument(
+        "--safety-margin", type=float, default=0.0, help="planning margin for --missions [m]"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(list(argv) if argv is not None else None)
     result: dict[str, Any] = {
@@ -153,7 +160,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.realtime_s > 0:
         result["realtime"] = bench_realtime(args.profile, args.rate_hz, args.realtime_s)
     if args.missions:
-        result["missions"] = bench_missions(args.seeds)
+        result["missions"] = bench_missions(args.seeds, args.safety_margin)
     if args.json:
         print(json.dumps(result, indent=2, allow_nan=False, default=str))
         return 0
@@ -176,7 +183,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{jit['p50']:.3f} ms p99 {jit['p99']:.3f} ms"
         )
     if "missions" in result:
-        print("missions (all disturbances): max / rms tracking error, terminal error [m]")
+        print(
+            f"missions (all disturbances, planning margin {args.safety_margin:g} m): "
+            "max / rms tracking error, terminal error [m]"
+        )
         for row in result["missions"]:
             if "error" in row:
                 print(f"  {row['mission']:>8}: {row['error']}")
