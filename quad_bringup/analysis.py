@@ -128,9 +128,17 @@ def command_from_decoded(msg: Any) -> ActuatorCommand:
 # --- reading a bag (quad_bringup.bagio) -------------------------------------------------
 
 
+#: Status events that end a `quad run` (its orchestrator stops the graph on the first one).
+RUN_ENDING_EVENTS = ("reached", "rejected", "failed", "collision")
+
+
 @dataclass(frozen=True)
 class RunData:
-    """The arrays of one recorded run (sorted by stamp, duplicate stamps dropped)."""
+    """The arrays of one recorded run (sorted by stamp, duplicate stamps dropped).
+
+    States, commands and wind end at the first run-ending status event (reached, rejected,
+    failed, collision), as the orchestrator's own summary does.
+    """
 
     bag: Path
     partial: bool
@@ -152,6 +160,7 @@ class RunData:
     wind_w_mps: FloatArray  # (K, 3)
     collision_stamp_s: FloatArray
     collision_pos_w_m: FloatArray  # (C, 3)
+    end_stamp_s: float = math.inf  # sim time of the event that ended the run (inf: none)
     display_name: str = ""  # legend label; the bag's name when empty
 
     @property
@@ -283,6 +292,19 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
     c_stamp, c_rows = _unique_last(cmd_stamp, cmd_rows, 4)
     w_stamp, w_rows = _unique_last(wind_stamp, wind_rows, 3)
     ordered_events = sorted(events, key=lambda e: e.stamp_s)
+    end = next((e for e in ordered_events if e.event in RUN_ENDING_EVENTS), None)
+    end_s = end.stamp_s if end is not None else math.inf
+    if end is not None and s_stamp.size and s_stamp[-1] > end_s:
+        # as `quad run` does: the flight ends at that event; the sim keeps stepping while
+        # the children stop, and those recorded states are not part of the flight
+        notes.append(
+            f"the run ended at the {end.event!r} event at {end_s:.2f} s; the "
+            f"{s_stamp[-1] - end_s:.2f} s recorded after it are not counted"
+        )
+        s_keep, c_keep, w_keep = s_stamp <= end_s, c_stamp <= end_s, w_stamp <= end_s
+        s_stamp, s_rows = s_stamp[s_keep], s_rows[s_keep]
+        c_stamp, c_rows = c_stamp[c_keep], c_rows[c_keep]
+        w_stamp, w_rows = w_stamp[w_keep], w_rows[w_keep]
     return RunData(
         bag=bag,
         partial=bool(reasons),
@@ -304,6 +326,7 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
         wind_w_mps=w_rows,
         collision_stamp_s=np.asarray(col_stamp, dtype=float),
         collision_pos_w_m=np.asarray(col_rows, dtype=float).reshape(-1, 3),
+        end_stamp_s=end_s,
     )
 
 
@@ -331,6 +354,13 @@ def _interp_rows(t: FloatArray, ts: FloatArray, rows: FloatArray) -> FloatArray:
     return np.column_stack([np.interp(t, ts, rows[:, i]) for i in range(rows.shape[1])])
 
 
+def shaft_top_tolerance_m() -> float:
+    """The sim's rim tolerance (config/sim.yaml), so report and sim agree on a wall hit."""
+    from quad_sim.config import load_sim_config
+
+    return float(load_sim_config().shaft_top_tolerance_m)
+
+
 def derive_series(run: RunData, vehicle: VehicleParams) -> Series:
     """Reference, errors, clearance and commanded inputs along the run."""
     pos = run.pos_w_m
@@ -339,7 +369,9 @@ def derive_series(run: RunData, vehicle: VehicleParams) -> Series:
     att_err = m.attitude_errors_rad(run.states[:, 6:9], ref_x[:, 6:9])
     if run.mission is not None:
         goal_dist = np.linalg.norm(pos - np.asarray(run.mission.goal_w_m), axis=1)
-        clear = m.clearance_m(run.mission.obstacles, pos, vehicle.collision_radius_m)
+        clear = m.clearance_m(
+            run.mission.obstacles, pos, vehicle.collision_radius_m, shaft_top_tolerance_m()
+        )
     else:
         goal_dist = np.full(pos.shape[0], np.nan)
         clear = np.zeros((pos.shape[0], 0))

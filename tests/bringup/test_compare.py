@@ -41,7 +41,7 @@ def test_compare_table_json_and_figures(
     body = json.loads(capsys.readouterr().out)
     assert [r["label"] for r in body["runs"]] == ["A wide", "B close"]
     for run, flight in zip(body["runs"], flights, strict=True):
-        pos = flight.states[:, 0:3]
+        pos = flight.until_end().states[:, 0:3]
         assert run["terminal_error_m"] == pytest.approx(np.linalg.norm(pos[-1] - [6, 0, 0]))
         clear = np.linalg.norm(pos - [3.0, 0.0, 0.0], axis=1) - 1.0 - VEHICLE.collision_radius_m
         assert run["min_clearance_m"] == pytest.approx(clear.min(), abs=1e-12)

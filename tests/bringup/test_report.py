@@ -9,6 +9,7 @@ computed here by hand from the synthetic arrays; the figures are checked pixel b
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import shutil
@@ -33,6 +34,7 @@ CMD_DT_S = 0.1
 SATURATED_TICKS = (30, 31, 32)  # rotor 1 commanded at its maximum speed there
 #: 9th-order rest-to-rest profile s(tau): derivatives 1..4 vanish at both ends
 S9 = Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
+REACHED_AFTER_S = 1.51  # the planner reports reached this long after the horizon
 PLANNED = {"solve_time_s": 0.42, "iterations": 21, "cost": 0.4521, "cost_bound": 0.5}
 
 
@@ -53,6 +55,26 @@ class Flight:
     wind: np.ndarray
     events: tuple[StatusEvent, ...]
     collision_at: float | None
+
+    @property
+    def end_s(self) -> float:
+        """Sim time of the event that ends the run (reached, or the collision)."""
+        return min(e.stamp_s for e in self.events if e.event in ("reached", "collision"))
+
+    def until_end(self) -> Flight:
+        """The flight as `quad run` counts it: the samples up to the run-ending event."""
+        s, c, w = (t <= self.end_s for t in (self.t_state, self.t_cmd, self.t_wind))
+        return dataclasses.replace(
+            self,
+            t_state=self.t_state[s],
+            states=self.states[s],
+            ref_states=self.ref_states[s],
+            t_cmd=self.t_cmd[c],
+            rotor=self.rotor[c],
+            u_chosen=self.u_chosen[c],
+            t_wind=self.t_wind[w],
+            wind=self.wind[w],
+        )
 
 
 def _flat_derivs(mission: str, t_rel: np.ndarray, horizon_s: float, amp: float) -> np.ndarray:
@@ -175,7 +197,10 @@ def synthetic_flight(mission: str = "obstacle", amp: float = 1.5) -> Flight:
             )
         )
     else:
-        events.append(StatusEvent("reached", mission, horizon + START_S + 1.5, "planner"))
+        # off the 50 Hz grid so that which samples the run counts is unambiguous
+        events.append(
+            StatusEvent("reached", mission, horizon + START_S + REACHED_AFTER_S, "planner")
+        )
     return Flight(
         f"name: {mission}",
         horizon,
@@ -342,16 +367,17 @@ def test_rosbags_reads_the_same_counts_and_states(obstacle_bag: Path) -> None:
 
     run = analysis.load_run(obstacle_bag)
     counts: dict[str, int] = {}
-    last_state = None
+    by_stamp: dict[int, list[float]] = {}
     with AnyReader([obstacle_bag]) as reader:
         for conn, _, raw in reader.messages():
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
             if conn.topic == topics.STATE:
-                last_state = reader.deserialize(raw, conn.msgtype)
+                msg = reader.deserialize(raw, conn.msgtype)
+                p, st = msg.pose.pose.position, msg.header.stamp
+                by_stamp[st.sec * 10**9 + st.nanosec] = [p.x, p.y, p.z]
     assert counts == run.read_counts
-    assert last_state is not None
-    p = last_state.pose.pose.position
-    np.testing.assert_array_equal(run.pos_w_m[-1], [p.x, p.y, p.z])
+    flown = [by_stamp[k] for k in sorted(by_stamp) if k * 1e-9 <= run.end_stamp_s]
+    np.testing.assert_array_equal(run.pos_w_m, flown)
     assert not run.partial, run.partial_reasons
 
 
@@ -362,6 +388,9 @@ def test_loaded_arrays_are_the_synthetic_arrays(
     obstacle_bag: Path, obstacle_flight: Flight
 ) -> None:
     run = analysis.load_run(obstacle_bag)
+    assert run.end_stamp_s == obstacle_flight.end_s
+    assert any("recorded after it are not counted" in n for n in run.notes)
+    obstacle_flight = obstacle_flight.until_end()
     # duplicates of state(0) gone; stamps exact to the nanosecond representation
     np.testing.assert_allclose(run.state_stamp_s, obstacle_flight.t_state, rtol=0, atol=1e-12)
     np.testing.assert_allclose(run.states, obstacle_flight.states, rtol=0, atol=1e-12)
@@ -374,7 +403,7 @@ def test_loaded_arrays_are_the_synthetic_arrays(
 
 
 def test_metrics_agree_with_hand_computation(obstacle_bag: Path, obstacle_flight: Flight) -> None:
-    f = obstacle_flight
+    f = obstacle_flight.until_end()
     _, series, mt = analysis.analyse(obstacle_bag)
     goal = np.array([6.0, 0.0, 0.0])
     pos = f.states[:, 0:3]
@@ -385,7 +414,7 @@ def test_metrics_agree_with_hand_computation(obstacle_bag: Path, obstacle_flight
     flying = f.t_state >= START_S
     first = f.t_state[flying][np.argmax(dist[flying] <= 0.25)]
     assert mt.time_to_tolerance_since_start_s == pytest.approx(first - START_S, abs=1e-9)
-    assert mt.reached_since_start_s == pytest.approx(f.horizon_s + 1.5)
+    assert mt.reached_since_start_s == pytest.approx(f.horizon_s + REACHED_AFTER_S)
     # tracking error against the exact (analytic) reference; the report interpolates the
     # 0.05 s reference samples, hence the small tolerance
     err = np.linalg.norm(pos - f.ref_states[:, 0:3], axis=1)[flying]
@@ -431,7 +460,8 @@ def test_metrics_agree_with_hand_computation(obstacle_bag: Path, obstacle_flight
     np.testing.assert_allclose(mt.wind_std_w_mps, f.wind.std(axis=0), atol=1e-15)
     assert mt.criteria == {"no_collision": True, "within_tolerance": True, "reached": True}
     assert mt.passed is True and mt.partial is False
-    assert mt.messages[topics.STATE] == {"read": f.t_state.size + 3, "recorded": f.t_state.size + 3}
+    recorded = obstacle_flight.t_state.size + 3  # the tail after `reached` is in the bag
+    assert mt.messages[topics.STATE] == {"read": recorded, "recorded": recorded}
 
 
 def test_a_collision_fails_the_no_collision_criterion(tmp_path: Path) -> None:
@@ -439,7 +469,7 @@ def test_a_collision_fails_the_no_collision_criterion(tmp_path: Path) -> None:
     assert flight.collision_at is not None
     bag = write_bag(tmp_path / "collision", flight)
     _, _, mt = analysis.analyse(bag)
-    pos = flight.states[:, 0:3]
+    pos = flight.until_end().states[:, 0:3]  # the run ends at the collision
     clear = np.linalg.norm(pos - [3.0, 0.0, 0.0], axis=1) - 1.0 - VEHICLE.collision_radius_m
     assert mt.min_clearance_m == pytest.approx(clear.min(), abs=1e-12) and mt.min_clearance_m < 0
     assert mt.criteria["no_collision"] is False and mt.criteria["reached"] is False
@@ -506,6 +536,7 @@ def _colour_near(img: np.ndarray, rc: np.ndarray, colour: str, radius: int = 2) 
 def test_altitude_figure_draws_the_flown_altitude_where_it_is(tmp_path: Path) -> None:
     flight = synthetic_flight("vertical")
     bag = write_bag(tmp_path / "vertical", flight)
+    flight = flight.until_end()
     vehicle = VEHICLE
     run = analysis.load_run(bag, vehicle)
     series = analysis.derive_series(run, vehicle)
@@ -521,9 +552,11 @@ def test_altitude_figure_draws_the_flown_altitude_where_it_is(tmp_path: Path) ->
         inside = (off[:, 1] > ax.get_ylim()[0]) & (off[:, 1] < ax.get_ylim()[1])
         _, rc_off = _pixels(fig, ax, off[inside], tmp_path / "altitude_off.png")
         assert not _colour_near(img, rc_off, figures.FLOWN).any()
-    # the destination line at z = 5 is drawn (red) where the path is not
-    _, rc_goal = _pixels(fig, ax, np.array([[0.5, 5.0], [1.0, 5.0]]), tmp_path / "a.png")
-    assert _colour_near(img, rc_goal, figures.GOAL).all()
+    # the destination line at z = 5 is drawn (red, dotted) along the time axis, except
+    # where the legend covers it
+    goal_pts = np.column_stack([np.linspace(0.3, 4.0, 30), np.full(30, 5.0)])
+    _, rc_goal = _pixels(fig, ax, goal_pts, tmp_path / "a.png")
+    assert _colour_near(img, rc_goal, figures.GOAL).mean() > 0.5
 
 
 def test_top_view_draws_the_path_around_the_sphere(obstacle_bag: Path, tmp_path: Path) -> None:
