@@ -21,7 +21,7 @@ state dead-reckoned with the controller's own held model (there is no measuremen
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -131,12 +131,27 @@ class TrackingController:
 
     # --- trajectories -------------------------------------------------------------------
 
-    def set_trajectory(self, traj: ReferenceTrajectory) -> None:
+    def set_trajectory(self, traj: ReferenceTrajectory) -> float:
         """Fly ``traj`` from its ``start_stamp_s`` on, replacing the current one then.
 
         The hold-consistent feedforward is built here, on this controller's tick grid
         (anchored at the last tick seen, else at multiples of the period).
+
+        A trajectory that arrives late (its start at or before the last tick) while the
+        vehicle is *holding* is shifted to start at the next tick: the plan starts where the
+        vehicle waits, and joining it part-way would make the vehicle cut across to catch
+        up with a reference that has already moved on (next to an obstacle, into it). A
+        late trajectory that replaces one being flown keeps its times (it continues that
+        flight). Returns the shift applied [s] (0 when on time).
         """
+        shift = 0.0
+        if (
+            self._last_stamp is not None
+            and self._mode in ("idle", "hold")
+            and traj.start_stamp_s <= self._last_stamp + STAMP_EPS_S
+        ):
+            shift = self._last_stamp + self.dt_s - traj.start_stamp_s
+            traj = replace(traj, start_stamp_s=self._last_stamp + self.dt_s)
         anchor = 0.0 if self._last_stamp is None else self._last_stamp
         ff = build_feedforward(
             self.profile.feedforward,
@@ -157,6 +172,7 @@ class TrackingController:
         # A trajectory replaces every one scheduled to start at or after its own start.
         self._pending = [p for p in self._pending if p[0].start_stamp_s < ff.start_stamp_s]
         self._pending.append((ff, end))
+        return shift
 
     def _select_source(self, stamp_s: float) -> Source:
         due = [p for p in self._pending if p[0].start_stamp_s <= stamp_s + STAMP_EPS_S]

@@ -86,6 +86,7 @@ class LqrNode(Node):
 
         self.latest_state: VehicleState | None = None
         self.last_tick: int | None = None  # index of the last commanded tick
+        self.last_sent: ActuatorCommand | None = None  # the last command published
         self.due_tick: int | None = None  # a tick whose command waits for its state
         self.in_failsafe = False
         self.failsafe_since_s = 0.0
@@ -101,10 +102,12 @@ class LqrNode(Node):
             JointState, topics.ACTUATOR_CMD, qos[topics.ACTUATOR_CMD]
         )
         self.status_pub = self.create_publisher(String, topics.STATUS, qos[topics.STATUS])
-        self.create_subscription(Odometry, topics.STATE, self._on_state, qos[topics.STATE])
+        # The trajectory subscription first: when a plan and a state are both waiting, the
+        # executor takes them in creation order, and the plan must go first.
         self.create_subscription(
             MultiDOFJointTrajectory, topics.TRAJECTORY, self._on_trajectory, qos[topics.TRAJECTORY]
         )
+        self.create_subscription(Odometry, topics.STATE, self._on_state, qos[topics.STATE])
         self.create_subscription(String, topics.STATUS, self._on_status, qos[topics.STATUS])
         self.timer: Any = None
         self._align_timer: Any = None
@@ -160,8 +163,21 @@ class LqrNode(Node):
             # An unusable pose (e.g. a zero or NaN quaternion): a non-finite state.
             nan3 = np.full(3, math.nan)
             state = VehicleState(convert.time_from_msg(msg.header.stamp), nan3, nan3, nan3, nan3)
-        first = self.latest_state is None
+        previous = self.latest_state
+        first = previous is None
+        repeat = (
+            previous is not None
+            and self.last_sent is not None
+            and state.stamp_s == previous.stamp_s == self.last_sent.stamp_s
+        )
         self.latest_state = state
+        if repeat and self.last_sent is not None:
+            # The lockstep sim re-sends the state of a tick while it waits (paused at t = 0
+            # until the mission is planned): answer with the same command again. Idempotent
+            # for the sim (newest per stamp), and a subscriber that matched late (the
+            # recorder) still gets the tick's command.
+            self.cmd_pub.publish(convert.command_to_msg(self.last_sent))
+            return
         if first and self.last_tick is None:
             # The first command comes with the first state (no timer fires at t = 0 in
             # lockstep until the clock advances).
@@ -175,10 +191,14 @@ class LqrNode(Node):
     def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
         try:
             traj = convert.trajectory_from_msg(msg, mission=self.mission)
-            self.controller.set_trajectory(traj)
+            shift = self.controller.set_trajectory(traj)
         except (ValueError, QuadError) as exc:
             self.get_logger().warning(f"ignoring trajectory: {exc}")
             return
+        if shift > 0.0:
+            self.get_logger().warning(
+                f"trajectory arrived {shift:.3f} s late while holding: starts at the next tick"
+            )
         self.get_logger().info(
             f"trajectory {traj.mission!r}: {traj.num_samples} samples, "
             f"{traj.start_stamp_s:.3f} -> {traj.end_stamp_s:.3f} s"
@@ -268,6 +288,7 @@ class LqrNode(Node):
 
     def _publish(self, cmd: ActuatorCommand, k: int) -> None:
         self.cmd_pub.publish(convert.command_to_msg(cmd))
+        self.last_sent = cmd
         self.last_tick = k
         self.due_tick = None
         self.commands_sent += 1

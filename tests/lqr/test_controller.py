@@ -251,3 +251,21 @@ def test_switch_to_an_offset_trajectory_is_bumpless() -> None:
     jump_raw, _ = steps(0.0)
     assert jump_raw > 5.0 * jump_blend
     assert jump_blend < before_blend + 10.0
+
+
+def test_late_trajectory_while_holding_starts_at_the_next_tick() -> None:
+    """A plan that arrives after its start (the sim resumed before the plan reached the
+    LQR) is flown from the next tick instead of being joined part-way."""
+    ctrl = TrackingController(VEHICLE, TUNED)
+    for k in range(6):
+        ctrl.step(_state(0.1 * k))
+    late = rest_to_rest_reference([0, 0, 0], [1.0, 0, 0], 3.0, start_stamp_s=0.1)
+    assert ctrl.set_trajectory(late) == pytest.approx(0.5)
+    ff = ctrl._pending[0][0]
+    assert ff.start_stamp_s == pytest.approx(0.6) and ff.end_stamp_s == pytest.approx(3.6)
+    ctrl.step(_state(0.6))
+    assert ctrl.mode == "track"
+    # While tracking, a late replacement keeps its times (it continues that flight).
+    again = rest_to_rest_reference([0, 0, 0], [1.0, 0, 0], 3.0, start_stamp_s=0.5)
+    assert ctrl.set_trajectory(again) == 0.0
+    assert ctrl._pending[-1][0].start_stamp_s == pytest.approx(0.5)
