@@ -8,7 +8,10 @@ geofence:              # every goal and every planned point must stay inside thi
 defaults:
   tolerance: 0.25      # terminal tolerance (paper section 6.2: 25 cm)
   basis: laguerre      # the paper's choice (section 5)
-  safety_margin: 0.0   # extra clearance beyond the vehicle radius
+  # Extra clearance beyond the vehicle radius. The paper: "the optimal path is very close to
+  # the obstacle ... This does show the need for a factor of safety allowance into the path
+  # planning" (section 6.2); 5 cm covers the tracking error measured under its disturbances.
+  safety_margin: 0.05
   end_at_rest: true    # zero velocity/acceleration at T, so the LQR can hold the goal
   wind:
     gust_sigma: 0.01   # "random gusting": Dryden gusts, sigma per axis [m/s]

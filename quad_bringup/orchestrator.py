@@ -37,6 +37,7 @@ from quad_msgs_py.vehicle import load_vehicle
 REPO_DIR = Path(__file__).resolve().parent.parent
 BAGS_DIR = REPO_DIR / "bags"
 READY_TIMEOUT_S = 60.0
+GRAPH_SETTLE_S = 0.5
 #: sim seconds after the horizon before a run that has not reached its goal is failed
 SETTLE_MARGIN_S = 15.0
 NODES = {  # role -> (module, node name forced by remapping)
@@ -154,6 +155,7 @@ def _expectations(record: bool) -> tuple[list[str], list[Any]]:
         Expectation(topics.TRAJECTORY, 1, 1 + 1 + extra),  # lqr (+ sim gate), monitor
         Expectation(topics.MISSION, 1, 1 + 1 + extra),  # planner, sim, monitor counter
         Expectation(topics.CLOCK, 1, 1 + extra),
+        Expectation(topics.STATUS, 3, 1 + 1 + extra),  # planner, sim, lqr -> sim, monitor
     ]
     return names, exps
 
@@ -225,6 +227,9 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         if not spin_until(lambda: not monitor.missing(names, exps), READY_TIMEOUT_S):
             result.outcome = "graph not ready: " + ", ".join(monitor.missing(names, exps))
             raise _StopRunError
+        # every endpoint is in the graph; give the pairwise DDS matching (which the graph
+        # does not show) a moment, so the recorder has every publisher before anything happens
+        spin_until(lambda: False, GRAPH_SETTLE_S)
         log("[quad] graph ready: " + ", ".join(names), flush=True)
         if opts.serve:
             log("[quad] serving: publish missions on /quad/mission; Ctrl-C to stop", flush=True)

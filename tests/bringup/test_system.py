@@ -192,7 +192,7 @@ def test_a_killed_child_ends_the_run_cleanly(victim: str, tmp_path: Path) -> Non
         "planner": "quad_planner.node",
     }[victim]
     pids = subprocess.run(
-        ["pgrep", "-f", f"-m {module} .*{log_dir.name}"],
+        ["pgrep", "-f", "--", f"-m {module} .*{log_dir.name}"],
         capture_output=True,
         text=True,
         check=False,

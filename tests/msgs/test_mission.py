@@ -134,7 +134,8 @@ def test_oversize_request_is_rejected(catalog: MissionCatalog) -> None:
 
 def test_vehicle_radius_inflates_goal_check(catalog: MissionCatalog) -> None:
     text = (
-        "{goal: [4.05, 0, 0], horizon: 15, obstacles: [{sphere: {center: [3, 0, 0], radius: 1}}]}"
+        "{goal: [4.05, 0, 0], horizon: 15, safety_margin: 0,"
+        " obstacles: [{sphere: {center: [3, 0, 0], radius: 1}}]}"
     )
     assert parse_mission(text, catalog).goal_w_m[0] == 4.05
     with pytest.raises(MissionError, match="clear of obstacles"):
