@@ -67,10 +67,11 @@ def test_overlaid_top_view_draws_each_run_in_its_colour(
     series = [analysis.derive_series(r, vehicle) for r in runs]
     fig = figures.path_views_figure(runs, series)
     ax = fig.axes[0]
-    for i, run in enumerate(runs):
-        # sample where the two paths are apart (the middle third of the flight)
-        k = np.arange(run.state_stamp_s.size // 3, 2 * run.state_stamp_s.size // 3, 15)
-        img, rc = _pixels(fig, ax, run.pos_w_m[k, 0:2], tmp_path / f"v{i}.png")
+    # sample where the two paths are apart (the middle third of each flight)
+    middle = [np.arange(r.state_stamp_s.size // 3, 2 * r.state_stamp_s.size // 3, 15) for r in runs]
+    points = [r.pos_w_m[k, 0:2] for r, k in zip(runs, middle, strict=True)]
+    img, rcs = _pixels(fig, ax, tmp_path / "views.png", *points)
+    for i, rc in enumerate(rcs):
         assert _colour_near(img, rc, figures.RUN_COLOURS[i]).mean() > 0.9
         assert _colour_near(img, rc, figures.RUN_COLOURS[1 - i], radius=1).mean() < 0.2
 

@@ -508,18 +508,21 @@ def test_report_writes_every_figure_and_a_page(obstacle_report: ReportRun) -> No
     assert body["passed"] is True and set(body["figures"]) == set(expected)
 
 
-def _pixels(fig: Any, ax: Any, xy: np.ndarray, path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Save ``fig`` as PNG, read it back, and map data points to (row, col) pixels."""
+def _pixels(fig: Any, ax: Any, path: Path, *xy: np.ndarray) -> tuple[np.ndarray, list[Any]]:
+    """Save ``fig`` as PNG once, read it back, and map each set of data points of ``ax`` to
+    (row, col) pixels of that image."""
     import matplotlib.image as mpimg
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     FigureCanvasAgg(fig).draw()
-    display = ax.transData.transform(xy)
+    display = [ax.transData.transform(points) for points in xy]
     figures.save(fig, path)
     img = np.asarray(mpimg.imread(path))[:, :, :3]
-    rows = np.round(img.shape[0] - display[:, 1]).astype(int)
-    cols = np.round(display[:, 0]).astype(int)
-    return img, np.column_stack([rows, cols])
+    rcs = [
+        np.column_stack([np.round(img.shape[0] - d[:, 1]), np.round(d[:, 0])]).astype(int)
+        for d in display
+    ]
+    return img, rcs
 
 
 def _colour_near(img: np.ndarray, rc: np.ndarray, colour: str, radius: int = 2) -> np.ndarray:
@@ -544,18 +547,19 @@ def test_altitude_figure_draws_the_flown_altitude_where_it_is(tmp_path: Path) ->
     ax = fig.axes[0]
     k = np.arange(0, flight.t_state.size, 25)
     on_path = np.column_stack([flight.t_state[k], flight.states[k, 2]])
-    img, rc = _pixels(fig, ax, on_path, tmp_path / "altitude.png")
-    assert _colour_near(img, rc, figures.FLOWN).mean() > 0.95
-    # 2 m above and below the path (inside the axes) there is no flown line
-    for dz in (2.0, -2.0):
-        off = on_path + np.array([0.0, dz])
-        inside = (off[:, 1] > ax.get_ylim()[0]) & (off[:, 1] < ax.get_ylim()[1])
-        _, rc_off = _pixels(fig, ax, off[inside], tmp_path / "altitude_off.png")
-        assert not _colour_near(img, rc_off, figures.FLOWN).any()
-    # the destination line at z = 5 is drawn (red, dotted) along the time axis, except
-    # where the legend covers it
+    # 2 m above and below the path (inside the axes) there is no flown line; the destination
+    # line at z = 5 is drawn (red, dotted) along the time axis, except under the legend
+    offs = [on_path + np.array([0.0, dz]) for dz in (2.0, -2.0)]
+    lo, hi = ax.get_ylim()
+    offs = [o[(o[:, 1] > lo) & (o[:, 1] < hi)] for o in offs]
     goal_pts = np.column_stack([np.linspace(0.3, 4.0, 30), np.full(30, 5.0)])
-    _, rc_goal = _pixels(fig, ax, goal_pts, tmp_path / "a.png")
+    img, (rc, rc_up, rc_down, rc_goal) = _pixels(
+        fig, ax, tmp_path / "altitude.png", on_path, *offs, goal_pts
+    )
+    assert _colour_near(img, rc, figures.FLOWN).mean() > 0.95
+    assert rc_up.size and rc_down.size
+    assert not _colour_near(img, rc_up, figures.FLOWN).any()
+    assert not _colour_near(img, rc_down, figures.FLOWN).any()
     assert _colour_near(img, rc_goal, figures.GOAL).mean() > 0.5
 
 
@@ -565,10 +569,10 @@ def test_top_view_draws_the_path_around_the_sphere(obstacle_bag: Path, tmp_path:
     fig = figures.path_views_figure([run], [series])
     ax_top = fig.axes[0]
     k = np.arange(0, run.state_stamp_s.size, 20)
-    img, rc = _pixels(fig, ax_top, run.pos_w_m[k, 0:2], tmp_path / "views.png")
+    centre = np.array([[3.0, 0.0]])
+    img, (rc, rc_c) = _pixels(fig, ax_top, tmp_path / "views.png", run.pos_w_m[k, 0:2], centre)
     assert _colour_near(img, rc, figures.FLOWN).mean() > 0.95
     # the sphere is shaded grey at its centre, and the path does not cross it
-    _, rc_c = _pixels(fig, ax_top, np.array([[3.0, 0.0]]), tmp_path / "v.png")
     r, c = rc_c[0]
     assert np.all(np.abs(img[r, c] - img[r, c].mean()) < 0.02) and img[r, c].mean() < 0.95
     assert not _colour_near(img, rc_c, figures.FLOWN, radius=3).any()
@@ -673,3 +677,124 @@ def test_report_json_default_output_and_errors(
     assert report.main([str(empty)]) == 2
     assert "expected one .mcap file, got []" in capsys.readouterr().err
     assert report.main([str(tmp_path / "missing")]) == 2
+
+
+# --- a bag from the real pipeline -------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def real_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """`quad run vertical --profile tuned` across real processes, recorded by the recorder."""
+    import subprocess
+    import sys
+
+    bag = tmp_path_factory.mktemp("real") / "vertical-paper"
+    quad = Path(sys.executable).with_name("quad")
+    proc = subprocess.run(
+        [str(quad), "run", "vertical", "--profile", "tuned", "--json", "--bag", str(bag)],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    return bag, json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _raw_run(bag: Path) -> dict[str, Any]:
+    """Positions, trajectory and status of a bag, read and deserialised by rosbags alone."""
+    from rosbags.highlevel import AnyReader
+
+    stamps: dict[int, list[float]] = {}
+    traj = None
+    status: list[dict[str, Any]] = []
+    with AnyReader([bag]) as reader:
+        for conn, _, raw in reader.messages():
+            if conn.topic not in (topics.STATE, topics.TRAJECTORY, topics.STATUS):
+                continue
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == topics.STATE:
+                p = msg.pose.pose.position
+                stamps[msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec] = [p.x, p.y, p.z]
+            elif conn.topic == topics.TRAJECTORY:
+                traj = msg
+            else:
+                status.append(json.loads(msg.data))
+    assert traj is not None
+    # the run ends at the first reached/failed/rejected/collision event, as `quad run` counts
+    end_ns = min(
+        round(e["stamp_s"] * 1e9)
+        for e in status
+        if e["event"] in ("reached", "failed", "rejected", "collision")
+    )
+    keys = [k for k in sorted(stamps) if k <= end_ns]
+    start = traj.header.stamp.sec + traj.header.stamp.nanosec * 1e-9
+    t_ref = np.array(
+        [pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 for pt in traj.points]
+    )
+    p_ref = np.array(
+        [
+            [
+                pt.transforms[0].translation.x,
+                pt.transforms[0].translation.y,
+                pt.transforms[0].translation.z,
+            ]
+            for pt in traj.points
+        ]
+    )
+    return {
+        "t": np.array(keys, dtype=float) * 1e-9,
+        "pos": np.array([stamps[k] for k in keys]),
+        "start": start,
+        "t_ref": t_ref,
+        "p_ref": p_ref,
+        "status": status,
+    }
+
+
+def test_report_on_a_real_run_agrees_with_the_raw_messages(
+    real_run: tuple[Path, dict[str, Any]], tmp_path: Path
+) -> None:
+    bag, result = real_run
+    raw = _raw_run(bag)
+    out = tmp_path / "report"
+    assert report.main([str(bag), "--out", str(out), "--quiet"]) == 0
+    mt = json.loads((out / "metrics.json").read_text())
+    assert mt["partial"] is False, mt["partial_reasons"]
+    # terminal error and tracking error by hand from the rosbags-decoded messages
+    goal = np.array([0.0, 0.0, 5.0])
+    assert mt["terminal_error_m"] == pytest.approx(np.linalg.norm(raw["pos"][-1] - goal), abs=1e-12)
+    flying = raw["t"] >= raw["start"]
+    rel = np.clip(raw["t"][flying] - raw["start"], 0.0, raw["t_ref"][-1])
+    ref = np.column_stack([np.interp(rel, raw["t_ref"], raw["p_ref"][:, i]) for i in range(3)])
+    err = np.linalg.norm(raw["pos"][flying] - ref, axis=1)
+    assert mt["max_tracking_error_m"] == pytest.approx(err.max(), abs=1e-9)
+    assert mt["rms_tracking_error_m"] == pytest.approx(np.sqrt(np.mean(err**2)), abs=1e-9)
+    planned = next(s for s in raw["status"] if s["event"] == "planned")
+    assert mt["plan_iterations"] == planned["iterations"]
+    assert mt["plan_time_s"] == pytest.approx(planned["solve_time_s"])
+    assert any(s["event"] == "reached" for s in raw["status"])
+    # the pipeline's own verdict and numbers agree with the report's
+    assert result["success"] is True and mt["passed"] is True
+    assert mt["terminal_error_m"] < 0.25
+    assert mt["terminal_error_m"] == pytest.approx(result["terminal_error_m"], abs=0.01)
+    assert mt["max_tracking_error_m"] == pytest.approx(result["max_tracking_error_m"], abs=0.01)
+    assert mt["wind_samples"] > 0 and mt["num_commands"] > 60
+    # every figure is there and the altitude plot draws the recorded altitude where it is
+    for name in (
+        "altitude",
+        "path3d",
+        "path_views",
+        "states",
+        "inputs",
+        "tracking_error",
+        "rotors",
+    ):
+        assert _non_background_fraction(out / f"{name}.png") > 0.02, name
+    run = analysis.load_run(bag)
+    series = analysis.derive_series(run, VEHICLE)
+    fig = figures.altitude_figure(run, series)
+    k = np.arange(0, raw["t"].size, 10)
+    pts = np.column_stack([raw["t"][k], raw["pos"][k, 2]])
+    img, (rc,) = _pixels(fig, fig.axes[0], tmp_path / "alt.png", pts)
+    assert _colour_near(img, rc, figures.FLOWN).mean() > 0.95
