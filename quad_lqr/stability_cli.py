@@ -122,7 +122,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--u1-max", type=float, default=None, help="upper thrust bound [m/s^2]")
     parser.add_argument("--step-deg", type=float, default=None, help="grid step [deg]")
     parser.add_argument("--u1-samples", type=int, default=None, help="thrust samples")
-    parser.add_argument("--png", type=Path, default=Path("stability.png"), help="picture path")
+    parser.add_argument(
+        "--png",
+        type=Path,
+        default=Path("bags/stability.png"),
+        help="picture (bags/ is git-ignored)",
+    )
     parser.add_argument("--no-png", action="store_true", help="do not write the picture")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     parser.add_argument(
