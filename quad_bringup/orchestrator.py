@@ -53,7 +53,7 @@ DISTURBANCES = ("all", "wind", "noise", "none")
 @dataclass(frozen=True)
 class RunOptions:
     mission: str
-    profile: str = "paper"
+    profile: str = "tuned"
     seed: int = 0
     realtime: bool = False
     rate_factor: float = 1.0
@@ -382,7 +382,12 @@ def _parser(serve: bool) -> argparse.ArgumentParser:
         p.add_argument("--json", action="store_true", help="print one JSON object")
         p.add_argument("--report", action="store_true", help="write the report of the bag")
         p.add_argument("--timeout", type=float, default=300.0, help="wall-clock limit [s]")
-    p.add_argument("--profile", choices=("paper", "tuned"), default="paper", help="LQR gains")
+    p.add_argument(
+        "--profile",
+        choices=("paper", "tuned"),
+        default="tuned",
+        help="LQR gains: tuned (default) or paper (eqs. 19-20; cannot reject motor noise)",
+    )
     p.add_argument(
         "--disturbances",
         choices=DISTURBANCES,

@@ -7,14 +7,18 @@ same machine would see each other's topics. Child processes inherit the environm
 from __future__ import annotations
 
 import os
-import random
 from collections.abc import Iterator
 from typing import Any
 
 import pytest
 
-# Fast DDS maps domain ids to UDP ports; 0..101 are valid with default participant ids.
-os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 100)))
+from quad_bringup.domain import acquire_domain
+
+# A domain of our own for the whole session, locked like `quad run` locks its domains, so
+# concurrent test sessions and the runs they start never share one.
+if "ROS_DOMAIN_ID" not in os.environ:
+    _SESSION_DOMAIN = acquire_domain()
+    os.environ["ROS_DOMAIN_ID"] = str(_SESSION_DOMAIN.domain_id)
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 
