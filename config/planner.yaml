@@ -1,0 +1,44 @@
+# Trajectory planner (quad_planner): the NLP of the paper's eqs. 28-34 and the planner node.
+# Units: metres, seconds, radians unless a key says otherwise.
+planner:
+  # Order M of each basis (eq. 30) when a mission does not set `order`. M = 12 is the lowest
+  # that flies the well without lofting: with 4 initial and 3 terminal conditions per output,
+  # M = 10 leaves 4 free coefficients and the only feasible paths climb metres over the rim.
+  default_order: {laguerre: 12, chebyshev: 12, polynomial: 12, taylor: 12}
+  collocation_points: 50      # tilt and thrust constraints, uniform on (0, T]
+  obstacle_points: 200        # obstacle/geofence constraints: finer, so no corner is jumped
+  quadrature_points: 40       # Gauss-Legendre nodes of the cost integral (eq. 29)
+  sample_dt_s: 0.01           # spacing of the published reference
+  check_dt_s: 0.001           # dense-grid check of every constraint after each solve
+  # Tilt disc r of eq. 22: from config/stability.yaml (`quad stability`) when it exists, else
+  # the paper's 48 deg. Uncomment to force a value.
+  # tilt_disc_radius_deg: 48.0
+  tilt_margin_deg: 0.5        # NLP-only shrink of r (the check uses r itself)
+  thrust_max_fraction: 0.8    # u1 <= 0.8 u1_max of the rotors: headroom for the feedback
+  thrust_min_mps2: 1.0        # u1 > 1 (paper section 4.2: away from free fall)
+  thrust_margin_mps2: 0.1     # NLP-only shrink of the thrust band
+  obstacle_margin_m: 0.01     # NLP-only clearance beyond the inflated obstacles ...
+  margin_ramp_s: 1.0          # ... growing as (t / ramp)^4 from a start that may touch one
+  shaft_rounding_m: 1.0       # the rim edge is rounded over ~this in the NLP (costs ~0.1 m)
+  terminal_tolerance_fraction: 0.5   # plan into 50 % of the mission's tolerance ball
+  speed_smoothing_mps: 0.001  # sqrt(v^2 + eps^2) - eps in the cost: |v| is not smooth at rest
+  cost_weights: [1.0, 1.0, 1.0]      # P1, P2, P3 of eq. 29
+  smoothness_weight: 0.001    # jerk energy, relative to a straight minimum-jerk flight's cost
+  energy_weight: 0.0          # speed energy, same scale (off)
+  coefficient_scaling: diagonal      # none | diagonal | orthonormal (see quad_planner.nlp)
+  guess_clearance_m: 0.1      # initial guess: geodesics round obstacles at radius + this
+  guess_rim_offset_m: 0.6     # initial guess: over a shaft's rim this far in and up
+  guess_fillet_m: 0.5         # initial guess: corners rounded with this radius
+  max_iterations: 300
+  max_cpu_time_s: 5.0
+  ipopt_tol: 1.0e-6
+  slsqp_ftol: 1.0e-8
+  max_refinements: 2          # re-solves with larger margins when the dense check fails
+
+node:
+  start_delay_s: 0.1          # plan from the state predicted one control period ahead
+  backend: ipopt              # ipopt | slsqp
+  replan_from_reference_m: 0.3     # continue the active plan's reference when this close
+  reached_speed_mps: 0.1      # "settled" for the reached event
+  not_reached_after_s: 10.0   # failed "not reached" this long after the horizon
+  path_dt_s: 0.05             # spacing of /quad/planned_path poses

@@ -1,0 +1,225 @@
+"""Planner configuration (``config/planner.yaml``; tilt disc from ``config/stability.yaml``)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from quad_msgs_py.errors import ConfigError
+from quad_msgs_py.mission import Geofence, load_catalog
+from quad_msgs_py.vehicle import CONFIG_DIR
+from quad_planner.bases import BASES
+
+#: The paper's tilt disc radius r of eq. 22 [deg], used when ``quad stability`` has not
+#: written ``config/stability.yaml``.
+PAPER_TILT_DISC_DEG = 48.0
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Every tunable of the planner core (see ``config/planner.yaml`` for the reasons).
+
+    NLP margins (``*_margin*``) shrink the constraints inside the optimisation so that the
+    plan also satisfies the exact constraints between collocation points, which the dense
+    check verifies; they are enlarged automatically when a check fails (``max_refinements``).
+    """
+
+    default_order: dict[str, int] = field(
+        default_factory=lambda: {"laguerre": 12, "chebyshev": 12, "polynomial": 12, "taylor": 12}
+    )
+    collocation_points: int = 50
+    obstacle_points: int = 200
+    quadrature_points: int = 40
+    sample_dt_s: float = 0.01
+    check_dt_s: float = 0.001
+    tilt_disc_radius_deg: float = PAPER_TILT_DISC_DEG
+    tilt_source: str = "paper"
+    tilt_margin_deg: float = 0.5
+    thrust_max_fraction: float = 0.8
+    thrust_min_mps2: float = 1.0
+    thrust_margin_mps2: float = 0.1
+    obstacle_margin_m: float = 0.01
+    margin_ramp_s: float = 1.0
+    guess_clearance_m: float = 0.1
+    guess_rim_offset_m: float = 0.6
+    guess_fillet_m: float = 0.5
+    shaft_rounding_m: float = 1.0
+    terminal_tolerance_fraction: float = 0.5
+    speed_smoothing_mps: float = 1e-3
+    cost_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    smoothness_weight: float = 1e-3
+    energy_weight: float = 0.0
+    max_iterations: int = 300
+    max_cpu_time_s: float = 5.0
+    ipopt_tol: float = 1e-6
+    slsqp_ftol: float = 1e-8
+    max_refinements: int = 2
+    coefficient_scaling: str = "diagonal"
+    geofence: Geofence = field(default_factory=Geofence)
+
+    def order_for(self, basis: str, order: int | None) -> int:
+        """The mission's order, else this basis' default."""
+        if order is not None:
+            return order
+        if basis not in self.default_order:
+            raise ConfigError(f"planner: no default order for basis {basis!r}")
+        return self.default_order[basis]
+
+    def with_changes(self, **changes: Any) -> PlannerConfig:
+        return replace(self, **changes)
+
+
+def read_tilt_disc_deg(path: Path | str | None = None) -> float | None:
+    """``tilt_disc_radius_deg`` from the file ``quad stability`` writes, or None if absent."""
+    path = Path(path) if path is not None else CONFIG_DIR / "stability.yaml"
+    if not path.exists():
+        return None
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: cannot read the stability region: {exc}") from exc
+    value = _find_key(raw, "tilt_disc_radius_deg")
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 90:
+        raise ConfigError(
+            f"{path}: tilt_disc_radius_deg: expected a number in (0, 90), got {value!r}"
+        )
+    return float(value)
+
+
+def _find_key(raw: object, key: str) -> object:
+    """The value of ``key`` at the top level or one mapping down (tolerant of a section)."""
+    if not isinstance(raw, dict):
+        return None
+    if key in raw:
+        return raw[key]
+    for value in raw.values():
+        if isinstance(value, dict) and key in value:
+            return value[key]
+    return None
+
+
+_NUMBER_KEYS = (
+    "sample_dt_s",
+    "check_dt_s",
+    "tilt_margin_deg",
+    "thrust_max_fraction",
+    "thrust_min_mps2",
+    "thrust_margin_mps2",
+    "obstacle_margin_m",
+    "margin_ramp_s",
+    "guess_clearance_m",
+    "guess_rim_offset_m",
+    "guess_fillet_m",
+    "shaft_rounding_m",
+    "terminal_tolerance_fraction",
+    "speed_smoothing_mps",
+    "smoothness_weight",
+    "energy_weight",
+    "max_cpu_time_s",
+    "ipopt_tol",
+    "slsqp_ftol",
+)
+_OTHER_KEYS = {"default_order", "cost_weights", "coefficient_scaling", "tilt_disc_radius_deg"}
+_INT_KEYS = (
+    "collocation_points",
+    "obstacle_points",
+    "quadrature_points",
+    "max_iterations",
+    "max_refinements",
+)
+
+
+def load_planner_config(
+    path: Path | str | None = None,
+    stability_path: Path | str | None = None,
+    missions_path: Path | str | None = None,
+) -> PlannerConfig:
+    """Read the ``planner:`` section of ``config/planner.yaml``.
+
+    The tilt disc radius comes, in order of precedence, from an explicit
+    ``tilt_disc_radius_deg`` in planner.yaml, from ``config/stability.yaml`` (written by
+    ``quad stability``), else the paper's 48 deg. The geofence is the mission catalogue's.
+    """
+    path = Path(path) if path is not None else CONFIG_DIR / "planner.yaml"
+    try:
+        raw = yaml.safe_load(path.read_text()) if path.exists() else {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: cannot read planner parameters: {exc}") from exc
+    section = (raw or {}).get("planner", {}) or {}
+    if not isinstance(section, dict):
+        raise ConfigError(f"{path}: planner: expected a mapping")
+    changes: dict[str, Any] = {}
+    for key in _NUMBER_KEYS:
+        if key in section:
+            value = section[key]
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigError(f"{path}: planner.{key}: expected a number, got {value!r}")
+            if not math.isfinite(value) or value < 0:
+                raise ConfigError(f"{path}: planner.{key}: expected >= 0, got {value!r}")
+            changes[key] = float(value)
+    for key in _INT_KEYS:
+        if key in section:
+            value = section[key]
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ConfigError(f"{path}: planner.{key}: expected an integer >= 0, got {value!r}")
+            changes[key] = value
+    if "default_order" in section:
+        orders = section["default_order"]
+        if not isinstance(orders, dict) or set(orders) - set(BASES):
+            raise ConfigError(f"{path}: planner.default_order: expected a mapping over {BASES}")
+        merged = dict(PlannerConfig().default_order)
+        for basis, order in orders.items():
+            if isinstance(order, bool) or not isinstance(order, int) or not 4 <= order <= 30:
+                raise ConfigError(
+                    f"{path}: planner.default_order.{basis}: expected 4..30, got {order!r}"
+                )
+            merged[basis] = order
+        changes["default_order"] = merged
+    if "cost_weights" in section:
+        weights = section["cost_weights"]
+        if not isinstance(weights, list) or len(weights) != 3:
+            raise ConfigError(f"{path}: planner.cost_weights: expected 3 numbers, got {weights!r}")
+        changes["cost_weights"] = tuple(float(w) for w in weights)
+    if "coefficient_scaling" in section:
+        scaling = section["coefficient_scaling"]
+        if scaling not in ("none", "diagonal", "orthonormal"):
+            raise ConfigError(
+                f"{path}: planner.coefficient_scaling: expected none, diagonal or orthonormal, "
+                f"got {scaling!r}"
+            )
+        changes["coefficient_scaling"] = scaling
+    unknown = set(section) - set(_NUMBER_KEYS) - set(_INT_KEYS) - _OTHER_KEYS
+    if unknown:
+        raise ConfigError(f"{path}: planner: unknown keys {sorted(unknown)}")
+    explicit_tilt = section.get("tilt_disc_radius_deg")
+    if explicit_tilt is not None:
+        if isinstance(explicit_tilt, bool) or not isinstance(explicit_tilt, int | float):
+            raise ConfigError(f"{path}: planner.tilt_disc_radius_deg: expected a number")
+        changes["tilt_disc_radius_deg"] = float(explicit_tilt)
+        changes["tilt_source"] = str(path.name)
+    else:
+        from_stability = read_tilt_disc_deg(stability_path)
+        if from_stability is not None:
+            changes["tilt_disc_radius_deg"] = from_stability
+            changes["tilt_source"] = "stability.yaml"
+    changes["geofence"] = load_catalog(missions_path).geofence
+    return PlannerConfig(**changes)
+
+
+def load_node_defaults(path: Path | str | None = None) -> dict[str, Any]:
+    """The ``node:`` section of ``config/planner.yaml`` (ROS parameter defaults)."""
+    path = Path(path) if path is not None else CONFIG_DIR / "planner.yaml"
+    try:
+        raw = yaml.safe_load(path.read_text()) if path.exists() else {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: cannot read planner parameters: {exc}") from exc
+    section = (raw or {}).get("node", {}) or {}
+    if not isinstance(section, dict):
+        raise ConfigError(f"{path}: node: expected a mapping")
+    return dict(section)

@@ -1,0 +1,492 @@
+"""The trajectory NLP of eq. 28 in CasADi, built once per structure and solved many times.
+
+The unknowns are the basis coefficients ``a`` (M+1, 4) of ``x, y, z, psi`` (eq. 30), in
+R^(4(M+1)). The boundary conditions are linear in ``a`` and are eliminated exactly: per output
+``a = P (G d + N z)`` with ``d`` the boundary values (a parameter), ``G`` a pseudo-inverse and
+``N`` an orthonormal null-space basis of the boundary rows, and ``P`` the coefficient
+preconditioner (:func:`coefficient_preconditioner`). The solver then works on ``z``
+(4(M+1) minus the number of boundary conditions) under inequality constraints only, and the
+initial state and the rest at the end hold to rounding whatever the solver does.
+
+Everything that changes between requests -- horizon, goal, start state, obstacle positions
+and sizes, tolerances, limits -- is a parameter or a constraint bound, so one
+:class:`TrajectoryNlp` per :class:`NlpKey` serves every mission of that shape.
+
+Cost (eq. 29): ``(1/T) int_0^T sqrt(P1 xd^2 + P2 yd^2 + P3 zd^2) dt``, the mean speed, by
+Gauss-Legendre quadrature on the scaled time; the square root is smoothed as
+``sqrt(v^2 + eps^2) - eps`` because the start and the end are at rest, where ``|v|`` has no
+derivative (DESIGN.md section 6). A small jerk-energy term (``smoothness_weight``, relative to
+the cost of a straight minimum-jerk flight) removes the cost's degeneracy: path length does
+not depend on how the path is timed, and without it the Hessian is singular along every
+re-timing.
+
+Boundary conditions (eliminated):
+
+* initial state: position, velocity, acceleration and jerk (the flat image of the 12-state
+  plus the thrust, :func:`quad_planner.flatness.flat_start_from_state`), yaw and yaw rate;
+* terminal yaw ``psi(T) = psi_goal``; at rest (``end_at_rest``): zero velocity, acceleration
+  and jerk, zero yaw rate and yaw acceleration at ``T``.
+
+Inequality constraints, at ``collocation_points`` uniform scaled times in (0, 1] (``tau = 0``
+is the given start):
+
+* terminal position in a ball: ``|p(T) - goal|^2 <= tol^2``;
+* tilt disc (eq. 22): ``theta^2 + phi^2 <= r^2`` with the exact flatness angles (eqs. 24-25);
+* thrust: ``u1_min^2 <= |acc + g e_z|^2 <= u1_max^2`` (eq. 13);
+* spheres and columns: distance to the centre (axis) minus the inflated radius >= 0;
+* shafts: ``smax(z - top, (r_in^2 - d_xy^2) / 2 r_in) >= margin`` -- "above the top, or inside
+  the radius" -- with ``smax(a, b) = (a + b)/2 + g(a - b)/2`` and ``g`` a C2 under-estimate of
+  ``|u|`` that equals ``|u|`` for ``|u| >= w`` and is ``-w/2`` at 0. So ``smax <= max``
+  (feasible for the NLP implies feasible); it is exact on the ground plane and the wall more
+  than about ``w`` from the rim (a start on the ground plane is feasible as it is), and it
+  rounds the rim edge over about ``w`` (``shaft_rounding_m``): the shortest path wraps round
+  that edge, and a polynomial cannot follow a sharp corner without cutting it between
+  collocation points; the rounding costs about ``0.1 w`` of path length. Its gradient is the
+  active branch's, never zero (a product of the two branches has a zero gradient wherever
+  both vanish, where IPOPT stalled: DESIGN.md section 6). ``(r^2 - d^2) / 2r`` equals
+  ``r - d`` at the wall and, unlike it, is smooth on the axis;
+* geofence (only when the mission comes near it, ``NlpKey.geofence``): a box on the position.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+from scipy import optimize
+
+from quad_planner.bases import basis_derivs
+
+FloatArray = NDArray[np.float64]
+
+SCALINGS = ("none", "diagonal", "orthonormal")
+
+
+@dataclass(frozen=True)
+class NlpKey:
+    """What fixes the structure of the NLP (everything else is a parameter)."""
+
+    basis: str
+    order: int
+    n_spheres: int
+    n_cylinders: int
+    n_shafts: int
+    end_at_rest: bool
+    geofence: bool
+
+
+@dataclass(frozen=True)
+class NlpSettings:
+    """Structural settings baked into a built NLP (from :class:`PlannerConfig`)."""
+
+    collocation_points: int
+    obstacle_points: int
+    quadrature_points: int
+    cost_weights: tuple[float, float, float]
+    shaft_rounding_m: float
+    gravity_mps2: float
+    coefficient_scaling: str = "diagonal"
+
+
+@dataclass(frozen=True)
+class NlpRequest:
+    """Numbers of one solve. Obstacle radii already include inflation and NLP margins."""
+
+    horizon_s: float
+    start_pos_derivs: FloatArray  # (4, 3): position, velocity, acceleration, jerk at t = 0
+    start_yaw: FloatArray  # (2,): psi, psi_dot at t = 0
+    goal_w_m: FloatArray  # (3,)
+    goal_yaw_rad: float
+    tolerance_m: float
+    spheres: FloatArray  # (n, 4)
+    cylinders: FloatArray  # (n, 3)
+    shafts: FloatArray  # (n, 4): centre xy, inner radius, top
+    sphere_margins_m: FloatArray  # (n,) NLP margins beyond the inflated radius
+    cylinder_margins_m: FloatArray
+    shaft_margins_m: FloatArray
+    margin_ramp_s: float  # margins grow as (t / ramp)^4 from 0 at the start (see _bounds)
+    geofence_min: FloatArray
+    geofence_max: FloatArray
+    tilt_max_rad: float
+    thrust_min_mps2: float
+    thrust_max_mps2: float
+    speed_smoothing_mps: float
+    smoothness_scale: float  # smoothness_weight / (720 T L_ref), see module docstring
+    energy_scale: float  # energy_weight / (2 T L_ref)
+
+
+@dataclass(frozen=True)
+class NlpSolution:
+    coefficients: FloatArray  # (M+1, 4)
+    success: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    objective: float
+
+
+def coefficient_preconditioner(basis: str, order: int, scaling: str) -> FloatArray:
+    """``P`` with ``a = P xi``: the solver sees ``xi``, the plan keeps the basis' ``a``.
+
+    ``none``: ``P = I``, the raw basis as the paper's fmincon saw it. ``diagonal``: every basis
+    function scaled to unit peak on the horizon (cures the growth of Laguerre polynomials and
+    of ``s^k/k!`` at high order, keeps the bases distinct). ``orthonormal``: ``P = R^-1`` from
+    the QR factorisation of the basis sampled on the horizon, which turns every basis into
+    the same well-conditioned one (all four span the polynomials of degree M and their
+    changes of basis are triangular), so the solver no longer sees the basis at all.
+    """
+    if scaling not in SCALINGS:
+        raise ValueError(f"coefficient_scaling: expected one of {SCALINGS}, got {scaling!r}")
+    if scaling == "none":
+        return np.eye(order + 1)
+    tau = np.linspace(0.0, 1.0, 4 * (order + 1) + 1)
+    mat = basis_derivs(basis, order, tau, 1)[0]
+    if scaling == "diagonal":
+        return np.diag(1.0 / np.max(np.abs(mat), axis=0))
+    _, r = np.linalg.qr(mat / math.sqrt(tau.size))
+    r = r * np.sign(np.diag(r))[:, None]
+    return np.asarray(np.linalg.inv(r), dtype=float)
+
+
+def _boundary_rows(basis: str, order: int, end_at_rest: bool) -> tuple[FloatArray, FloatArray]:
+    """Boundary rows on scaled time for position (per axis) and for yaw.
+
+    Position: derivatives 0..3 at tau = 0, and 1..3 at tau = 1 when at rest. Yaw: 0..1 at
+    tau = 0, the value at tau = 1, and 1..2 at tau = 1 when at rest. A row for derivative j
+    of time is the tau-derivative row; its value is the physical one times ``T^j``.
+    """
+    b0 = basis_derivs(basis, order, [0.0], 4)[:, 0, :]
+    b1 = basis_derivs(basis, order, [1.0], 4)[:, 0, :]
+    pos = [b0[0], b0[1], b0[2], b0[3]]
+    yaw = [b0[0], b0[1], b1[0]]
+    if end_at_rest:
+        pos += [b1[1], b1[2], b1[3]]
+        yaw += [b1[1], b1[2]]
+    return np.array(pos), np.array(yaw)
+
+
+#: Depth of the rim rounding: the rounded boundary crosses the rim's diagonal at
+#: ``ROUNDING_DEPTH * width / 2`` from the corner, in both the vertical and the radial direction.
+ROUNDING_DEPTH = 0.5
+
+
+def _smooth_abs_under(u: ca.SX, width: float, depth: float = ROUNDING_DEPTH) -> ca.SX:
+    """C2 under-estimate of ``|u|``, exact for ``|u| >= width``, ``-depth * width`` at 0.
+
+    ``w H(u / w)`` with ``H = -c + (15/8 + 3c) x^2 - (5/4 + 3c) x^4 + (3/8 + c) x^6`` meets
+    ``|u|`` with value, slope and curvature at ``|u| = w`` and stays below it.
+    """
+    c = depth
+    x = u / width
+    x2 = x * x
+    inner = width * (-c + (1.875 + 3 * c) * x2 - (1.25 + 3 * c) * x2 * x2 + (0.375 + c) * x2**3)
+    return ca.if_else(ca.fabs(u) < width, inner, ca.fabs(u))
+
+
+class TrajectoryNlp:
+    """One CasADi problem structure (built once) with IPOPT and SLSQP solvers."""
+
+    def __init__(
+        self,
+        key: NlpKey,
+        settings: NlpSettings,
+        ipopt_options: dict[str, Any],
+        slsqp_options: dict[str, Any] | None = None,
+    ) -> None:
+        self.key = key
+        self.settings = settings
+        self._slsqp_options = {"maxiter": 300, "ftol": 1e-8, **(slsqp_options or {})}
+        m1 = key.order + 1
+        self.n_coef = m1
+        n_c = settings.collocation_points
+        precond = coefficient_preconditioner(key.basis, key.order, settings.coefficient_scaling)
+        rows_pos, rows_yaw = _boundary_rows(key.basis, key.order, key.end_at_rest)
+        # a = E d + F z per output: E = P pinv(C P), F = P null(C P).
+        self._maps: list[tuple[FloatArray, FloatArray]] = []
+        for rows in (rows_pos, rows_pos, rows_pos, rows_yaw):
+            cp = rows @ precond
+            _, sing, vt = np.linalg.svd(cp)
+            rank = int(np.sum(sing > sing[0] * 1e-13))
+            null = vt[rank:].T
+            self._maps.append((precond @ np.linalg.pinv(cp), precond @ null))
+        self.n_free = [f.shape[1] for _, f in self._maps]
+        self.n_x = int(sum(self.n_free))
+
+        # Parameters: T, goal (3), goal yaw, smoothing (2), start (12 + 2), obstacles.
+        n_obst = 4 * key.n_spheres + 3 * key.n_cylinders + 4 * key.n_shafts
+        self.n_params = 1 + 3 + 1 + 3 + 14 + n_obst
+        par = ca.SX.sym("p", self.n_params)
+        x = ca.SX.sym("z", self.n_x)
+        horizon, goal, goal_yaw = par[0], par[1:4], par[4]
+        eps_speed, smooth_scale, energy_scale = par[5], par[6], par[7]
+        start_pos = ca.reshape(par[8:20], 3, 4).T  # rows: derivative 0..3
+        start_yaw = par[20:22]
+        off = 22
+        spheres = [par[off + 4 * i : off + 4 * i + 4] for i in range(key.n_spheres)]
+        off += 4 * key.n_spheres
+        cylinders = [par[off + 3 * i : off + 3 * i + 3] for i in range(key.n_cylinders)]
+        off += 3 * key.n_cylinders
+        shafts = [par[off + 4 * i : off + 4 * i + 4] for i in range(key.n_shafts)]
+
+        coef_cols = []
+        z_off = 0
+        for axis, (e_mat, f_mat) in enumerate(self._maps):
+            if axis < 3:
+                d: list[ca.SX] = [start_pos[j, axis] * horizon**j for j in range(4)]
+                if key.end_at_rest:
+                    d += [ca.SX(0.0)] * 3
+            else:
+                d = [start_yaw[0], start_yaw[1] * horizon, goal_yaw]
+                if key.end_at_rest:
+                    d += [ca.SX(0.0)] * 2
+            z_part = x[z_off : z_off + f_mat.shape[1]]
+            z_off += f_mat.shape[1]
+            coef_cols.append(
+                ca.mtimes(ca.DM(e_mat), ca.vertcat(*d)) + ca.mtimes(ca.DM(f_mat), z_part)
+            )
+        coef = ca.horzcat(*coef_cols)
+        self._coef_fn = ca.Function("coef", [x, par], [coef])
+        pos_c = coef[:, 0:3]
+        yaw_c = coef[:, 3]
+
+        g_list: list[ca.SX] = []
+        self._groups: list[tuple[str, int]] = []
+
+        def add(name: str, expr: ca.SX) -> None:
+            g_list.append(ca.vec(expr))
+            self._groups.append((name, int(expr.numel())))
+
+        b1 = basis_derivs(key.basis, key.order, [1.0], 1)[0]
+        p_end = ca.mtimes(ca.DM(b1), pos_c).T
+        add("terminal", ca.sumsqr(p_end - goal))
+
+        tau_c = np.arange(1, n_c + 1) / n_c
+        bc = basis_derivs(key.basis, key.order, tau_c, 3)
+        pos = ca.mtimes(ca.DM(bc[0]), pos_c)
+        acc = ca.mtimes(ca.DM(bc[2]), pos_c) / horizon**2
+        psi = ca.mtimes(ca.DM(bc[0]), yaw_c)
+        fx, fy, fz = acc[:, 0], acc[:, 1], acc[:, 2] + settings.gravity_mps2
+        cos_psi, sin_psi = ca.cos(psi), ca.sin(psi)
+        ha = cos_psi * fx + sin_psi * fy  # thrust vector in the yaw frame, Rz(-psi) f
+        hb = -sin_psi * fx + cos_psi * fy
+        theta = ca.atan2(ha, fz)  # eq. 24, exact for the planned yaw
+        phi = ca.atan2(-hb, ca.sqrt(ha * ha + fz * fz))  # eq. 25
+        add("tilt", theta * theta + phi * phi)
+        add("thrust", fx * fx + fy * fy + fz * fz)
+        # Obstacles on a finer grid: a path must not jump over a corner between two points.
+        n_o = settings.obstacle_points
+        tau_o = np.arange(1, n_o + 1) / n_o
+        pos = ca.mtimes(ca.DM(basis_derivs(key.basis, key.order, tau_o, 1)[0]), pos_c)
+        for i, sph in enumerate(spheres):
+            d2 = ca.sum2((pos - ca.repmat(sph[0:3].T, n_o, 1)) ** 2)
+            add(f"sphere{i}", ca.sqrt(d2 + 1e-12) - sph[3])
+        for i, cyl in enumerate(cylinders):
+            d2 = (pos[:, 0] - cyl[0]) ** 2 + (pos[:, 1] - cyl[1]) ** 2
+            add(f"cylinder{i}", ca.sqrt(d2 + 1e-12) - cyl[2])
+        for i, sha in enumerate(shafts):
+            above = pos[:, 2] - sha[3]
+            d2_xy = (pos[:, 0] - sha[0]) ** 2 + (pos[:, 1] - sha[1]) ** 2
+            inside = (sha[2] ** 2 - d2_xy) / (2.0 * sha[2])
+            smax = 0.5 * (above + inside) + 0.5 * _smooth_abs_under(
+                above - inside, settings.shaft_rounding_m
+            )
+            add(f"shaft{i}", smax)
+        if key.geofence:
+            add("geofence", pos)
+        g = ca.vertcat(*g_list)
+        self.n_g = int(g.numel())
+
+        # Cost (eq. 29) by Gauss-Legendre quadrature on [0, 1], plus the smoothness term.
+        nodes, weights = np.polynomial.legendre.leggauss(settings.quadrature_points)
+        w_q = ca.DM(0.5 * weights)
+        bq = basis_derivs(key.basis, key.order, 0.5 * (nodes + 1.0), 4)
+        vel_tau = ca.mtimes(ca.DM(bq[1]), pos_c)  # dp/dtau = T v
+        pw = settings.cost_weights
+        speed2 = (
+            pw[0] * vel_tau[:, 0] ** 2 + pw[1] * vel_tau[:, 1] ** 2 + pw[2] * vel_tau[:, 2] ** 2
+        )
+        eps = eps_speed * horizon
+        cost = ca.dot(w_q, ca.sqrt(speed2 + eps * eps) - eps) / horizon
+        jerk_tau = ca.mtimes(ca.DM(bq[3]), coef)
+        energy = ca.dot(w_q, ca.sum2(vel_tau**2))
+        objective = cost + smooth_scale * ca.dot(w_q, ca.sum2(jerk_tau**2)) + energy_scale * energy
+
+        nlp = {"x": x, "p": par, "f": objective, "g": g}
+        self._ipopt = ca.nlpsol("planner", "ipopt", nlp, {"print_time": False, **ipopt_options})
+        self._f = ca.Function("f", [x, par], [objective, ca.gradient(objective, x)])
+        self._g = ca.Function("g", [x, par], [g, ca.jacobian(g, x)])
+
+    # -- bounds and parameters ------------------------------------------------------------
+
+    def _bounds(self, req: NlpRequest) -> tuple[FloatArray, FloatArray]:
+        lo: list[FloatArray] = []
+        hi: list[FloatArray] = []
+        inf = np.inf
+        # The start may lie on a constraint boundary (on the ground beside a shaft): from rest
+        # a path leaves it like t^4, so a margin must grow no faster than that.
+        n_o = self.settings.obstacle_points
+        t_o = np.arange(1, n_o + 1) / n_o * req.horizon_s
+        ramp = np.minimum(1.0, (t_o / max(req.margin_ramp_s, 1e-9)) ** 4)
+        for name, size in self._groups:
+            if name == "terminal":
+                lo.append(np.array([-inf]))
+                hi.append(np.array([req.tolerance_m**2]))
+            elif name == "tilt":
+                lo.append(np.full(size, -inf))
+                hi.append(np.full(size, req.tilt_max_rad**2))
+            elif name == "thrust":
+                lo.append(np.full(size, req.thrust_min_mps2**2))
+                hi.append(np.full(size, req.thrust_max_mps2**2))
+            elif name.startswith(("sphere", "cylinder", "shaft")):
+                kind = name.rstrip("0123456789")
+                margins = {
+                    "sphere": req.sphere_margins_m,
+                    "cylinder": req.cylinder_margins_m,
+                    "shaft": req.shaft_margins_m,
+                }[kind]
+                lo.append(margins[int(name[len(kind) :])] * ramp)
+                hi.append(np.full(size, inf))
+            elif name == "geofence":
+                lo.append(np.repeat(req.geofence_min, self.settings.obstacle_points))
+                hi.append(np.repeat(req.geofence_max, self.settings.obstacle_points))
+            else:  # pragma: no cover - every group is listed above
+                raise AssertionError(name)
+        return np.concatenate(lo), np.concatenate(hi)
+
+    def _params(self, req: NlpRequest) -> FloatArray:
+        parts = [
+            np.array([req.horizon_s]),
+            np.asarray(req.goal_w_m, dtype=float),
+            np.array(
+                [req.goal_yaw_rad, req.speed_smoothing_mps, req.smoothness_scale, req.energy_scale]
+            ),
+            np.asarray(req.start_pos_derivs, dtype=float).reshape(-1),
+            np.asarray(req.start_yaw, dtype=float).reshape(-1),
+            req.spheres.reshape(-1),
+            req.cylinders.reshape(-1),
+            req.shafts.reshape(-1),
+        ]
+        p = np.concatenate(parts).astype(float)
+        if p.size != self.n_params:
+            raise ValueError(f"nlp parameters: expected {self.n_params}, got {p.size}")
+        return p
+
+    def _to_x(self, coefficients: FloatArray, p: FloatArray) -> FloatArray:
+        """Free variables closest to given coefficients (exact if they meet the boundary)."""
+        coef = np.asarray(coefficients, dtype=float)
+        base = np.asarray(self._coef_fn(np.zeros(self.n_x), p), dtype=float)
+        parts = []
+        for axis, (_, f_mat) in enumerate(self._maps):
+            parts.append(np.linalg.lstsq(f_mat, coef[:, axis] - base[:, axis], rcond=None)[0])
+        return np.concatenate(parts)
+
+    def coefficients(self, x: FloatArray, req: NlpRequest) -> FloatArray:
+        return np.asarray(self._coef_fn(x, self._params(req)), dtype=float)
+
+    # -- solvers -------------------------------------------------------------------------
+
+    def solve(self, req: NlpRequest, guess: FloatArray, backend: str) -> NlpSolution:
+        """Solve from ``guess`` (M+1, 4 coefficients) with ``ipopt`` or ``slsqp``."""
+        p = self._params(req)
+        x0 = self._to_x(guess, p)
+        lbg, ubg = self._bounds(req)
+        if backend == "ipopt":
+            x, success, status, iterations, elapsed, fval = self._solve_ipopt(x0, p, lbg, ubg)
+        elif backend == "slsqp":
+            x, success, status, iterations, elapsed, fval = self._solve_slsqp(x0, p, lbg, ubg)
+        else:
+            raise ValueError(f"backend: expected 'ipopt' or 'slsqp', got {backend!r}")
+        return NlpSolution(
+            coefficients=np.asarray(self._coef_fn(x, p), dtype=float),
+            success=success,
+            status=status,
+            iterations=iterations,
+            solve_time_s=elapsed,
+            objective=fval,
+        )
+
+    def _solve_ipopt(
+        self, x0: FloatArray, p: FloatArray, lbg: FloatArray, ubg: FloatArray
+    ) -> tuple[FloatArray, bool, str, int, float, float]:
+        started = time.perf_counter()
+        out = self._ipopt(x0=x0, p=p, lbg=lbg, ubg=ubg)
+        elapsed = time.perf_counter() - started
+        stats = self._ipopt.stats()
+        return (
+            np.asarray(out["x"], dtype=float).reshape(-1),
+            bool(stats.get("success", False)),
+            str(stats.get("return_status", "unknown")),
+            int(stats.get("iter_count", -1)),
+            elapsed,
+            float(out["f"]),
+        )
+
+    def _solve_slsqp(
+        self, x0: FloatArray, p: FloatArray, lbg: FloatArray, ubg: FloatArray
+    ) -> tuple[FloatArray, bool, str, int, float, float]:
+        lo = np.isfinite(lbg)
+        hi = np.isfinite(ubg)
+        cache: dict[str, Any] = {"x": None}
+
+        def g_and_jac(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+            if cache["x"] is None or not np.array_equal(cache["x"], x):
+                gv, jv = self._g(x, p)
+                cache["x"] = x.copy()
+                cache["g"] = np.asarray(gv, dtype=float).reshape(-1)
+                cache["j"] = np.asarray(ca.densify(jv), dtype=float)
+            return cache["g"], cache["j"]
+
+        def fun(x: FloatArray) -> tuple[float, FloatArray]:
+            fv, gv = self._f(x, p)
+            return float(fv), np.asarray(gv, dtype=float).reshape(-1)
+
+        def c_in(x: FloatArray) -> FloatArray:
+            gv = g_and_jac(x)[0]
+            return np.concatenate([gv[lo] - lbg[lo], ubg[hi] - gv[hi]])
+
+        def c_in_jac(x: FloatArray) -> FloatArray:
+            jv = g_and_jac(x)[1]
+            return np.vstack([jv[lo], -jv[hi]])
+
+        started = time.perf_counter()
+        res = optimize.minimize(
+            fun,
+            x0,
+            jac=True,
+            method="SLSQP",
+            constraints=[{"type": "ineq", "fun": c_in, "jac": c_in_jac}],
+            options=dict(self._slsqp_options),
+        )
+        elapsed = time.perf_counter() - started
+        return (
+            np.asarray(res.x, dtype=float),
+            bool(res.success),
+            str(res.message),
+            int(res.nit),
+            elapsed,
+            float(res.fun),
+        )
+
+
+def ipopt_options(max_iterations: int, max_cpu_time_s: float, tol: float) -> dict[str, Any]:
+    """IPOPT options: quiet, bounded effort, exact Hessian.
+
+    ``mu_init`` is small because the path-length cost (~0.5 m/s) is small against the
+    hundreds of log-barrier terms of the path constraints: with IPOPT's default 0.1 the
+    barrier problem first pushed every path far from every constraint (up to the geofence),
+    and with 1e-3 the paths wandered round the sphere for a hundred iterations.
+    """
+    return {
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": max_iterations,
+        "ipopt.max_cpu_time": max_cpu_time_s,
+        "ipopt.tol": tol,
+        "ipopt.acceptable_tol": math.sqrt(tol),
+        "ipopt.mu_init": 1e-5,
+    }

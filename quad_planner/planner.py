@@ -1,0 +1,561 @@
+"""The planner core: a mission and a start state in, a checked optimal reference out.
+
+``Planner.plan`` (paper eq. 28 with sections 4-5):
+
+1. fast pre-checks with a reason (start or goal in an obstacle or outside the geofence, a
+   horizon shorter than the tilt and thrust limits allow for the distance);
+2. the CasADi NLP of :mod:`quad_planner.nlp` for the mission's basis and order (built once per
+   structure and cached), from a polyline initial guess around the obstacles fitted to the
+   basis under the boundary conditions;
+3. the dense-grid check of every constraint (:mod:`quad_planner.check`); a violation between
+   collocation points enlarges that constraint's NLP margin and re-solves from the last
+   solution (``max_refinements``), and a plan that still violates one comes back failed;
+4. the full reference sampled at ``sample_dt_s`` through the flatness map, and the cost
+   against its lower bound (shortest admissible path minus the terminal tolerance, over T).
+
+End at rest (``mission.end_at_rest``, default on): zero velocity, acceleration and jerk (and
+yaw rate and acceleration) at T, so the plan ends in hover and the tracker can hold the goal.
+The terminal ball used by the NLP is ``terminal_tolerance_fraction`` of the mission's
+tolerance, leaving the rest to the tracker; ``cost_bound`` is computed with that planning
+tolerance (the bound of the problem solved) and ``cost_bound_mission`` with the mission's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from quad_msgs_py.errors import QuadError
+from quad_msgs_py.mission import BASES, ORDER_RANGE, MissionSpec
+from quad_msgs_py.types import ReferenceTrajectory, VehicleState
+from quad_msgs_py.vehicle import VehicleParams
+from quad_planner import bases
+from quad_planner.check import CheckLimits, CheckReport, Violation, check_plan
+from quad_planner.config import PlannerConfig, load_planner_config
+from quad_planner.flatness import _REST_TO_REST, flat_start_from_state, reference_from_flat
+from quad_planner.geometry import (
+    InflatedObstacles,
+    clearances,
+    inflate,
+    path_length_lower_bound,
+    polyline_guess,
+    smooth_path,
+)
+from quad_planner.nlp import NlpKey, NlpRequest, NlpSettings, TrajectoryNlp, ipopt_options
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "FlatPlan",
+    "PlanResult",
+    "Planner",
+    "PlannerConfig",
+    "PlannerError",
+    "StartFlat",
+    "load_planner_config",
+]
+
+BACKENDS = ("ipopt", "slsqp")
+
+
+class PlannerError(QuadError):
+    """A request the planner cannot even attempt (unknown basis/backend, bad start)."""
+
+
+@dataclass(frozen=True)
+class StartFlat:
+    """Flat-output derivatives at the start: position..jerk (4, 3), yaw and yaw rate (2,).
+
+    Use it to continue an active plan smoothly (its exact derivatives at the new start time)
+    instead of the image of a measured state.
+    """
+
+    pos_derivs: FloatArray
+    yaw_derivs: FloatArray
+
+    def __post_init__(self) -> None:
+        pos = np.array(self.pos_derivs, dtype=float)
+        yaw = np.array(self.yaw_derivs, dtype=float)
+        if pos.shape != (4, 3) or yaw.shape != (2,):
+            raise ValueError(f"start: expected (4, 3) and (2,), got {pos.shape}, {yaw.shape}")
+        object.__setattr__(self, "pos_derivs", pos)
+        object.__setattr__(self, "yaw_derivs", yaw)
+
+
+@dataclass(frozen=True)
+class FlatPlan:
+    """The optimised flat outputs ``sum_k a_k Gamma_k(t / T)`` (eq. 30), exact at any time."""
+
+    basis: str
+    order: int
+    horizon_s: float
+    coefficients: FloatArray  # (M+1, 4): x, y, z, psi
+    start_stamp_s: float
+
+    def derivs(self, t_s: ArrayLike, count: int = 5) -> FloatArray:
+        """Outputs and derivatives 0..count-1 at plan-relative times: (count, N, 4).
+
+        Beyond the horizon the plan holds its end point (exact for a plan ending at rest).
+        """
+        return bases.evaluate(self.basis, self.order, self.coefficients, t_s, self.horizon_s, count)
+
+    def start_at(self, stamp_s: float) -> StartFlat:
+        """The flat start (derivatives up to jerk) at absolute time ``stamp_s``."""
+        d = self.derivs([stamp_s - self.start_stamp_s], 4)[:, 0, :]
+        return StartFlat(d[:, :3], d[:2, 3])
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """What :meth:`Planner.plan` returns. ``trajectory`` is set only when ``ok``."""
+
+    ok: bool
+    reason: str | None
+    mission: str
+    basis: str
+    order: int
+    backend: str
+    trajectory: ReferenceTrajectory | None = None
+    plan: FlatPlan | None = None
+    solve_time_s: float = 0.0
+    iterations: int = 0
+    solver_status: str = ""
+    cost: float = math.nan  # eq. 29 [m/s], on the dense grid
+    cost_bound: float = math.nan  # lower bound with the planning tolerance [m/s]
+    cost_bound_mission: float = math.nan  # lower bound with the mission tolerance [m/s]
+    violations: tuple[Violation, ...] = ()
+    margins: dict[str, float] = field(default_factory=dict)
+    refinements: int = 0
+    max_tilt_deg: float = math.nan
+    max_thrust_mps2: float = math.nan
+
+    @property
+    def coefficients(self) -> FloatArray | None:
+        return None if self.plan is None else self.plan.coefficients
+
+    @property
+    def cost_ratio(self) -> float:
+        """cost / cost_bound (>= 1 up to quadrature error; 1 is the shortest path)."""
+        if not (self.cost_bound > 0 and math.isfinite(self.cost)):
+            return math.nan
+        return self.cost / self.cost_bound
+
+    def metrics(self) -> dict[str, object]:
+        """Numbers for the ``planned``/``failed`` status event."""
+        return {
+            "solve_time_s": self.solve_time_s,
+            "iterations": self.iterations,
+            "cost": self.cost,
+            "cost_bound": self.cost_bound,
+            "cost_ratio": self.cost_ratio,
+            "basis": self.basis,
+            "order": self.order,
+            "backend": self.backend,
+            "solver_status": self.solver_status,
+            "refinements": self.refinements,
+            "max_tilt_deg": self.max_tilt_deg,
+            "max_thrust_mps2": self.max_thrust_mps2,
+        }
+
+
+def _fit_guess(  # noqa: PLR0917
+    key: NlpKey,
+    waypoints: FloatArray,
+    start: StartFlat,
+    goal_yaw: float,
+    horizon: float,
+    fillet_m: float,
+) -> FloatArray:
+    """Coefficients (M+1, 4) closest to the rounded polyline timed by a rest-to-rest profile.
+
+    Least squares on a fine grid under the linear boundary conditions (start derivatives,
+    end at rest, end at the goal), by the null-space method, per output.
+    """
+    tau = np.linspace(0.0, 1.0, 401)
+    # The polyline with rounded corners, timed along its length by the rest-to-rest profile.
+    dense = smooth_path(waypoints, fillet_m)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
+    s = np.polynomial.polynomial.polyval(tau, _REST_TO_REST) * arc[-1]
+    path = np.stack([np.interp(s, arc, dense[:, i]) for i in range(3)], axis=1)
+    yaw0 = float(start.yaw_derivs[0])
+    yaw = yaw0 + (goal_yaw - yaw0) * np.polynomial.polynomial.polyval(tau, _REST_TO_REST)
+    mats = bases.basis_derivs(key.basis, key.order, tau, 1)[0]
+    b0 = bases.basis_derivs(key.basis, key.order, [0.0], 4)[:, 0, :]
+    b1 = bases.basis_derivs(key.basis, key.order, [1.0], 4)[:, 0, :]
+    coef = np.zeros((key.order + 1, 4))
+    for axis in range(4):
+        rows: list[FloatArray] = []
+        vals: list[float] = []
+        if axis < 3:
+            for j in range(4):
+                rows.append(b0[j] / horizon**j)
+                vals.append(float(start.pos_derivs[j, axis]))
+            rows.append(b1[0])
+            vals.append(float(waypoints[-1, axis]))
+            target = path[:, axis]
+            rest = range(1, 4)
+        else:
+            for j in range(2):
+                rows.append(b0[j] / horizon**j)
+                vals.append(float(start.yaw_derivs[j]))
+            rows.append(b1[0])
+            vals.append(goal_yaw)
+            target = yaw
+            rest = range(1, 3)
+        if key.end_at_rest:
+            for j in rest:
+                rows.append(b1[j] / horizon**j)
+                vals.append(0.0)
+        c_mat = np.array(rows)
+        d_vec = np.array(vals)
+        particular = np.linalg.lstsq(c_mat, d_vec, rcond=None)[0]
+        _, sing, vt = np.linalg.svd(c_mat)
+        rank = int(np.sum(sing > sing[0] * 1e-12))
+        null = vt[rank:].T
+        if null.shape[1]:
+            z = np.linalg.lstsq(mats @ null, target - mats @ particular, rcond=None)[0]
+            particular = particular + null @ z
+        coef[:, axis] = particular
+    return coef
+
+
+def _rest_to_rest_s(dist: float, acc: float, brake: float) -> float:
+    """Bang-bang time over ``dist`` from rest to rest (accelerate ``acc``, brake ``brake``)."""
+    return math.sqrt(2.0 * dist / acc) + math.sqrt(2.0 * dist / brake)
+
+
+def _from_speed_s(dist: float, acc: float, speed: float) -> float:
+    """Least ``T`` with ``speed T + acc T^2 / 2 >= dist``."""
+    return (-speed + math.sqrt(speed * speed + 2.0 * acc * dist)) / acc
+
+
+def _min_horizon_s(  # noqa: PLR0917
+    displacement: FloatArray,
+    path_length_m: float,
+    start_speed_mps: float,
+    end_at_rest: bool,
+    tilt_max_rad: float,
+    thrust_min: float,
+    thrust_max: float,
+    gravity: float,
+) -> float:
+    """A necessary horizon under the tilt and thrust limits [s] (each bound is exact physics).
+
+    The horizontal acceleration is at most ``u1_max sin r``, the vertical one lies in
+    ``[u1_min - g, u1_max - g]``, and the total ``|u1 n - g e_z|`` is at most
+    ``max(sqrt(u1_max^2 + g^2 - 2 u1_max g cos r), g - u1_min)``; a rest-to-rest move is at
+    best bang-bang. From a moving start (or without rest at the end) only
+    ``v0 T + a T^2 / 2 >= D`` is used.
+    """
+    a_h = thrust_max * math.sin(min(tilt_max_rad, math.pi / 2))
+    a_up = max(thrust_max - gravity, 1e-9)
+    a_down = max(gravity - thrust_min, 1e-9)
+    a_tot = max(
+        math.sqrt(
+            max(thrust_max**2 + gravity**2 - 2 * thrust_max * gravity * math.cos(tilt_max_rad), 0.0)
+        ),
+        a_down,
+    )
+    horiz = float(np.linalg.norm(displacement[:2]))
+    vert = float(displacement[2])
+    v0 = start_speed_mps
+    rest = v0 < 1e-6 and end_at_rest
+    needs = [0.0]
+    if rest:
+        needs.append(_rest_to_rest_s(horiz, a_h, a_h))
+        needs.append(_rest_to_rest_s(abs(vert), a_up, a_down))  # the same either way
+        needs.append(_rest_to_rest_s(max(path_length_m, 0.0), a_tot, a_tot))
+    else:
+        needs.append(_from_speed_s(horiz, a_h, v0))
+        needs.append(_from_speed_s(abs(vert), max(a_up, a_down), v0))
+        needs.append(_from_speed_s(max(path_length_m, 0.0), a_tot, v0))
+    return max(needs)
+
+
+class Planner:
+    """Optimal trajectories in flat-output space (paper sections 4-5), IPOPT or SLSQP."""
+
+    def __init__(self, vehicle: VehicleParams, config: PlannerConfig | None = None) -> None:
+        self.vehicle = vehicle
+        self.config = config if config is not None else load_planner_config()
+        self._cache: dict[NlpKey, TrajectoryNlp] = {}
+        self._settings = NlpSettings(
+            collocation_points=self.config.collocation_points,
+            obstacle_points=self.config.obstacle_points,
+            quadrature_points=self.config.quadrature_points,
+            cost_weights=self.config.cost_weights,
+            shaft_rounding_m=self.config.shaft_rounding_m,
+            gravity_mps2=vehicle.gravity_mps2,
+            coefficient_scaling=self.config.coefficient_scaling,
+        )
+
+    @property
+    def thrust_max_mps2(self) -> float:
+        """The planner's u1 ceiling: a fraction of the rotors' maximum (feedback headroom)."""
+        return self.config.thrust_max_fraction * self.vehicle.u1_max_mps2
+
+    @property
+    def tilt_max_rad(self) -> float:
+        return math.radians(self.config.tilt_disc_radius_deg)
+
+    def problem(self, key: NlpKey) -> TrajectoryNlp:
+        """The cached NLP structure for ``key`` (built on first use)."""
+        nlp = self._cache.get(key)
+        if nlp is None:
+            cfg = self.config
+            nlp = TrajectoryNlp(
+                key,
+                self._settings,
+                ipopt_options(cfg.max_iterations, cfg.max_cpu_time_s, cfg.ipopt_tol),
+                {"maxiter": cfg.max_iterations, "ftol": cfg.slsqp_ftol},
+            )
+            self._cache[key] = nlp
+        return nlp
+
+    def plan(
+        self,
+        mission: MissionSpec,
+        start: VehicleState,
+        start_stamp_s: float,
+        backend: str = "ipopt",
+        *,
+        start_flat: StartFlat | None = None,
+        start_thrust_mps2: float | None = None,
+    ) -> PlanResult:
+        """Plan ``mission`` from ``start`` (the state at ``start_stamp_s``).
+
+        ``start_flat`` (e.g. :meth:`FlatPlan.start_at` of the active plan) overrides the
+        flat image of ``start``; otherwise ``start_thrust_mps2`` (default: the thrust that
+        holds altitude) completes the 12-state into acceleration and jerk.
+        """
+        cfg = self.config
+        basis = mission.basis
+        if basis not in BASES:
+            raise PlannerError(f"basis: expected one of {BASES}, got {basis!r}")
+        if backend not in BACKENDS:
+            raise PlannerError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+        order = cfg.order_for(basis, mission.order)
+        if not ORDER_RANGE[0] <= order <= ORDER_RANGE[1]:
+            raise PlannerError(f"order: expected {ORDER_RANGE[0]}..{ORDER_RANGE[1]}, got {order}")
+        if not start.is_finite():
+            raise PlannerError("start: expected a finite vehicle state")
+        if start_flat is None:
+            derivs, yaw = flat_start_from_state(
+                start, start_thrust_mps2, gravity_mps2=self.vehicle.gravity_mps2
+            )
+            start_flat = StartFlat(derivs, yaw)
+        horizon = mission.horizon_s
+        inflated = inflate(
+            mission.obstacles, self.vehicle.collision_radius_m + mission.safety_margin_m
+        )
+        base = PlanResult(
+            ok=False, reason=None, mission=mission.name, basis=basis, order=order, backend=backend
+        )
+        goal = np.array(mission.goal_w_m, dtype=float)
+        tol_plan = cfg.terminal_tolerance_fraction * mission.tolerance_m
+        start_pos = start_flat.pos_derivs[0]
+        lower = path_length_lower_bound(start_pos, goal, inflated)
+        base = replace(
+            base,
+            cost_bound=max(lower - tol_plan, 0.0) / horizon,
+            cost_bound_mission=max(lower - mission.tolerance_m, 0.0) / horizon,
+        )
+        reason = self._precheck(mission, start_flat, inflated, lower - tol_plan)
+        if reason is not None:
+            return replace(base, reason=reason, solver_status="not attempted")
+
+        waypoints = polyline_guess(
+            start_pos, goal, inflated, cfg.guess_clearance_m, cfg.guess_rim_offset_m
+        )
+        key = NlpKey(
+            basis,
+            order,
+            *inflated.signature,
+            mission.end_at_rest,
+            geofence=self._near_geofence(waypoints),
+        )
+        nlp = self.problem(key)
+        guess = _fit_guess(
+            key, waypoints, start_flat, mission.goal_yaw_rad, horizon, cfg.guess_fillet_m
+        )
+
+        tilt_margin = math.radians(cfg.tilt_margin_deg)
+        thrust_margin = cfg.thrust_margin_mps2
+        sphere_margin = np.full(len(inflated.spheres), cfg.obstacle_margin_m)
+        cyl_margin = np.full(len(inflated.cylinders), cfg.obstacle_margin_m)
+        shaft_margin = np.full(len(inflated.shafts), cfg.obstacle_margin_m)
+        fence_margin = cfg.obstacle_margin_m
+        terminal_margin = 2e-3  # IPOPT meets constraints to ~1e-4, the check to 1e-6
+        limits = CheckLimits(
+            tilt_max_rad=self.tilt_max_rad,
+            thrust_min_mps2=cfg.thrust_min_mps2,
+            thrust_max_mps2=self.thrust_max_mps2,
+            tolerance_m=tol_plan,
+            geofence=cfg.geofence,
+            gravity_mps2=self.vehicle.gravity_mps2,
+        )
+        l_ref = max(float(np.linalg.norm(goal - start_pos)), 1.0)
+        total_time = 0.0
+        total_iter = 0
+        report: CheckReport | None = None
+        solution = None
+        t_check = np.linspace(0.0, horizon, max(math.ceil(horizon / cfg.check_dt_s), 1) + 1)
+        refinements = 0
+        for attempt in range(cfg.max_refinements + 1):
+            refinements = attempt
+            req = NlpRequest(
+                horizon_s=horizon,
+                start_pos_derivs=start_flat.pos_derivs,
+                start_yaw=start_flat.yaw_derivs,
+                goal_w_m=goal,
+                goal_yaw_rad=mission.goal_yaw_rad,
+                tolerance_m=max(tol_plan - terminal_margin, 0.5 * tol_plan),
+                spheres=inflated.spheres,
+                cylinders=inflated.cylinders,
+                shafts=inflated.shafts,
+                sphere_margins_m=sphere_margin.copy(),
+                cylinder_margins_m=cyl_margin.copy(),
+                shaft_margins_m=shaft_margin.copy(),
+                margin_ramp_s=cfg.margin_ramp_s,
+                geofence_min=np.array(cfg.geofence.min_w_m) + fence_margin,
+                geofence_max=np.array(cfg.geofence.max_w_m) - fence_margin,
+                tilt_max_rad=max(self.tilt_max_rad - tilt_margin, 1e-3),
+                thrust_min_mps2=cfg.thrust_min_mps2 + thrust_margin,
+                thrust_max_mps2=self.thrust_max_mps2 - thrust_margin,
+                speed_smoothing_mps=cfg.speed_smoothing_mps,
+                smoothness_scale=cfg.smoothness_weight / (720.0 * horizon * l_ref),
+                energy_scale=cfg.energy_weight / (2.0 * horizon * l_ref),
+            )
+            solution = nlp.solve(req, guess, backend)
+            total_time += solution.solve_time_s
+            total_iter += solution.iterations
+            derivs = bases.evaluate(basis, order, solution.coefficients, t_check, horizon, 5)
+            report = check_plan(
+                t_check,
+                derivs,
+                start_pos_derivs=start_flat.pos_derivs,
+                start_yaw=start_flat.yaw_derivs,
+                goal_w_m=goal,
+                goal_yaw_rad=mission.goal_yaw_rad,
+                end_at_rest=mission.end_at_rest,
+                inflated=inflated,
+                limits=limits,
+                cost_weights=cfg.cost_weights,
+            )
+            if report.ok or not solution.success:
+                break
+            # Tighten what the dense grid caught between collocation points and re-solve from
+            # the same initial guess (a warm start on the boundary of the tightened
+            # constraints makes the interior-point method crawl).
+            for v in report.violations:
+                grow = v.excess * 1.5
+                if v.constraint == "tilt":
+                    tilt_margin += grow + math.radians(0.2)
+                elif v.constraint.startswith("thrust"):
+                    thrust_margin += grow + 0.05
+                elif v.constraint == "terminal":
+                    terminal_margin += grow + 1e-3
+                elif v.constraint == "geofence":
+                    fence_margin += grow + 0.01
+                elif v.constraint.startswith("obstacles["):
+                    idx = int(v.constraint.split("[")[1].split("]")[0])
+                    if idx in inflated.index_spheres:
+                        sphere_margin[inflated.index_spheres.index(idx)] += grow + 0.005
+                    elif idx in inflated.index_cylinders:
+                        cyl_margin[inflated.index_cylinders.index(idx)] += grow + 0.005
+                    else:
+                        shaft_margin[inflated.index_shafts.index(idx)] += grow + 0.005
+        assert solution is not None and report is not None
+        plan = FlatPlan(basis, order, horizon, solution.coefficients, start_stamp_s)
+        result = replace(
+            base,
+            plan=plan,
+            solve_time_s=total_time,
+            iterations=total_iter,
+            solver_status=solution.status,
+            cost=report.cost_mps,
+            violations=report.violations,
+            margins=report.margins,
+            refinements=refinements,
+            max_tilt_deg=math.degrees(report.max_tilt_rad),
+            max_thrust_mps2=report.max_thrust_mps2,
+        )
+        if not solution.success:
+            detail = f"; {report.violations[0].describe()}" if report.violations else ""
+            return replace(result, reason=f"solver: {solution.status}{detail}")
+        if not report.ok:
+            return replace(result, reason="dense check: " + report.violations[0].describe())
+        return replace(result, ok=True, trajectory=self.sample(plan, mission.name))
+
+    def _near_geofence(self, waypoints: FloatArray) -> bool:
+        """Whether the geofence can matter: the guess' box, grown by half its size (>= 5 m)."""
+        lo, hi = waypoints.min(axis=0), waypoints.max(axis=0)
+        grow = max(5.0, 0.5 * float(np.max(hi - lo)))
+        fence = self.config.geofence
+        return bool(
+            np.any(lo - grow < np.array(fence.min_w_m))
+            or np.any(hi + grow > np.array(fence.max_w_m))
+        )
+
+    def sample(self, plan: FlatPlan, mission_name: str = "") -> ReferenceTrajectory:
+        """The full reference of a plan at ``sample_dt_s`` (flatness map, eqs. 13, 24-27)."""
+        dt = self.config.sample_dt_s
+        n = max(round(plan.horizon_s / dt), 1)
+        t = np.linspace(0.0, plan.horizon_s, n + 1)
+        d = plan.derivs(t, 5)
+        return reference_from_flat(
+            t, d[:, :, :3], d[:3, :, 3], plan.start_stamp_s, mission_name, self.vehicle.gravity_mps2
+        )
+
+    def _precheck(
+        self,
+        mission: MissionSpec,
+        start: StartFlat,
+        inflated: InflatedObstacles,
+        shortest_m: float,
+    ) -> str | None:
+        """A reason the request is infeasible before any optimisation, or None."""
+        cfg = self.config
+        pos = start.pos_derivs[0]
+        fence = cfg.geofence
+        if not fence.contains((float(pos[0]), float(pos[1]), float(pos[2]))):
+            return f"start: position {pos.round(3).tolist()} is outside the geofence"
+        goal = np.array(mission.goal_w_m)
+        if not fence.contains(mission.goal_w_m):
+            return f"goal: {goal.tolist()} is outside the geofence"
+        for kind, index, clear in clearances(inflated, np.vstack([pos, goal])):
+            if clear[0] < -1e-6:
+                return (
+                    f"start: inside obstacles[{index}] ({kind}) inflated by the vehicle radius "
+                    f"and safety margin (clearance {clear[0]:.3f} m)"
+                )
+            if clear[1] < 0.0:
+                return (
+                    f"goal: unreachable, inside obstacles[{index}] ({kind}) inflated by the "
+                    f"vehicle radius and safety margin (clearance {clear[1]:.3f} m)"
+                )
+        tol = cfg.terminal_tolerance_fraction * mission.tolerance_m
+        disp = goal - pos
+        dist = float(np.linalg.norm(disp))
+        disp = disp * max(dist - tol, 0.0) / max(dist, 1e-12)  # to the edge of the ball
+        need = _min_horizon_s(
+            disp,
+            shortest_m,
+            float(np.linalg.norm(start.pos_derivs[1])),
+            mission.end_at_rest,
+            self.tilt_max_rad,
+            cfg.thrust_min_mps2,
+            self.thrust_max_mps2,
+            self.vehicle.gravity_mps2,
+        )
+        if mission.horizon_s < need:
+            return (
+                f"horizon: {mission.horizon_s:.3g} s is too short for {max(shortest_m, 0):.3g} m "
+                f"under the tilt limit r = {cfg.tilt_disc_radius_deg:.3g} deg and thrust "
+                f"{cfg.thrust_min_mps2:.3g}..{self.thrust_max_mps2:.3g} m/s^2: "
+                f"at least {need:.3g} s are needed"
+            )
+        return None
