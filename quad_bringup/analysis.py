@@ -294,6 +294,11 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
     ordered_events = sorted(events, key=lambda e: e.stamp_s)
     end = next((e for e in ordered_events if e.event in RUN_ENDING_EVENTS), None)
     end_s = end.stamp_s if end is not None else math.inf
+    if end is None and mission is not None and s_stamp.size:
+        notes.append(
+            "no run-ending event (reached, rejected, failed, collision) in the bag: the "
+            "whole recording counts as the flight"
+        )
     if end is not None and s_stamp.size and s_stamp[-1] > end_s:
         # as `quad run` does: the flight ends at that event; the sim keeps stepping while
         # the children stop, and those recorded states are not part of the flight

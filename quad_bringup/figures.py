@@ -21,7 +21,6 @@ pixel coordinates follow ``ax.transData``).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -92,6 +91,10 @@ def altitude_figure(run: RunData, series: Series) -> Figure:
         ax.axhline(goal_z, color=GOAL, ls=":", lw=1.5, label="Destination", zorder=1)
         tol = run.mission.tolerance_m
         ax.axhspan(goal_z - tol, goal_z + tol, color=GOAL, alpha=0.08, lw=0)
+    lo, hi, beyond = _view_box([run], [series])
+    if beyond > 0.0:
+        ax.set_ylim(lo[2], hi[2])
+        _clip_note(ax, beyond)
     ax.set_xlabel("Time (seconds)")
     ax.set_ylabel("Altitude, z (metres)")
     ax.set_title(_title(run, "Altitude"))
@@ -127,15 +130,74 @@ def _cylinder_wire(
     )
 
 
-def _z_range(run: RunData, extra: Sequence[float] = ()) -> tuple[float, float]:
-    values = [*run.pos_w_m[:, 2].tolist(), *extra]
-    finite = [v for v in values if math.isfinite(v)]
-    return (min(finite), max(finite)) if finite else (-1.0, 1.0)
+def _finite_rows(points: FloatArray) -> FloatArray:
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    return p[np.all(np.isfinite(p), axis=1)]
 
 
-def _draw_obstacles_3d(ax: Any, run: RunData, obstacles: Sequence[Obstacle]) -> None:
-    goal_z = [run.mission.goal_w_m[2]] if run.mission else []
-    lo, hi = _z_range(run, goal_z)
+def _scene_points(runs: Sequence[RunData], series: Sequence[Series] | None) -> FloatArray:
+    """What the mission is about: references, start, goal (obstacles are added by callers)."""
+    parts = [_finite_rows(r.pos_w_m[:1]) for r in runs]
+    if series is not None:
+        parts += [_finite_rows(s.ref_states[:, 0:3]) for s in series]
+    first = runs[0]
+    if first.mission is not None:
+        parts.append(np.asarray([first.mission.goal_w_m], dtype=float))
+    found = [p for p in parts if p.size]
+    return np.vstack(found) if found else np.zeros((1, 3))
+
+
+def _z_range(run: RunData, series: Sequence[Series] | None = None) -> tuple[float, float]:
+    z = _scene_points([run], series)[:, 2]
+    return float(z.min()), float(z.max())
+
+
+def _view_box(
+    runs: Sequence[RunData], series: Sequence[Series] | None
+) -> tuple[FloatArray, FloatArray, float]:
+    """Bounds of the view and how far the flown paths leave it (0 when they do not).
+
+    The view holds the scene (references, goal, obstacles) padded by max(1 m, half its
+    size); a path that diverges beyond that (hundreds of metres with a failing controller)
+    is clipped instead of shrinking the mission to a dot.
+    """
+    scene = _scene_points(runs, series)
+    first = runs[0]
+    if first.mission is not None:
+        lo_z, hi_z = float(scene[:, 2].min()), float(scene[:, 2].max())
+        extra = _obstacle_points(first.mission.obstacles, lo_z, hi_z)
+        if extra:
+            scene = np.vstack([scene, np.asarray(extra, dtype=float)])
+    lo, hi = scene.min(axis=0), scene.max(axis=0)
+    pad = max(1.0, 0.5 * float(np.max(hi - lo)))
+    box_lo, box_hi = lo - pad, hi + pad
+    flown = _finite_rows(np.vstack([r.pos_w_m for r in runs]))
+    if flown.size == 0:
+        return lo, hi, 0.0
+    outside = np.maximum(box_lo - flown, 0.0) + np.maximum(flown - box_hi, 0.0)
+    beyond = float(np.max(np.linalg.norm(outside, axis=1)))
+    if beyond == 0.0:
+        return np.minimum(lo, flown.min(axis=0)), np.maximum(hi, flown.max(axis=0)), 0.0
+    return box_lo, box_hi, beyond
+
+
+def _clip_note(ax: Any, beyond_m: float) -> None:
+    """Say on the axes that (and by how much) a flown path leaves the view."""
+    if beyond_m > 0.0:
+        where = ax.text2D if hasattr(ax, "text2D") else ax.text  # 3-D axes need text2D
+        where(
+            0.99,
+            0.01,
+            f"flown path leaves the view by up to {beyond_m:.3g} m (clipped)",
+            transform=ax.transAxes,
+            ha="right",
+            va="bottom",
+            fontsize=8,
+            color=GOAL,
+        )
+
+
+def _draw_obstacles_3d(ax: Any, obstacles: Sequence[Obstacle], lo: float, hi: float) -> None:
     for obstacle in obstacles:
         if isinstance(obstacle, Sphere):
             _sphere_wire(ax, obstacle)
@@ -149,14 +211,6 @@ def _draw_obstacles_3d(ax: Any, run: RunData, obstacles: Sequence[Obstacle]) -> 
             )
         elif isinstance(obstacle, Cylinder):
             _cylinder_wire(ax, obstacle.center_xy_w_m, obstacle.radius_m, lo - 0.5, hi + 0.5)
-
-
-def _cube_limits(points: FloatArray) -> tuple[FloatArray, float]:
-    finite = points[np.all(np.isfinite(points), axis=1)]
-    if finite.size == 0:
-        return np.zeros(3), 1.0
-    lo, hi = finite.min(axis=0), finite.max(axis=0)
-    return (lo + hi) / 2.0, max(float(np.max(hi - lo)) * 0.55, 0.5)
 
 
 def _obstacle_points(obstacles: Sequence[Obstacle], z_lo: float, z_hi: float) -> list[list[float]]:
@@ -176,14 +230,14 @@ def path3d_figure(runs: Sequence[RunData], series: Sequence[Series] | None = Non
     fig = _figure(7.5, 6.5)
     ax: Any = fig.add_subplot(projection="3d")
     first = runs[0]
-    points = [first.pos_w_m]
+    lo, hi, beyond = _view_box(runs, series)
+    clip = {"axlim_clip": True} if beyond > 0.0 else {}
     for i, run in enumerate(runs):
         colour = FLOWN if len(runs) == 1 else RUN_COLOURS[i % len(RUN_COLOURS)]
         label = "Flight path" if len(runs) == 1 else f"{run.label}"
         p = run.pos_w_m
-        ax.plot(p[:, 0], p[:, 1], p[:, 2], color=colour, lw=1.8, label=label)
-        points.append(p)
-        if series is not None and (i == 0 or len(runs) > 1):
+        ax.plot(p[:, 0], p[:, 1], p[:, 2], color=colour, lw=1.8, label=label, **clip)
+        if series is not None:
             ref = series[i].ref_states[:, 0:3]
             ax.plot(
                 ref[:, 0],
@@ -194,23 +248,22 @@ def path3d_figure(runs: Sequence[RunData], series: Sequence[Series] | None = Non
                 lw=1.0,
                 label="Reference trajectory" if len(runs) == 1 else None,
             )
-            points.append(ref)
     if len(runs) > 1 and series is not None:
         ax.plot([], [], color=REFERENCE, ls="--", lw=1.0, label="references (dashed)")
     if first.mission is not None:
         g = first.mission.goal_w_m
         ax.scatter([g[0]], [g[1]], [g[2]], color=GOAL, marker="*", s=120, label="Destination")
-        lo, hi = _z_range(first, [g[2]])
-        extra = _obstacle_points(first.mission.obstacles, lo, hi)
-        if extra:
-            points.append(np.asarray(extra, dtype=float))
-        _draw_obstacles_3d(ax, first, first.mission.obstacles)
+        z_lo, z_hi = _z_range(first, series)
+        _draw_obstacles_3d(ax, first.mission.obstacles, z_lo, z_hi)
         if first.mission.obstacles:
             ax.plot([], [], color=OBSTACLE, lw=0.8, label="Obstacle")
-    centre, half = _cube_limits(np.vstack(points))
+    # equal scale on the three axes, so that the sphere is round and the shaft upright
+    centre = (lo + hi) / 2.0
+    half = max(float(np.max(hi - lo)) * 0.55, 0.5)
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_zlim(centre[2] - half, centre[2] + half)
+    _clip_note(ax, beyond)
     ax.set_box_aspect((1.0, 1.0, 1.0))
     ax.set_xlabel("x, east (metres)")
     ax.set_ylabel("y, north (metres)")
@@ -221,7 +274,7 @@ def path3d_figure(runs: Sequence[RunData], series: Sequence[Series] | None = Non
     return fig
 
 
-def _outline_2d(ax: Axes, obstacle: Obstacle, plane: str, z_lo: float) -> None:
+def _outline_2d(ax: Axes, obstacle: Obstacle, plane: str, z_lo: float, x_span: Any) -> None:
     th = np.linspace(0.0, 2.0 * np.pi, 120)
     if isinstance(obstacle, Sphere):
         c, r = obstacle.center_w_m, obstacle.radius_m
@@ -235,6 +288,10 @@ def _outline_2d(ax: Axes, obstacle: Obstacle, plane: str, z_lo: float) -> None:
             top = obstacle.top_z_m if isinstance(obstacle, Shaft) else ax.get_ylim()[1]
             for wall in (c2[0] - r, c2[0] + r):
                 ax.plot([wall, wall], [z_lo, top], color=OBSTACLE, lw=2.5)
+            if isinstance(obstacle, Shaft):  # the ground around the shaft's mouth
+                left, right = min(x_span[0], c2[0] - r), max(x_span[1], c2[0] + r)
+                for a, b in ((left, c2[0] - r), (c2[0] + r, right)):
+                    ax.plot([a, b], [top, top], color=OBSTACLE, lw=1.2, ls="-")
 
 
 def path_views_figure(runs: Sequence[RunData], series: Sequence[Series] | None = None) -> Figure:
@@ -242,13 +299,14 @@ def path_views_figure(runs: Sequence[RunData], series: Sequence[Series] | None =
     fig = _figure(11.0, 4.8)
     axes = fig.subplots(1, 2)
     first = runs[0]
+    lo, hi, beyond = _view_box(runs, series)
     for plane, ax, (i0, i1) in (("xy", axes[0], (0, 1)), ("xz", axes[1], (0, 2))):
         for i, run in enumerate(runs):
             colour = FLOWN if len(runs) == 1 else RUN_COLOURS[i % len(RUN_COLOURS)]
             p = run.pos_w_m
             label = "Flight path" if len(runs) == 1 else run.label
             ax.plot(p[:, i0], p[:, i1], color=colour, lw=1.8, label=label, zorder=3)
-            if series is not None and (i == 0 or len(runs) > 1):
+            if series is not None:
                 ref = series[i].ref_states
                 ax.plot(
                     ref[:, i0],
@@ -263,10 +321,14 @@ def path_views_figure(runs: Sequence[RunData], series: Sequence[Series] | None =
         if first.mission is not None:
             g = first.mission.goal_w_m
             ax.plot([g[i0]], [g[i1]], "*", color=GOAL, ms=12, label="Destination", zorder=4)
-            lo, _ = _z_range(first, [g[2]])
             for obstacle in first.mission.obstacles:
-                _outline_2d(ax, obstacle, plane, lo - 0.5)
-        ax.set_aspect("equal", adjustable="datalim")
+                _outline_2d(ax, obstacle, plane, float(lo[2]) - 0.5, (lo[0], hi[0]))
+        if beyond > 0.0:
+            ax.set_xlim(lo[i0], hi[i0])
+            ax.set_ylim(lo[i1], hi[i1])
+            _clip_note(ax, beyond)
+        # fixed limits (clipped view) keep the scale equal by shrinking the box instead
+        ax.set_aspect("equal", adjustable="box" if beyond > 0.0 else "datalim")
         ax.set_xlabel("x, east (metres)")
         ax.set_ylabel("y, north (metres)" if plane == "xy" else "Altitude, z (metres)")
         ax.set_title("seen from above" if plane == "xy" else "seen from the side (south)")

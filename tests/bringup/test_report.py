@@ -798,3 +798,23 @@ def test_report_on_a_real_run_agrees_with_the_raw_messages(
     pts = np.column_stack([raw["t"][k], raw["pos"][k, 2]])
     img, (rc,) = _pixels(fig, fig.axes[0], tmp_path / "alt.png", pts)
     assert _colour_near(img, rc, figures.FLOWN).mean() > 0.95
+
+
+def test_a_diverging_flight_is_clipped_to_the_mission_scene(obstacle_bag: Path) -> None:
+    """A failing controller flies hundreds of metres away: the views stay on the mission."""
+    run = analysis.load_run(obstacle_bag)
+    states = run.states.copy()
+    t = run.state_stamp_s
+    states[:, 0] -= 5.0 * np.maximum(t - 2.0, 0.0) ** 2  # 500 m behind the start at the end
+    away = dataclasses.replace(run, states=states)
+    series = analysis.derive_series(away, VEHICLE)
+    views = figures.path_views_figure([away], [series])
+    x_lo, x_hi = views.axes[0].get_xlim()
+    assert -5.0 < x_lo < 0.0 and 6.0 < x_hi < 12.0  # the scene (start, sphere, goal) padded
+    notes = [tx.get_text() for tx in views.axes[0].texts]
+    assert any("leaves the view by up to" in n and "(clipped)" in n for n in notes)
+    alt = figures.altitude_figure(away, series)
+    assert alt.axes[0].get_ylim()[1] - alt.axes[0].get_ylim()[0] < 10.0
+    # a flight that stays near the scene is not clipped
+    normal = figures.path_views_figure([run], [analysis.derive_series(run, VEHICLE)])
+    assert not normal.axes[0].texts
