@@ -484,8 +484,18 @@ class Planner:
             max_thrust_mps2=report.max_thrust_mps2,
         )
         if not solution.success:
-            detail = f"; {report.violations[0].describe()}" if report.violations else ""
-            return replace(result, reason=f"solver: {solution.status}{detail}")
+            detail = (
+                f"; its last iterate violates {report.violations[0].describe()}"
+                if report.violations
+                else ""
+            )
+            return replace(
+                result,
+                reason=(
+                    f"no feasible plan: {backend} stopped with {solution.status} after "
+                    f"{total_iter} iterations{detail}"
+                ),
+            )
         if not report.ok:
             return replace(result, reason="dense check: " + report.violations[0].describe())
         return replace(result, ok=True, trajectory=self.sample(plan, mission.name))

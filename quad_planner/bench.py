@@ -1,0 +1,163 @@
+"""``quad bench plan``: the paper's Table 1 side by side with ours.
+
+Every basis x paper mission x backend is planned from hover at the origin: one warm-up solve
+(it builds the CasADi structure), then ``--repeats`` timed solves. Printed per cell: the
+paper's fmincon iteration count, our iterations, the median solve time, the status, the
+cost of eq. 29 and cost / lower bound. Timings are wall-clock medians on this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from quad_msgs_py.mission import BASES, load_catalog, parse_mission
+from quad_msgs_py.types import VehicleState
+from quad_msgs_py.vehicle import load_vehicle
+from quad_planner.nlp import SCALINGS
+from quad_planner.planner import BACKENDS, Planner, load_planner_config
+
+MISSIONS = ("well", "vertical", "obstacle")
+#: Table 1 of the paper: fmincon iterations per basis and mission.
+PAPER_TABLE_1: dict[str, dict[str, int]] = {
+    "polynomial": {"well": 30, "vertical": 85, "obstacle": 17},
+    "laguerre": {"well": 21, "vertical": 33, "obstacle": 18},
+    "chebyshev": {"well": 15, "vertical": 33, "obstacle": 17},
+    "taylor": {"well": 30, "vertical": 30, "obstacle": 20},
+}
+
+
+def run(
+    bases: Sequence[str],
+    missions: Sequence[str],
+    backends: Sequence[str],
+    repeats: int,
+    order: int | None = None,
+    scaling: str | None = None,
+) -> list[dict[str, Any]]:
+    """One row per (backend, basis, mission)."""
+    vehicle = load_vehicle()
+    config = load_planner_config()
+    if scaling is not None:
+        config = config.with_changes(coefficient_scaling=scaling)
+    planner = Planner(vehicle, config)
+    catalog = load_catalog()
+    rows: list[dict[str, Any]] = []
+    for backend in backends:
+        for basis in bases:
+            for name in missions:
+                request = f"{{name: {name}, basis: {basis}" + (
+                    f", order: {order}}}" if order else "}"
+                )
+                spec = parse_mission(request, catalog, clearance_m=vehicle.collision_radius_m)
+                first = planner.plan(spec, VehicleState.hover(), 0.0, backend)
+                times = []
+                result = first
+                for _ in range(max(repeats, 1)):
+                    result = planner.plan(spec, VehicleState.hover(), 0.0, backend)
+                    times.append(result.solve_time_s)
+                rows.append(
+                    {
+                        "backend": backend,
+                        "basis": basis,
+                        "mission": name,
+                        "order": result.order,
+                        "paper_iterations": PAPER_TABLE_1[basis][name],
+                        "iterations": result.iterations,
+                        "solve_time_s": statistics.median(times),
+                        "first_solve_time_s": first.solve_time_s,
+                        "ok": result.ok,
+                        "status": "ok" if result.ok else "failed",
+                        "reason": result.reason,
+                        "cost": result.cost,
+                        "cost_bound": result.cost_bound,
+                        "cost_ratio": result.cost_ratio,
+                        "refinements": result.refinements,
+                    }
+                )
+    return rows
+
+
+def _fmt(value: float, spec: str) -> str:
+    return format(value, spec) if math.isfinite(value) else "-"
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    lines = [
+        f"{'backend':7s} {'basis':10s} {'mission':8s} {'M':>2s} {'paper':>5s} {'iter':>4s} "
+        f"{'median ms':>9s} {'status':6s} {'cost m/s':>8s} {'cost/bound':>10s}"
+    ]
+    for r in rows:
+        lines.append(
+            f"{r['backend']:7s} {r['basis']:10s} {r['mission']:8s} {r['order']:2d} "
+            f"{r['paper_iterations']:5d} {r['iterations']:4d} "
+            f"{_fmt(r['solve_time_s'] * 1e3, '9.1f')} {r['status']:6s} "
+            f"{_fmt(r['cost'], '8.4f')} {_fmt(r['cost_ratio'], '10.4f')}"
+        )
+    return "\n".join(lines)
+
+
+def side_by_side(rows: list[dict[str, Any]], backend: str) -> str:
+    """Table 1 layout: iterations, paper / ours, per basis (rows) and mission (columns)."""
+    cells = {(r["basis"], r["mission"]): r for r in rows if r["backend"] == backend}
+    missions = [m for m in MISSIONS if any(k[1] == m for k in cells)]
+    head = f"{'iterations':10s} " + " ".join(f"{m + ' paper/' + backend:>22s}" for m in missions)
+    lines = [head]
+    for basis in BASES:
+        if not any(k[0] == basis for k in cells):
+            continue
+        parts = []
+        for m in missions:
+            r = cells.get((basis, m))
+            if r is None:
+                parts.append(f"{'':>22s}")
+                continue
+            mark = "" if r["ok"] else " (failed)"
+            parts.append(f"{str(r['paper_iterations']) + ' / ' + str(r['iterations']) + mark:>22s}")
+        lines.append(f"{basis:10s} " + " ".join(parts))
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="quad bench plan", description=__doc__)
+    parser.add_argument("--repeats", type=int, default=3, help="timed solves per cell (3)")
+    parser.add_argument("--bases", default=",".join(BASES))
+    parser.add_argument("--missions", default=",".join(MISSIONS))
+    parser.add_argument("--backends", default=",".join(BACKENDS))
+    parser.add_argument("--order", type=int, help="override every basis' default order")
+    parser.add_argument("--scaling", choices=SCALINGS, help="coefficient scaling override")
+    parser.add_argument("--json", action="store_true", help="print the rows as JSON")
+    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    rows = run(
+        [b for b in args.bases.split(",") if b],
+        [m for m in args.missions.split(",") if m],
+        [b for b in args.backends.split(",") if b],
+        args.repeats,
+        args.order,
+        args.scaling,
+    )
+    if args.json:
+        clean = [
+            {
+                k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in r.items()
+            }
+            for r in rows
+        ]
+        print(json.dumps(clean, indent=2))
+        return 0
+    print(table(rows))
+    for backend in dict.fromkeys(r["backend"] for r in rows):
+        print()
+        print(side_by_side(rows, backend))
+    print("\n(timings are wall-clock medians on this machine, after one warm-up solve)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
