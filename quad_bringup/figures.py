@@ -289,7 +289,7 @@ def _outline_2d(ax: Axes, obstacle: Obstacle, plane: str, z_lo: float, x_span: A
             for wall in (c2[0] - r, c2[0] + r):
                 ax.plot([wall, wall], [z_lo, top], color=OBSTACLE, lw=2.5)
             if isinstance(obstacle, Shaft):  # the ground around the shaft's mouth
-                left, right = min(x_span[0], c2[0] - r), max(x_span[1], c2[0] + r)
+                left, right = min(x_span[0], c2[0] - r - 1.0), max(x_span[1], c2[0] + r + 1.0)
                 for a, b in ((left, c2[0] - r), (c2[0] + r, right)):
                     ax.plot([a, b], [top, top], color=OBSTACLE, lw=1.2, ls="-")
 
@@ -447,6 +447,10 @@ def altitude_compare_figure(runs: Sequence[RunData], series: Sequence[Series]) -
         ax.plot(run.state_stamp_s, ser.ref_states[:, 2], color=colour, ls="--", lw=0.9)
     if runs[0].mission is not None:
         ax.axhline(runs[0].mission.goal_w_m[2], color=GOAL, ls=":", label="Destination")
+    lo, hi, beyond = _view_box(runs, series)
+    if beyond > 0.0:
+        ax.set_ylim(lo[2], hi[2])
+        _clip_note(ax, beyond)
     ax.set_xlabel("Time (seconds)")
     ax.set_ylabel("Altitude, z (metres)")
     ax.set_title("Altitude (dashed: each run's reference)")

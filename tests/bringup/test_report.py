@@ -806,6 +806,7 @@ def test_a_diverging_flight_is_clipped_to_the_mission_scene(obstacle_bag: Path) 
     states = run.states.copy()
     t = run.state_stamp_s
     states[:, 0] -= 5.0 * np.maximum(t - 2.0, 0.0) ** 2  # 500 m behind the start at the end
+    states[:, 2] -= 2.0 * np.maximum(t - 2.0, 0.0) ** 2  # and falling
     away = dataclasses.replace(run, states=states)
     series = analysis.derive_series(away, VEHICLE)
     views = figures.path_views_figure([away], [series])
@@ -815,6 +816,8 @@ def test_a_diverging_flight_is_clipped_to_the_mission_scene(obstacle_bag: Path) 
     assert any("leaves the view by up to" in n and "(clipped)" in n for n in notes)
     alt = figures.altitude_figure(away, series)
     assert alt.axes[0].get_ylim()[1] - alt.axes[0].get_ylim()[0] < 10.0
+    both = figures.altitude_compare_figure([run, away], [series, series])
+    assert both.axes[0].get_ylim()[1] - both.axes[0].get_ylim()[0] < 10.0
     # a flight that stays near the scene is not clipped
     normal = figures.path_views_figure([run], [analysis.derive_series(run, VEHICLE)])
     assert not normal.axes[0].texts
