@@ -777,8 +777,14 @@ def test_report_on_a_real_run_agrees_with_the_raw_messages(
     # the pipeline's own verdict and numbers agree with the report's
     assert result["success"] is True and mt["passed"] is True
     assert mt["terminal_error_m"] < 0.25
-    assert mt["terminal_error_m"] == pytest.approx(result["terminal_error_m"], abs=0.01)
-    assert mt["max_tracking_error_m"] == pytest.approx(result["max_tracking_error_m"], abs=0.01)
+    # `quad run`'s live monitor sees a subset of the states (the bag has them all): its
+    # terminal error is the distance at its last state, which is in the bag, and its
+    # maximum tracking error is the error at one of the recorded states
+    k = int(np.argmin(np.abs(raw["t"] - result["sim_time_s"])))
+    assert abs(raw["t"][k] - result["sim_time_s"]) < 1e-6
+    assert np.linalg.norm(raw["pos"][k] - goal) == pytest.approx(result["terminal_error_m"])
+    assert np.min(np.abs(err - result["max_tracking_error_m"])) < 1e-9
+    assert result["max_tracking_error_m"] <= mt["max_tracking_error_m"] + 1e-12
     assert mt["wind_samples"] > 0 and mt["num_commands"] > 60
     # every figure is there and the altitude plot draws the recorded altitude where it is
     for name in (
