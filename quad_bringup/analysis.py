@@ -274,7 +274,8 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
         except (ValueError, AttributeError, TypeError) as exc:
             bad.append(f"{item.topic}: {exc}")
     mission, mission_error = None, None
-    for text in reversed(missions):
+    # the first valid mission: the flight is cut at the first run-ending event below
+    for text in missions:
         try:
             mission = parse_mission(text, load_catalog(), clearance_m=vehicle.collision_radius_m)
             break
@@ -283,6 +284,11 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
     summary = info.recorder
     reasons = [info.partial_reason or "bag not finalised"] if info.partial else []
     more, notes = _recorder_notes(summary, counts)
+    if len(missions) > 1:
+        notes.append(
+            f"{len(missions)} missions in the bag (quad serve): this report covers the first "
+            "one, up to its run-ending event"
+        )
     reasons += more
     if bad:
         notes.append(f"{len(bad)} messages could not be converted (first: {bad[0]})")
