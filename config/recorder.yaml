@@ -7,7 +7,7 @@ topics_regex: "^/quad/|^/clock$"   # topics to record (Python re.search on the f
 compression: zstd              # MCAP chunk compression: none | lz4 | zstd
 chunk_size_bytes: 262144       # a chunk is closed when it reaches this size ...
 flush_period_s: 0.5            # ... or after this much wall time: a crash loses at most this
-summary_period_s: 1.0          # wall period of the recorder_summary.json rewrite
+summary_period_s: 0.25         # wall period of the recorder_summary.json rewrite
 discovery_period_s: 0.25       # wall period of the graph scan for new topics and publishers
 queue_depth: 10000             # subscription depth (KEEP_LAST): backlog tolerated before loss
 max_batch: 2000                # messages taken from the queues per executor wake-up

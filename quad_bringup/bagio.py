@@ -671,6 +671,9 @@ class RecorderSummary:
     wall_start_s: float = 0.0
     wall_end_s: float = 0.0
     write_errors: int = 0
+    #: per topic, the publishers the recorder's subscription has actually matched (DDS
+    #: endpoint matching, which can lag the graph): the orchestrator waits on this
+    matched_publishers: dict[str, int] = field(default_factory=dict)
 
     @property
     def received(self) -> dict[str, int]:
@@ -688,6 +691,7 @@ class RecorderSummary:
             "wall_start_s": self.wall_start_s,
             "wall_end_s": self.wall_end_s,
             "write_errors": self.write_errors,
+            "matched_publishers": dict(sorted(self.matched_publishers.items())),
             "message_count": sum(t.written for t in self.topics.values()),
             "topics": {name: vars(t) for name, t in sorted(self.topics.items())},
         }
@@ -706,6 +710,9 @@ class RecorderSummary:
                 wall_start_s=float(body.get("wall_start_s", 0.0)),
                 wall_end_s=float(body.get("wall_end_s", 0.0)),
                 write_errors=int(body.get("write_errors", 0)),
+                matched_publishers={
+                    str(k): int(v) for k, v in body.get("matched_publishers", {}).items()
+                },
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise BagError(f"{SUMMARY_FILE}: expected the recorder's summary JSON: {exc}") from exc

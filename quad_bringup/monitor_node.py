@@ -18,11 +18,27 @@ import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_msgs_py import convert, topics
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
+
+#: A witness must not drop what a lockstep flight publishes in bursts faster than Python
+#: takes it, so its queues are as deep as the recorder's (KEEP_LAST 10 would overwrite).
+WITNESS_DEPTH = 10000
+
+
+def deep(topic: str) -> QoSProfile:
+    """The contract's QoS for ``topic`` with a witness-sized queue."""
+    base = convert.TOPIC_QOS[topic]
+    return QoSProfile(
+        history=base.history,
+        depth=max(base.depth, WITNESS_DEPTH),
+        reliability=base.reliability,
+        durability=base.durability,
+    )
 
 
 def message_class(type_name: str) -> Any:
@@ -53,7 +69,7 @@ class MonitorNode(Node):
         self.counts: Counter[str] = Counter()
         self._mission_pub = self.create_publisher(String, topics.MISSION, convert.QOS_EVENTS)
         self.create_subscription(String, topics.STATUS, self._on_status, convert.QOS_EVENTS)
-        self.create_subscription(Odometry, topics.STATE, self._on_state, convert.QOS_STREAM)
+        self.create_subscription(Odometry, topics.STATE, self._on_state, deep(topics.STATE))
         self.create_subscription(
             MultiDOFJointTrajectory, topics.TRAJECTORY, self._on_trajectory, convert.QOS_LATCHED
         )
@@ -62,7 +78,7 @@ class MonitorNode(Node):
                 message_class(type_name),
                 name,
                 self._counter(name),
-                convert.TOPIC_QOS[name],
+                deep(name),
                 raw=True,
             )
 

@@ -37,7 +37,8 @@ from quad_msgs_py.vehicle import load_vehicle
 REPO_DIR = Path(__file__).resolve().parent.parent
 BAGS_DIR = REPO_DIR / "bags"
 READY_TIMEOUT_S = 60.0
-GRAPH_SETTLE_S = 0.5
+GRAPH_SETTLE_S = 0.2
+END_GRACE_S = 0.3
 #: sim seconds after the horizon before a run that has not reached its goal is failed
 SETTLE_MARGIN_S = 15.0
 NODES = {  # role -> (module, node name forced by remapping)
@@ -227,8 +228,13 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         if not spin_until(lambda: not monitor.missing(names, exps), READY_TIMEOUT_S):
             result.outcome = "graph not ready: " + ", ".join(monitor.missing(names, exps))
             raise _StopRunError
-        # every endpoint is in the graph; give the pairwise DDS matching (which the graph
-        # does not show) a moment, so the recorder has every publisher before anything happens
+        # Every endpoint is in the graph, but the graph does not show DDS endpoint matching,
+        # which can lag it: wait until the recorder's subscriptions have matched every
+        # publisher the graph lists, so that nothing (the first status event) goes unrecorded.
+        if bag_dir is not None and not spin_until(
+            lambda: not _unmatched_by_recorder(monitor, bag_dir), READY_TIMEOUT_S
+        ):
+            log(f"[quad] warning: recorder unmatched: {_unmatched_by_recorder(monitor, bag_dir)}")
         spin_until(lambda: False, GRAPH_SETTLE_S)
         log("[quad] graph ready: " + ", ".join(names), flush=True)
         if opts.serve:
@@ -259,6 +265,9 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
 
         if not spin_until(finished, opts.wall_timeout_s):
             outcome.append(f"wall timeout after {opts.wall_timeout_s:.0f} s")
+        # let in-flight reliable messages (the ending event itself) reach every subscriber
+        # before their publishers are torn down
+        spin_until(lambda: False, END_GRACE_S)
         result.outcome = outcome[0]
         result.success = outcome[0] == "reached"
         result.end_stamp_s = end_stamp[0] if end_stamp else math.inf
@@ -315,6 +324,21 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
     result.message_counts = _compare_counts(counts, bag_dir)
     result.metrics["run_dir"] = str(run_dir)
     return result
+
+
+def _unmatched_by_recorder(monitor: Any, bag_dir: Path) -> dict[str, tuple[int, int]]:
+    """Topics whose publishers the recorder has not all matched: topic -> (matched, in graph)."""
+    try:
+        summary = read_recorder_summary(bag_dir)
+    except QuadError:
+        summary = None  # being rewritten
+    matched = summary.matched_publishers if summary is not None else {}
+    out = {}
+    for name in topics.TOPIC_TYPES:
+        graph = monitor.count_publishers(name)
+        if matched.get(name, 0) < graph:
+            out[name] = (matched.get(name, 0), graph)
+    return out
 
 
 def _compare_counts(seen: dict[str, int], bag_dir: Path | None) -> dict[str, dict[str, int | None]]:

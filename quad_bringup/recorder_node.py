@@ -370,6 +370,11 @@ class RecorderNode(Node):
             wall_start_s=self._wall_start_s,
             wall_end_s=self._wall_end_s or time.time(),
             write_errors=self._write_errors,
+            matched_publishers={
+                name: sub.get_publisher_count()
+                for name, sub in self._subs.items()
+                if sub is not None
+            },
         )
 
     def _write_summary(self) -> None:
