@@ -26,7 +26,7 @@ planner:
   smoothness_weight: 0.001    # jerk energy, relative to a straight minimum-jerk flight's cost
   energy_weight: 0.0          # speed energy, same scale (off)
   coefficient_scaling: diagonal      # none | diagonal | orthonormal (see quad_planner.nlp)
-  guess_clearance_m: 0.1      # initial guess: geodesics round obstacles at radius + this
+  guess_clearance_m: 0.05     # initial guess: geodesics round obstacles at radius + this
   guess_rim_offset_m: 0.6     # initial guess: over a shaft's rim this far in and up
   guess_fillet_m: 0.5         # initial guess: corners rounded with this radius
   max_iterations: 300

@@ -44,7 +44,7 @@ class PlannerConfig:
     thrust_margin_mps2: float = 0.1
     obstacle_margin_m: float = 0.01
     margin_ramp_s: float = 1.0
-    guess_clearance_m: float = 0.1
+    guess_clearance_m: float = 0.05
     guess_rim_offset_m: float = 0.6
     guess_fillet_m: float = 0.5
     shaft_rounding_m: float = 1.0

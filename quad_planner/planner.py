@@ -301,6 +301,11 @@ class Planner:
     def tilt_max_rad(self) -> float:
         return math.radians(self.config.tilt_disc_radius_deg)
 
+    @property
+    def cache_size(self) -> int:
+        """How many NLP structures have been built (one per :class:`NlpKey`)."""
+        return len(self._cache)
+
     def problem(self, key: NlpKey) -> TrajectoryNlp:
         """The cached NLP structure for ``key`` (built on first use)."""
         nlp = self._cache.get(key)
