@@ -37,6 +37,7 @@ def run(
     missions: Sequence[str],
     backends: Sequence[str],
     repeats: int,
+    *,
     order: int | None = None,
     scaling: str | None = None,
 ) -> list[dict[str, Any]]:
@@ -138,8 +139,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         [m for m in args.missions.split(",") if m],
         [b for b in args.backends.split(",") if b],
         args.repeats,
-        args.order,
-        args.scaling,
+        order=args.order,
+        scaling=args.scaling,
     )
     if args.json:
         clean = [

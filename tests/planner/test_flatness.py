@@ -92,7 +92,7 @@ def test_level_flight_matches_eqs_24_and_25_at_zero_yaw() -> None:
     acc = pos[2]
     np.testing.assert_allclose(euler[:, 1], np.arctan(acc[:, 0] / (G + acc[:, 2])), atol=1e-12)
     np.testing.assert_allclose(euler[:, 0], np.arcsin(-acc[:, 1] / u1), atol=1e-12)
-    np.testing.assert_allclose(u1, np.linalg.norm(acc + [0.0, 0.0, G], axis=1))
+    np.testing.assert_allclose(u1, np.linalg.norm(acc + np.array([0.0, 0.0, G]), axis=1))
 
 
 def test_reference_record_carries_the_map() -> None:
@@ -108,7 +108,6 @@ def test_reference_record_carries_the_map() -> None:
 
 
 def test_free_fall_is_rejected() -> None:
-    t = np.linspace(0.0, 1.0, 3)
     pos = np.zeros((5, 3, 3))
     pos[2, :, 2] = -G  # acc + g e_z = 0: no attitude defined
     with pytest.raises(ValueError, match="free fall"):

@@ -109,7 +109,8 @@ def test_repeat_plans_reuse_the_problem_structure(
     planner.plan(spec, VehicleState.hover(), 0.0)
     built = planner.cache_size
     moved = _mission(
-        "{goal: [4, -2, 1], horizon: 10, obstacles: [{sphere: {center: [2, -1, 0.5], radius: 0.6}}]}",
+        "{goal: [4, -2, 1], horizon: 10,"
+        " obstacles: [{sphere: {center: [2, -1, 0.5], radius: 0.6}}]}",
         catalog,
         vehicle,
     )
