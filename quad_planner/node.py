@@ -9,7 +9,9 @@ planning replaces any queued one. A rejected or failed request leaves the curren
 Start of a plan: ``start_stamp_s`` = stamp of the latest state + ``start_delay_s``. With an
 active plan that the vehicle tracks within ``replan_from_reference_m``, the new plan starts
 from that plan's reference at the start time (its full flat state, so the reference is
-continuous and the LQR switches without a jump); otherwise from the measured state.
+continuous and the LQR switches without a jump); otherwise from the measured state
+predicted to the start time (:func:`quad_planner.planner.predict_start`; in hover that is
+the measured state itself).
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from quad_msgs_py.mission import Cylinder, MissionSpec, Shaft, Sphere, load_cata
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.config import load_node_defaults, load_planner_config
-from quad_planner.planner import FlatPlan, Planner, PlanResult
+from quad_planner.planner import FlatPlan, Planner, PlanResult, predict_start
 
 STATE_WAIT_S = 10.0
 NODE_DEFAULTS: dict[str, Any] = {
@@ -195,11 +197,23 @@ class PlannerNode(Node):
             return
         start_stamp = state.stamp_s + self.start_delay_s
         start_flat = None
+        from_reference = False
+        thrust = None
         if active is not None:
             _, plan, traj = active
             ref = plan.start_at(state.stamp_s)
             if np.linalg.norm(ref.pos_derivs[0] - state.pos_w_m) < self.replan_from_reference_m:
                 start_flat = plan.start_at(start_stamp)
+                from_reference = True
+            else:
+                # the thrust is not in the 12-state: take the active reference's
+                thrust = float(
+                    np.linalg.norm(ref.pos_derivs[2] + [0.0, 0.0, self.vehicle.gravity_mps2])
+                )
+        if start_flat is None:
+            start_flat = predict_start(
+                state, self.start_delay_s, thrust, gravity_mps2=self.vehicle.gravity_mps2
+            )
         wall0 = time.perf_counter()
         result: PlanResult = self.planner.plan(
             spec, state, start_stamp, self.backend, start_flat=start_flat
@@ -220,7 +234,7 @@ class PlannerNode(Node):
             **result.metrics(),
             wall_time_s=time.perf_counter() - wall0,
             start_stamp_s=start_stamp,
-            from_reference=start_flat is not None,
+            from_reference=from_reference,
         )
 
     # --- visualisation ----------------------------------------------------------------

@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.mission import BASES, ORDER_RANGE, MissionSpec
 from quad_msgs_py.types import ReferenceTrajectory, VehicleState
-from quad_msgs_py.vehicle import VehicleParams
+from quad_msgs_py.vehicle import GRAVITY_MPS2, VehicleParams
 from quad_planner import bases
 from quad_planner.check import CheckLimits, CheckReport, Violation, check_plan
 from quad_planner.config import PlannerConfig, load_planner_config
@@ -56,6 +56,7 @@ __all__ = [
     "PlannerError",
     "StartFlat",
     "load_planner_config",
+    "predict_start",
 ]
 
 BACKENDS = ("ipopt", "slsqp")
@@ -83,6 +84,27 @@ class StartFlat:
             raise ValueError(f"start: expected (4, 3) and (2,), got {pos.shape}, {yaw.shape}")
         object.__setattr__(self, "pos_derivs", pos)
         object.__setattr__(self, "yaw_derivs", yaw)
+
+
+def predict_start(
+    state: VehicleState,
+    ahead_s: float,
+    thrust_mps2: float | None = None,
+    gravity_mps2: float = GRAVITY_MPS2,
+) -> StartFlat:
+    """The flat start ``ahead_s`` after a measured state (Taylor series of its flat image).
+
+    The node plans from the state predicted at the plan's start time (state stamp plus the
+    start delay): position..jerk of :func:`flat_start_from_state` extrapolated with constant
+    jerk, yaw with constant rate.
+    """
+    derivs, yaw = flat_start_from_state(state, thrust_mps2, gravity_mps2=gravity_mps2)
+    h = float(ahead_s)
+    p, v, a, j = derivs
+    moved = np.stack(
+        [p + v * h + a * h**2 / 2 + j * h**3 / 6, v + a * h + j * h**2 / 2, a + j * h, j]
+    )
+    return StartFlat(moved, np.array([yaw[0] + yaw[1] * h, yaw[1]]))
 
 
 @dataclass(frozen=True)
