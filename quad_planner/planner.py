@@ -5,11 +5,12 @@
 1. fast pre-checks with a reason (start or goal in an obstacle or outside the geofence, a
    horizon shorter than the tilt and thrust limits allow for the distance);
 2. the CasADi NLP of :mod:`quad_planner.nlp` for the mission's basis and order (built once per
-   structure and cached), from a polyline initial guess around the obstacles fitted to the
-   basis under the boundary conditions;
+   structure and cached), from an initial guess: the shortest-path polyline (geodesics round
+   spheres and columns, over a shaft's rim), corners rounded, timed along its length by a
+   rest-to-rest profile and fitted to the basis under the boundary conditions;
 3. the dense-grid check of every constraint (:mod:`quad_planner.check`); a violation between
-   collocation points enlarges that constraint's NLP margin and re-solves from the last
-   solution (``max_refinements``), and a plan that still violates one comes back failed;
+   collocation points enlarges that constraint's NLP margin and re-solves from the same guess
+   (``max_refinements``), and a plan that still violates one comes back failed;
 4. the full reference sampled at ``sample_dt_s`` through the flatness map, and the cost
    against its lower bound (shortest admissible path minus the terminal tolerance, over T).
 
