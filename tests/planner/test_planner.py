@@ -21,7 +21,7 @@ from quad_planner.bench import PAPER_TABLE_1
 from quad_planner.check import CheckLimits, check_plan
 from quad_planner.flatness import reference_from_flat
 from quad_planner.geometry import inflate
-from quad_planner.planner import Planner, PlanResult, load_planner_config
+from quad_planner.planner import Planner, PlanResult, load_planner_config, predict_start
 
 PAPER_MISSIONS = ("vertical", "obstacle", "well")
 
@@ -295,3 +295,15 @@ def test_reference_is_the_flatness_image_of_the_plan(
     again = reference_from_flat(t, d[:, :, :3], d[:3, :, 3])
     np.testing.assert_allclose(again.states, result.trajectory.states, atol=1e-12)
     np.testing.assert_allclose(again.inputs, result.trajectory.inputs, atol=1e-12)
+
+
+def test_predicted_start_extrapolates_the_flat_state() -> None:
+    hover = VehicleState.hover((1.0, 2.0, 3.0), yaw_rad=0.4)
+    still = predict_start(hover, 0.1)
+    np.testing.assert_allclose(still.pos_derivs[0], [1.0, 2.0, 3.0])
+    np.testing.assert_allclose(still.pos_derivs[1:], 0.0, atol=1e-12)
+    np.testing.assert_allclose(still.yaw_derivs, [0.4, 0.0])
+    moving = VehicleState(0.0, [0.0, 0.0, 1.0], [1.0, -0.5, 0.2], [0.0, 0.0, 0.0], [0.0, 0.0, 0.3])
+    ahead = predict_start(moving, 0.2)
+    np.testing.assert_allclose(ahead.pos_derivs[0], [0.2, -0.1, 1.04])  # level: no acceleration
+    np.testing.assert_allclose(ahead.yaw_derivs, [0.06, 0.3])
