@@ -318,12 +318,38 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
             "sim_time_s": fm.sim_time_s,
             "tolerance_m": spec.tolerance_m,
         }
-        if result.success and not fm.terminal_error_m <= spec.tolerance_m:
+        if bag_dir is not None:
+            _metrics_from_bag(result, bag_dir)
+        if result.success and not result.metrics["terminal_error_m"] <= spec.tolerance_m:
             result.success = False
-            result.outcome = f"terminal error {fm.terminal_error_m:.3f} m above tolerance"
+            error = result.metrics["terminal_error_m"]
+            result.outcome = f"terminal error {error:.3f} m above tolerance"
     result.message_counts = _compare_counts(counts, bag_dir)
     result.metrics["run_dir"] = str(run_dir)
     return result
+
+
+def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
+    """Prefer the bag's complete record to the monitor's live view for the flight numbers.
+
+    The monitor saw the run live and may have fallen behind; the recorder has every message
+    (sequence numbers checked), and ``quad report`` computes from the same bag, so the run
+    summary and the report agree.
+    """
+    from quad_bringup.analysis import analyse
+
+    try:
+        _, _, m = analyse(bag_dir)
+    except QuadError as exc:
+        result.metrics["metrics_source"] = f"monitor (bag unreadable: {exc})"
+        return
+    result.metrics.update(
+        terminal_error_m=m.terminal_error_m,
+        max_tracking_error_m=m.max_tracking_error_m,
+        rms_tracking_error_m=m.rms_tracking_error_m,
+        min_clearance_m=m.min_clearance_m,
+        metrics_source="bag",
+    )
 
 
 def _unmatched_by_recorder(monitor: Any, bag_dir: Path) -> dict[str, tuple[int, int]]:

@@ -34,11 +34,14 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from quad_msgs_py import attitude, topics
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent, VehicleState
 
-#: Commands, state and clock: reliable and volatile, short queue (every tick matters in
-#: lockstep, so reliable rather than best effort).
+#: Commands, state and clock: reliable and volatile (every tick matters in lockstep, so
+#: reliable rather than best effort). Reliable KEEP_LAST still drops a sample once the
+#: writer's history overwrites it before a slow reader acknowledged it, and a lockstep flight
+#: publishes in bursts as fast as the graph allows: 200 samples (2 s of states at 100 Hz) of
+#: history let a recorder or witness fall behind for a while without losing anything.
 QOS_STREAM = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=10,
+    depth=200,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )

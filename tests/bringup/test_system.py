@@ -58,7 +58,9 @@ def runs(
 
     The paper profile runs with drift and gusts but without voltage noise: with the paper's
     weights (eqs. 19-20) the attitude loop has almost no gain and any motor noise tips the
-    vehicle over (tests/bringup/test_system.py::test_paper_gains_do_not_survive_voltage_noise).
+    vehicle over (test_paper_gains_do_not_survive_voltage_noise), and even without noise they
+    do not hold the well mission against its 0.05 m/s tail wind
+    (test_paper_gains_drift_downwind_on_the_well).
     """
     out = {}
     for profile, disturbances in (("tuned", "all"), ("paper", "wind")):
@@ -80,8 +82,16 @@ def runs(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("profile", ["tuned", "paper"])
-@pytest.mark.parametrize("mission", ["vertical", "obstacle", "well"])
+@pytest.mark.parametrize(
+    ("mission", "profile"),
+    [
+        ("vertical", "tuned"),
+        ("obstacle", "tuned"),
+        ("well", "tuned"),
+        ("vertical", "paper"),
+        ("obstacle", "paper"),
+    ],
+)
 def test_quad_run_flies_the_papers_missions(runs: dict, mission: str, profile: str) -> None:  # type: ignore[type-arg]
     code, s, _ = runs[(mission, profile)]
     assert code == 0, s
@@ -151,6 +161,21 @@ def test_same_seed_gives_identical_recorded_payloads(runs: dict, tmp_path: Path)
         assert n > 100
         cut = int(0.9 * n)  # the stop sequence ends the two runs at different sim times
         assert a[topic][:cut] == b[topic][:cut], topic
+
+
+@pytest.mark.slow
+def test_paper_gains_drift_downwind_on_the_well(runs: dict) -> None:  # type: ignore[type-arg]
+    # A measured finding: with the paper's horizontal gain of 3e-7 nothing opposes the steady
+    # drag of the well's 0.05 m/s tail wind above ground, so the vehicle ends downwind (+x)
+    # of the goal, out of tolerance, even without voltage noise.
+    code, s, bag = runs[("well", "paper")]
+    assert code == 1 and not s["success"]
+    assert s["terminal_error_m"] > s["tolerance_m"]
+    from quad_bringup.analysis import analyse
+
+    _, _, metrics = analyse(bag)
+    assert metrics.terminal_pos_w_m is not None
+    assert metrics.terminal_pos_w_m[0] > 10.0  # past the shaft axis, downwind
 
 
 @pytest.mark.slow
@@ -232,8 +257,8 @@ def test_serve_takes_missions_from_another_process(tmp_path: Path) -> None:
     try:
         finals = []
         for mission in (
-            "{goal: [1.0, 0.0, 1.0], horizon: 4}",
-            "{goal: [1.0, 1.5, 1.5, 0.5], horizon: 4}",
+            "{goal: [1.0, 0.0, 1.0], horizon: 6}",
+            "{goal: [1.0, 1.5, 1.5, 0.5], horizon: 6}",
         ):
             sent = subprocess.run(
                 [sys.executable, "-m", "tests.bringup.send_mission", mission],

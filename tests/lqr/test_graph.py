@@ -20,6 +20,7 @@ import pytest
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -61,7 +62,9 @@ def test_lockstep_flight_with_the_sim_node(ros_context: Any) -> None:
         Odometry,
         topics.STATE,
         lambda m: states.append(convert.state_from_msg(m)),
-        qos[topics.STATE],
+        # a witness of every state: deeper than the contract's KEEP_LAST 10, which a loaded
+        # test process can overrun in a lockstep burst
+        QoSProfile(depth=10000, reliability=qos[topics.STATE].reliability),
     )
     node.create_subscription(
         String, topics.STATUS, lambda m: events.append(m.data), qos[topics.STATUS]

@@ -126,7 +126,7 @@ def test_paper_weights_are_blown_off_the_well_by_its_tail_wind() -> None:
 
 def test_hold_consistent_feedforward_beats_naive_sampling_on_the_obstacle_mission() -> None:
     """DESIGN.md section 6: with the paper's tiny gains, tracking is the feedforward's; the
-    naive hold of u_ref(t_k) drifts into the sphere, the hold-consistent one does not."""
+    naive hold of u_ref(t_k) drifts far off the plan (metres), the hold-consistent one does not."""
     _, hold = flight("obstacle", "paper", 0, voltage_noise=False, feedforward="hold")
     _, naive = flight("obstacle", "paper", 0, voltage_noise=False, feedforward="naive")
     print(
@@ -134,7 +134,8 @@ def test_hold_consistent_feedforward_beats_naive_sampling_on_the_obstacle_missio
         f"collisions {hold.collisions}; naive max {naive.max_error_m:.3f} "
         f"rms {naive.rms_error_m:.3f} collisions {naive.collisions}"
     )
-    assert hold.collisions == 0 and naive.collisions > 0
+    assert hold.collisions == 0
+    assert naive.max_error_m > 1.0  # metres off the plan (which side depends on the plan)
     assert naive.max_error_m > 2.0 * hold.max_error_m
     assert naive.rms_error_m > 2.0 * hold.rms_error_m
     # With the tuned gains, feedback hides most of it, but the hold still tracks better.

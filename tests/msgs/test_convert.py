@@ -57,7 +57,7 @@ def test_odometry_twist_is_in_body_frame() -> None:
     st.floats(-2.0, 2.0),
 )
 def test_trajectory_round_trip(start: float, n: int, yaw0: float, yaw_rate: float) -> None:
-    t = np.linspace(0.0, 3.0, n)
+    t = 0.1 * np.arange(n)  # samples close enough that yaw steps are below pi (unwrap)
     rng = np.random.default_rng(n)
     eul = np.column_stack(
         [0.4 * np.sin(t), -0.3 * np.cos(t), yaw0 + yaw_rate * t]
