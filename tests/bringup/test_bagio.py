@@ -243,12 +243,15 @@ def test_torn_bag_is_partial_readable_and_recoverable(tmp_path: Path) -> None:
     bag.add_topic(topics.STATE, "nav_msgs/msg/Odometry", offered_qos=[STREAM])
     bag.add_topic(topics.PLANNED_PATH, "nav_msgs/msg/Path", offered_qos=[LATCHED])
     bag.write(topics.PLANNED_PATH, serialize_message(PathMsg()), 0)
+    # serialise once: rclpy leaves arbitrary bytes in CDR alignment padding, so two
+    # serialisations of one message need not be byte-identical
+    written = [_odom(i) for i in range(30)]
     for i in range(11):
-        bag.write(topics.STATE, _odom(i), i * 100_000_000)
+        bag.write(topics.STATE, written[i], i * 100_000_000)
     bag.flush()
     flushed = bag.mcap_path.read_bytes()
     for i in range(11, 30):
-        bag.write(topics.STATE, _odom(i), i * 100_000_000)
+        bag.write(topics.STATE, written[i], i * 100_000_000)
     bag.flush()
     torn = bag.mcap_path.read_bytes()
     bag.close()
@@ -268,7 +271,7 @@ def test_torn_bag_is_partial_readable_and_recoverable(tmp_path: Path) -> None:
     with Reader(bag_dir) as reader:
         assert {c.topic: c.msgcount for c in reader.connections} == info.counts
         payloads = [bytes(d) for c, _, d in reader.messages() if c.topic == topics.STATE]
-    assert payloads == [_odom(i) for i in range(11)]
+    assert payloads == written[:11]
     assert recovered.topic(topics.PLANNED_PATH).offered_qos == (LATCHED,)
     assert bagio.recover_bag(bag_dir) == recovered  # idempotent
 
