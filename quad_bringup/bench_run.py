@@ -22,7 +22,7 @@ from pathlib import Path
 def main(argv: Sequence[str]) -> int:
     parser = argparse.ArgumentParser(prog="quad bench run", description=__doc__)
     parser.add_argument("--mission", default="well")
-    parser.add_argument("--profile", default="paper")
+    parser.add_argument("--profile", default="tuned")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-record", action="store_true", help="measure without the recorder")
     parser.add_argument("--json", action="store_true")

@@ -64,6 +64,9 @@ class RunOptions:
     serve: bool = False
     #: which of the paper's disturbances the sim applies: all = drift + gusts + voltage noise
     disturbances: str = "all"
+    #: /quad/state rate; every message costs each Python subscriber, and in lockstep the
+    #: flight runs as fast as the slowest of them, so the default is the sim's config
+    state_rate_hz: float = 50.0
 
 
 @dataclass
@@ -121,6 +124,7 @@ def _children(
             "wind_drift": opts.disturbances in ("all", "wind"),
             "gusts": opts.disturbances in ("all", "wind"),
             "voltage_noise": opts.disturbances in ("all", "noise"),
+            "state_rate_hz": opts.state_rate_hz,
         },
         "lqr": {"use_sim_time": True, "profile": opts.profile},
         # realtime: the vehicle flies on while the planner solves, so a plan starts later
@@ -439,6 +443,12 @@ def _parser(serve: bool) -> argparse.ArgumentParser:
         help="LQR gains: tuned (default) or paper (eqs. 19-20; cannot reject motor noise)",
     )
     p.add_argument(
+        "--state-rate",
+        type=float,
+        default=50.0,
+        help="state publication rate [Hz], a multiple of the 10 Hz control rate",
+    )
+    p.add_argument(
         "--disturbances",
         choices=DISTURBANCES,
         default="all",
@@ -462,6 +472,7 @@ def main_run(argv: Sequence[str]) -> int:
         bag=args.bag,
         wall_timeout_s=args.timeout,
         disturbances=args.disturbances,
+        state_rate_hz=args.state_rate,
     )
     try:
         result = execute(opts, log=(lambda *_, **__: None) if args.json else print)
