@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from quad_bringup import bagio
 from quad_bringup import metrics as m
-from quad_msgs_py import attitude, topics
+from quad_msgs_py import decode, topics
 from quad_msgs_py.errors import MissionError
 from quad_msgs_py.mission import (
     Cylinder,
@@ -37,7 +37,7 @@ from quad_msgs_py.mission import (
     load_catalog,
     parse_mission,
 )
-from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent, VehicleState
+from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 from quad_msgs_py.vehicle import VehicleParams, load_vehicle
 
 FloatArray = NDArray[np.float64]
@@ -46,83 +46,11 @@ FloatArray = NDArray[np.float64]
 # --- adapters: decoded CDR message -> quad records (mirror quad_msgs_py.convert) ---------
 
 
-def time_from_decoded(stamp: Any) -> float:
-    """builtin_interfaces/Time or Duration -> seconds (as ``convert.time_from_msg``)."""
-    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
-
-
-def _arr3(vec: Any) -> FloatArray:
-    return np.array([vec.x, vec.y, vec.z], dtype=float)
-
-
-def _euler(quat: Any) -> FloatArray:
-    return attitude.euler_from_quaternion([quat.x, quat.y, quat.z, quat.w])
-
-
-def state_from_decoded(msg: Any) -> VehicleState:
-    """nav_msgs/Odometry -> VehicleState: pose in world, twist in base_link (REP 105/147).
-
-    World velocity ``R v_b``; Euler rates ``W^-1 omega_b`` (as ``convert.state_from_msg``).
-    """
-    euler = _euler(msg.pose.pose.orientation)
-    rot = attitude.rotation_matrix(euler)
-    pos = msg.pose.pose.position
-    return VehicleState(
-        stamp_s=time_from_decoded(msg.header.stamp),
-        pos_w_m=np.array([pos.x, pos.y, pos.z]),
-        vel_w_mps=rot @ _arr3(msg.twist.twist.linear),
-        euler_rad=euler,
-        euler_rate_rad_s=attitude.euler_rates_from_body_rates(
-            euler, _arr3(msg.twist.twist.angular)
-        ),
-    )
-
-
-def trajectory_from_decoded(msg: Any, mission: str = "") -> ReferenceTrajectory:
-    """trajectory_msgs/MultiDOFJointTrajectory -> ReferenceTrajectory (as ``convert``)."""
-    points = list(msg.points)
-    if len(points) < 2:
-        raise ValueError(f"trajectory: expected at least 2 points, got {len(points)}")
-    n = len(points)
-    t = np.empty(n)
-    pos, vel, acc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-    euler, rate, eacc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-    for i, point in enumerate(points):
-        if not (point.transforms and point.velocities and point.accelerations):
-            raise ValueError(f"trajectory point {i}: expected transform, velocity, acceleration")
-        t[i] = time_from_decoded(point.time_from_start)
-        pos[i] = _arr3(point.transforms[0].translation)
-        euler[i] = _euler(point.transforms[0].rotation)
-        vel[i] = _arr3(point.velocities[0].linear)
-        acc[i] = _arr3(point.accelerations[0].linear)
-    euler[:, 2] = np.unwrap(euler[:, 2])
-    for i, point in enumerate(points):
-        rate[i] = attitude.euler_rates_from_body_rates(euler[i], _arr3(point.velocities[0].angular))
-        eacc[i] = attitude.euler_acc_from_body_acc(
-            euler[i], rate[i], _arr3(point.accelerations[0].angular)
-        )
-    return ReferenceTrajectory(
-        start_stamp_s=time_from_decoded(msg.header.stamp),
-        t_s=t,
-        pos_w_m=pos,
-        vel_w_mps=vel,
-        acc_w_mps2=acc,
-        euler_rad=euler,
-        euler_rate_rad_s=rate,
-        euler_acc_rad_s2=eacc,
-        mission=mission,
-    )
-
-
-def command_from_decoded(msg: Any) -> ActuatorCommand:
-    """sensor_msgs/JointState -> ActuatorCommand (velocity = rotor speed commands, rad/s)."""
-    names, velocity = list(msg.name), list(msg.velocity)
-    if names != list(topics.ROTOR_NAMES) or len(velocity) != 4:
-        raise ValueError(
-            f"actuator command: expected names {list(topics.ROTOR_NAMES)} with 4 velocities, "
-            f"got {names} with {len(velocity)}"
-        )
-    return ActuatorCommand(time_from_decoded(msg.header.stamp), np.array(velocity, dtype=float))
+# The conventions of quad_msgs_py.convert, on bag-decoded messages (one implementation).
+time_from_decoded = decode.time_from_msg
+state_from_decoded = decode.state_from_msg
+trajectory_from_decoded = decode.trajectory_from_msg
+command_from_decoded = decode.command_from_msg
 
 
 # --- reading a bag (quad_bringup.bagio) -------------------------------------------------
@@ -267,10 +195,10 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
                 missions.append(str(msg.data))
             elif item.topic == topics.WIND:
                 wind_stamp.append(time_from_decoded(msg.header.stamp))
-                wind_rows.append(_arr3(msg.vector))
+                wind_rows.append(decode.vector3(msg.vector))
             elif item.topic == topics.COLLISION:
                 col_stamp.append(time_from_decoded(msg.header.stamp))
-                col_rows.append(_arr3(msg.point))
+                col_rows.append(decode.vector3(msg.point))
         except (ValueError, AttributeError, TypeError) as exc:
             bad.append(f"{item.topic}: {exc}")
     mission, mission_error = None, None

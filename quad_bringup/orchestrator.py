@@ -352,6 +352,7 @@ def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
         max_tracking_error_m=m.max_tracking_error_m,
         rms_tracking_error_m=m.rms_tracking_error_m,
         min_clearance_m=m.min_clearance_m,
+        sim_time_s=m.sim_time_s,
         metrics_source="bag",
     )
 

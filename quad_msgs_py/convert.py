@@ -32,6 +32,37 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from quad_msgs_py import attitude, topics
+
+# One implementation of every message -> record conversion, for live and bag-decoded
+# messages alike (re-exported here as the conversion API).
+from quad_msgs_py.decode import (
+    command_from_msg,
+    state_from_msg,
+    time_from_msg,
+    trajectory_from_msg,
+)
+
+__all__ = [
+    "QOS_EVENTS",
+    "QOS_LATCHED",
+    "QOS_STREAM",
+    "TOPIC_QOS",
+    "clock_from_msg",
+    "clock_to_msg",
+    "command_from_msg",
+    "command_to_msg",
+    "duration_to_msg",
+    "mission_to_msg",
+    "quaternion_msg",
+    "state_from_msg",
+    "state_to_msg",
+    "status_from_msg",
+    "status_to_msg",
+    "time_from_msg",
+    "time_to_msg",
+    "trajectory_from_msg",
+    "trajectory_to_msg",
+]
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent, VehicleState
 
 #: Commands, state and clock: reliable and volatile (every tick matters in lockstep, so
@@ -84,10 +115,6 @@ def time_to_msg(stamp_s: float) -> Time:
     return Time(sec=total_ns // 1_000_000_000, nanosec=total_ns % 1_000_000_000)
 
 
-def time_from_msg(msg: Time | Duration) -> float:
-    return float(msg.sec) + float(msg.nanosec) * 1e-9
-
-
 def duration_to_msg(duration_s: float) -> Duration:
     total_ns = round(duration_s * 1e9)
     return Duration(sec=total_ns // 1_000_000_000, nanosec=total_ns % 1_000_000_000)
@@ -108,10 +135,6 @@ def _vec3(values: np.ndarray) -> Vector3:
     return Vector3(x=float(values[0]), y=float(values[1]), z=float(values[2]))
 
 
-def _arr3(msg: Vector3) -> np.ndarray:
-    return np.array([msg.x, msg.y, msg.z], dtype=float)
-
-
 def _quat(euler_rad: np.ndarray) -> Quaternion:
     q = attitude.quaternion_from_euler(euler_rad)
     return Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
@@ -120,10 +143,6 @@ def _quat(euler_rad: np.ndarray) -> Quaternion:
 def quaternion_msg(euler_rad: np.ndarray) -> Quaternion:
     """geometry_msgs/Quaternion of Euler angles (phi, theta, psi), our convention."""
     return _quat(np.asarray(euler_rad, dtype=float))
-
-
-def _euler(msg: Quaternion) -> np.ndarray:
-    return attitude.euler_from_quaternion([msg.x, msg.y, msg.z, msg.w])
 
 
 # --- state: nav_msgs/Odometry -------------------------------------------------------------
@@ -144,22 +163,6 @@ def state_to_msg(state: VehicleState) -> Odometry:
         attitude.body_rates_from_euler_rates(state.euler_rad, state.euler_rate_rad_s)
     )
     return msg
-
-
-def state_from_msg(msg: Odometry) -> VehicleState:
-    """Odometry -> VehicleState; Euler angles from the quaternion, rates via W^-1."""
-    euler = _euler(msg.pose.pose.orientation)
-    rot = attitude.rotation_matrix(euler)
-    pos = msg.pose.pose.position
-    return VehicleState(
-        stamp_s=time_from_msg(msg.header.stamp),
-        pos_w_m=np.array([pos.x, pos.y, pos.z]),
-        vel_w_mps=rot @ _arr3(msg.twist.twist.linear),
-        euler_rad=euler,
-        euler_rate_rad_s=attitude.euler_rates_from_body_rates(
-            euler, _arr3(msg.twist.twist.angular)
-        ),
-    )
 
 
 # --- trajectory: trajectory_msgs/MultiDOFJointTrajectory ---------------------------------
@@ -194,41 +197,6 @@ def trajectory_to_msg(traj: ReferenceTrajectory) -> MultiDOFJointTrajectory:
     return msg
 
 
-def trajectory_from_msg(msg: MultiDOFJointTrajectory, mission: str = "") -> ReferenceTrajectory:
-    """Inverse of :func:`trajectory_to_msg`; yaw is unwrapped along the trajectory."""
-    if len(msg.points) < 2:
-        raise ValueError(f"trajectory: expected at least 2 points, got {len(msg.points)}")
-    n = len(msg.points)
-    t = np.empty(n)
-    pos, vel, acc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-    euler, rate, eacc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-    for i, point in enumerate(msg.points):
-        if not (point.transforms and point.velocities and point.accelerations):
-            raise ValueError(f"trajectory point {i}: expected transform, velocity, acceleration")
-        t[i] = time_from_msg(point.time_from_start)
-        pos[i] = _arr3(point.transforms[0].translation)
-        euler[i] = _euler(point.transforms[0].rotation)
-        vel[i] = _arr3(point.velocities[0].linear)
-        acc[i] = _arr3(point.accelerations[0].linear)
-    euler[:, 2] = np.unwrap(euler[:, 2])
-    for i, point in enumerate(msg.points):
-        rate[i] = attitude.euler_rates_from_body_rates(euler[i], _arr3(point.velocities[0].angular))
-        eacc[i] = attitude.euler_acc_from_body_acc(
-            euler[i], rate[i], _arr3(point.accelerations[0].angular)
-        )
-    return ReferenceTrajectory(
-        start_stamp_s=time_from_msg(msg.header.stamp),
-        t_s=t,
-        pos_w_m=pos,
-        vel_w_mps=vel,
-        acc_w_mps2=acc,
-        euler_rad=euler,
-        euler_rate_rad_s=rate,
-        euler_acc_rad_s2=eacc,
-        mission=mission,
-    )
-
-
 # --- actuator command: sensor_msgs/JointState --------------------------------------------
 
 
@@ -239,15 +207,6 @@ def command_to_msg(cmd: ActuatorCommand) -> JointState:
     msg.name = list(topics.ROTOR_NAMES)
     msg.velocity = [float(w) for w in cmd.rotor_speed_cmd_rad_s]
     return msg
-
-
-def command_from_msg(msg: JointState) -> ActuatorCommand:
-    if list(msg.name) != list(topics.ROTOR_NAMES) or len(msg.velocity) != 4:
-        raise ValueError(
-            f"actuator command: expected names {list(topics.ROTOR_NAMES)} with 4 velocities, "
-            f"got {list(msg.name)} with {len(msg.velocity)}"
-        )
-    return ActuatorCommand(time_from_msg(msg.header.stamp), np.array(msg.velocity, dtype=float))
 
 
 # --- status and mission: std_msgs/String ---------------------------------------------------

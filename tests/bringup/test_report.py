@@ -777,8 +777,8 @@ def test_report_on_a_real_run_agrees_with_the_raw_messages(
     # the pipeline's own verdict and numbers agree with the report's
     assert result["success"] is True and mt["passed"] is True
     assert mt["terminal_error_m"] < 0.25
-    # `quad run`'s live monitor sees a subset of the states (the bag has them all): its
-    # terminal error is the distance at its last state, which is in the bag, and its
+    # `quad run` takes its numbers from the bag when it records one (its live monitor may see
+    # a subset of the states): its terminal error is the distance at its last state, and its
     # maximum tracking error is the error at one of the recorded states
     k = int(np.argmin(np.abs(raw["t"] - result["sim_time_s"])))
     assert abs(raw["t"][k] - result["sim_time_s"]) < 1e-6
