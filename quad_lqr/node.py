@@ -51,7 +51,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_lqr.controller import TrackingController
 from quad_lqr.gains import load_profile, read_controller_config
 from quad_msgs_py import convert, topics
+from quad_msgs_py.admit import admit_state, admit_trajectory, admit_trajectory_size
 from quad_msgs_py.errors import QuadError
+from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ActuatorCommand, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 
@@ -60,11 +62,11 @@ SOURCE = "quad_lqr"
 STAMP_EPS_S = 1e-6
 
 
-class LqrNode(Node):
+class LqrNode(GuardedNode):
     """ROS 2 shell around :class:`quad_lqr.controller.TrackingController`."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("quad_lqr", **kwargs)
+        super().__init__("quad_lqr", source=SOURCE, **kwargs)
         config_path = self.declare_parameter("controller_config", "").value or None
         raw = read_controller_config(config_path)
         profile_name = self.declare_parameter("profile", str(raw.get("profile", "tuned"))).value
@@ -101,7 +103,6 @@ class LqrNode(Node):
         self.cmd_pub = self.create_publisher(
             JointState, topics.ACTUATOR_CMD, qos[topics.ACTUATOR_CMD]
         )
-        self.status_pub = self.create_publisher(String, topics.STATUS, qos[topics.STATUS])
         # The trajectory subscription first: when a plan and a state are both waiting, the
         # executor takes them in creation order, and the plan must go first.
         self.create_subscription(
@@ -109,6 +110,7 @@ class LqrNode(Node):
         )
         self.create_subscription(Odometry, topics.STATE, self._on_state, qos[topics.STATE])
         self.create_subscription(String, topics.STATUS, self._on_status, qos[topics.STATUS])
+        self.watch_single_publisher([topics.STATE])
         self.timer: Any = None
         self._align_timer: Any = None
         self._start_timer()
@@ -156,6 +158,9 @@ class LqrNode(Node):
 
     # --- callbacks ----------------------------------------------------------------------
 
+    def mission_name(self) -> str:
+        return self.mission
+
     def _on_state(self, msg: Odometry) -> None:
         try:
             state = convert.state_from_msg(msg)
@@ -164,6 +169,10 @@ class LqrNode(Node):
             nan3 = np.full(3, math.nan)
             state = VehicleState(convert.time_from_msg(msg.header.stamp), nan3, nan3, nan3, nan3)
         previous = self.latest_state
+        # Refuse states from the past or the future (quad_msgs_py.admit): they come from a
+        # replaying or fighting publisher, never from the sim.
+        admit_state(state, None if previous is None else previous.stamp_s, self._now_ns() * 1e-9)
+        self._rearm_if_clock_went_back()
         first = previous is None
         repeat = (
             previous is not None
@@ -189,12 +198,12 @@ class LqrNode(Node):
         self._try_fulfil()
 
     def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
-        try:
-            traj = convert.trajectory_from_msg(msg, mission=self.mission)
-            shift = self.controller.set_trajectory(traj)
-        except (ValueError, QuadError) as exc:
-            self.get_logger().warning(f"ignoring trajectory: {exc}")
-            return
+        # Checked before anything changes: a refused plan leaves the current one in force
+        # (the guard reports it as `rejected` on /quad/status).
+        admit_trajectory_size(len(msg.points))
+        traj = convert.trajectory_from_msg(msg, mission=self.mission)
+        admit_trajectory(traj, self._now_ns() * 1e-9)
+        shift = self.controller.set_trajectory(traj)
         if shift > 0.0:
             self.get_logger().warning(
                 f"trajectory arrived {shift:.3f} s late while holding: starts at the next tick"
@@ -231,6 +240,27 @@ class LqrNode(Node):
             self._failsafe(k, reason, age)
             return
         self._try_fulfil()
+
+    def _rearm_if_clock_went_back(self) -> None:
+        """Re-arm the tick grid after ``/clock`` jumped back behind the last commanded tick.
+
+        The clock only goes back when something else publishes ``/clock`` (or the sim
+        restarted). Without this the node would wait for ticks it believes it has commanded
+        and a lockstep sim would wait for it: a deadlock. With it, the next due tick is
+        commanded as usual and a ``warning`` says what happened.
+        """
+        now_tick = self._now_ns() // self.period_ns
+        if self.last_tick is None or now_tick >= self.last_tick:
+            return
+        self._event(
+            "warning",
+            self._tick_stamp_s(now_tick),
+            f"{topics.CLOCK} went back from tick {self.last_tick} to {now_tick} "
+            "(another /clock publisher?): ticks re-armed",
+            {"from_tick": self.last_tick, "to_tick": now_tick},
+        )
+        self.last_tick = now_tick - 1
+        self.due_tick = None
 
     # --- commanding ---------------------------------------------------------------------
 
@@ -306,7 +336,7 @@ class LqrNode(Node):
             reason=reason,
             metrics=metrics,
         )
-        self.status_pub.publish(convert.status_to_msg(status))
+        self.publish_status(status)
 
 
 def measure_tick_jitter(profile_name: str, rate_hz: float, duration_s: float) -> dict[str, Any]:

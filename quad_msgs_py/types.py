@@ -29,6 +29,8 @@ STATUS_EVENTS = (
     "failsafe",
     "recovered",
     "info",
+    "error",  # a callback failed on a message (the node kept running): see quad_msgs_py.guard
+    "warning",  # something a user should know that is not an error (e.g. two publishers)
 )
 
 
@@ -199,7 +201,10 @@ class StatusEvent:
 
     @classmethod
     def from_json(cls, text: str) -> StatusEvent:
-        body = json.loads(text)
+        try:
+            body = json.loads(text)
+        except RecursionError as exc:  # "[[[[..." nested deeper than the parser recurses
+            raise ValueError(f"status: nested too deeply to be a status event: {exc}") from None
         if not isinstance(body, dict) or "event" not in body:
             raise ValueError(f"status: expected a JSON object with 'event', got {text[:80]!r}")
         core = {"event", "mission", "stamp_s", "source", "reason"}

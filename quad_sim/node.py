@@ -36,21 +36,24 @@ import sys
 import time
 from typing import Any
 
+import numpy as np
 import rclpy
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_msgs_py import convert, topics
+from quad_msgs_py.admit import MAX_COMMAND_TICKS_AHEAD, admit_command
 from quad_msgs_py.errors import MissionError, QuadError
+from quad_msgs_py.guard import InputError
 from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
+from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import StatusEvent
 from quad_msgs_py.vehicle import load_vehicle
 from quad_sim.collision import CollisionEvent
@@ -66,11 +69,11 @@ STAMP_TOLERANCE_S = 1e-6
 PLAN_START_SLACK_TICKS = 1.5
 
 
-class SimNode(Node):
+class SimNode(GuardedNode):
     """ROS 2 shell around :class:`quad_sim.core.Simulation` (see the module docstring)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("quad_sim", **kwargs)
+        super().__init__("quad_sim", source=SOURCE, unthrottled=(topics.MISSION,), **kwargs)
         self.cfg = self._declare_config()
         vehicle_file = self.declare_parameter("vehicle_file", "").value
         self.vehicle = load_vehicle(vehicle_file or None)
@@ -97,7 +100,6 @@ class SimNode(Node):
         self.latest_command_stamp_s = -math.inf
         self.published_collisions = 0
         self._hover = hover_command(self.vehicle)
-        self._last_warn = -math.inf
         self._wait_since: float | None = None
         self._last_wait_log = -math.inf
         self._last_wait_reason = ""
@@ -109,7 +111,6 @@ class SimNode(Node):
         self.collision_pub = self.create_publisher(
             PointStamped, topics.COLLISION, qos[topics.COLLISION]
         )
-        self.status_pub = self.create_publisher(String, topics.STATUS, qos[topics.STATUS])
         self.create_subscription(
             JointState, topics.ACTUATOR_CMD, self._on_command, qos[topics.ACTUATOR_CMD]
         )
@@ -121,6 +122,7 @@ class SimNode(Node):
             qos[topics.TRAJECTORY],
         )
         self.create_subscription(String, topics.STATUS, self._on_status, qos[topics.STATUS])
+        self.watch_single_publisher([topics.ACTUATOR_CMD])
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.cfg.paused_republish_period_s, self._on_republish, clock=steady)
@@ -193,7 +195,7 @@ class SimNode(Node):
                 "clearance_m": event.clearance_m,
             },
         )
-        self.status_pub.publish(convert.status_to_msg(status))
+        self.publish_status(status)
         self.get_logger().warning(
             f"collision at t={event.time_s:.3f} s with obstacle {event.obstacle_index} "
             f"({event.kind}) at {[round(v, 3) for v in event.pos_w_m]} m, "
@@ -202,29 +204,51 @@ class SimNode(Node):
 
     # --- subscriptions -------------------------------------------------------------------------
 
+    def mission_name(self) -> str:
+        return self.mission.name if self.mission else ""
+
+    def status_stamp_s(self) -> float:
+        return self.sim.time_s
+
     def _on_command(self, msg: JointState) -> None:
-        try:
-            cmd = convert.command_from_msg(msg)
-        except ValueError as exc:
-            self._warn_throttled(f"ignoring actuator command: {exc}")
+        # Every check comes before any change: a refused command leaves the held one in
+        # force (quad_msgs_py.admit; the guard reports it as `rejected`).
+        cmd = convert.command_from_msg(msg)
+        admit_command(cmd, self.vehicle.rotor_speed_max_rad_s)
+        if not self.lockstep:
+            self.have_command = True
+            if cmd.stamp_s >= self.latest_command_stamp_s:
+                self.latest_command = cmd.rotor_speed_cmd_rad_s
+                self.latest_command_stamp_s = cmd.stamp_s
             return
+        k = round(cmd.stamp_s * self.cfg.control_rate_hz)
+        if abs(cmd.stamp_s - k * self.cfg.control_period_s) > STAMP_TOLERANCE_S:
+            raise InputError(
+                f"actuator command.stamp: expected a time on the {self.cfg.control_rate_hz:g} Hz "
+                f"tick grid, got {cmd.stamp_s:.9f} s"
+            )
+        if k > self.tick + MAX_COMMAND_TICKS_AHEAD:
+            raise InputError(
+                f"actuator command.stamp: expected at most {MAX_COMMAND_TICKS_AHEAD} ticks "
+                f"ahead of t={self.tick * self.cfg.control_period_s:.3f} s, got {cmd.stamp_s:.3f} s"
+            )
         self.have_command = True
         if cmd.stamp_s >= self.latest_command_stamp_s:
             self.latest_command = cmd.rotor_speed_cmd_rad_s
             self.latest_command_stamp_s = cmd.stamp_s
-        if not self.lockstep:
-            return
-        k = round(cmd.stamp_s * self.cfg.control_rate_hz)
-        if abs(cmd.stamp_s - k * self.cfg.control_period_s) > STAMP_TOLERANCE_S:
-            self._warn_throttled(
-                f"ignoring command stamped {cmd.stamp_s:.9f} s: not on the "
-                f"{self.cfg.control_rate_hz:g} Hz tick grid"
-            )
-            return
         if k < self.tick:
             self.get_logger().debug(f"stale command for tick {k} (now at tick {self.tick})")
             return
-        self.commands[k] = cmd.rotor_speed_cmd_rad_s  # the newest per stamp wins
+        held = self.commands.get(k)
+        if held is not None and not np.array_equal(held, cmd.rotor_speed_cmd_rad_s):
+            # The controller re-sends a tick's command unchanged; a different one for the same
+            # tick comes from a second publisher. The first stays: it was valid when it came.
+            raise InputError(
+                f"actuator command for t={cmd.stamp_s:.3f} s: expected one command per tick, got "
+                f"a second, different one (kept the first; is another node publishing on "
+                f"{topics.ACTUATOR_CMD}?)"
+            )
+        self.commands[k] = cmd.rotor_speed_cmd_rad_s
         self._step_lockstep()
 
     def _parse(self, text: str) -> MissionSpec | None:
@@ -377,12 +401,6 @@ class SimNode(Node):
             self._publish_now()
 
     # --- helpers ----------------------------------------------------------------------------
-
-    def _warn_throttled(self, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn >= self.cfg.wait_log_period_s:
-            self.get_logger().warning(text)
-            self._last_warn = now
 
 
 def main(args: list[str] | None = None) -> int:

@@ -126,10 +126,13 @@ def test_lockstep_pauses_ticks_and_matches_the_core(graph: Any) -> None:
     assert driver.states[-1].stamp_s == 0.0
     hover = hover_command(vehicle)
     cmd0 = hover * 1.001
-    driver.command(0.0, hover)  # while paused, the newest command per stamp wins ...
-    driver.command(0.0, cmd0)  # ... so this one is held over [0, 0.1)
+    driver.command(0.0, cmd0)  # held over [0, 0.1) ...
+    driver.command(0.0, cmd0)  # ... re-sent unchanged (the LQR does that): fine ...
+    driver.command(0.0, hover)  # ... a different one for the same tick is refused
     spin_for(ex, 0.3)
     assert driver.latest_clock() == 0.0  # still waiting for the first mission
+    refused = [e for e in driver.events if e.event == "rejected" and e.source == "quad_sim"]
+    assert len(refused) == 1 and "second, different one" in (refused[0].reason or "")
     # A mission pauses for planning; the planner's rejection ends the pause.
     driver.mission_pub.publish(String(data="vertical"))
     spin_for(ex, 0.3)

@@ -1,0 +1,142 @@
+"""What the nodes accept from their input topics: pure checks that refuse with a reason.
+
+Every node subscribes to topics any process in the domain can publish on. Decoding
+(:mod:`quad_msgs_py.decode`) gives a record; these checks decide whether the record may
+change what the node does. Each raises :class:`~quad_msgs_py.guard.InputError` naming the
+field, what was expected and what came; the guard turns that into a ``rejected`` status event
+and the node keeps its previous state. Decisions (README, "Hostile input"):
+
+* **states** (LQR, planner): a stamp older than the newest accepted state is refused (a
+  replayed or fighting publisher cannot pull the controller back in time); so is a stamp
+  more than :data:`STATE_FUTURE_TOLERANCE_S` ahead of the node's clock. A non-finite state is
+  *not* refused: it means the estimate is broken, and the LQR answers it with its failsafe.
+* **trajectories** (LQR): at most :data:`MAX_TRAJECTORY_POINTS` points (checked before
+  decoding), finite numbers, strictly increasing times, at most
+  :data:`MAX_TRAJECTORY_DURATION_S` long (the longest mission horizon), starting at a
+  non-negative stamp no more than that far ahead, and not ending before now.
+* **actuator commands** (sim): four finite rotor speeds in
+  ``[0, rotor_speed_max]``, a finite non-negative stamp; in lockstep on the tick grid and at
+  most :data:`MAX_COMMAND_TICKS_AHEAD` ticks ahead (a far-future stamp would otherwise be
+  stored forever).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Final
+
+import numpy as np
+
+from quad_msgs_py.guard import InputError
+from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
+
+__all__ = [
+    "MAX_COMMAND_TICKS_AHEAD",
+    "MAX_TRAJECTORY_DURATION_S",
+    "MAX_TRAJECTORY_POINTS",
+    "STATE_FUTURE_TOLERANCE_S",
+    "admit_command",
+    "admit_state",
+    "admit_trajectory",
+    "admit_trajectory_size",
+]
+
+#: The longest mission horizon (quad_msgs_py.mission) is 600 s; the planner samples at 10 ms.
+MAX_TRAJECTORY_DURATION_S: Final = 600.0
+#: 600 s at 100 Hz, plus the end point, with room for a finer user-made reference.
+MAX_TRAJECTORY_POINTS: Final = 120_001
+#: A state may be stamped this far ahead of the receiving node's clock [s] (in lockstep the
+#: sim publishes ``/clock(t)`` just before ``state(t)``; one tick is 0.1 s).
+STATE_FUTURE_TOLERANCE_S: Final = 1.0
+#: Lockstep commands may be this many ticks ahead of the sim's next tick.
+MAX_COMMAND_TICKS_AHEAD: Final = 50
+#: Two stamps this close are the same stamp [s].
+STAMP_EPS_S: Final = 1e-9
+
+
+def _finite_stamp(stamp_s: float, what: str) -> None:
+    if not (math.isfinite(stamp_s) and stamp_s >= 0.0):
+        raise InputError(f"{what}.stamp: expected a finite time >= 0 s, got {stamp_s!r}")
+
+
+def admit_state(state: VehicleState, newest_stamp_s: float | None, now_s: float) -> None:
+    """Refuse a state that goes back in time or comes from the future (see module doc)."""
+    _finite_stamp(state.stamp_s, "state")
+    if newest_stamp_s is not None and state.stamp_s < newest_stamp_s - STAMP_EPS_S:
+        raise InputError(
+            f"state.stamp: expected >= {newest_stamp_s:.6f} s (the newest state), "
+            f"got {state.stamp_s:.6f} s"
+        )
+    # A node (re)started mid-flight has no clock until its first /clock message (ROS time
+    # reads 0): it then measures "ahead" from the newest state it accepted, if any.
+    reference = now_s if now_s > 0.0 else newest_stamp_s
+    if reference is not None and state.stamp_s > reference + STATE_FUTURE_TOLERANCE_S:
+        raise InputError(
+            f"state.stamp: expected at most {STATE_FUTURE_TOLERANCE_S:g} s ahead of the clock "
+            f"({reference:.3f} s), got {state.stamp_s:.3f} s"
+        )
+
+
+def admit_trajectory_size(points: int) -> None:
+    """Refuse a trajectory with too few or too many points before decoding it."""
+    if not 2 <= points <= MAX_TRAJECTORY_POINTS:
+        raise InputError(
+            f"trajectory.points: expected 2..{MAX_TRAJECTORY_POINTS} points, got {points}"
+        )
+
+
+def admit_trajectory(traj: ReferenceTrajectory, now_s: float) -> None:
+    """Refuse a non-finite, too long, far-future or already finished reference."""
+    admit_trajectory_size(traj.num_samples)
+    _finite_stamp(traj.start_stamp_s, "trajectory")
+    fields: dict[str, Any] = {
+        "time_from_start": traj.t_s,
+        "position": traj.pos_w_m,
+        "velocity": traj.vel_w_mps,
+        "acceleration": traj.acc_w_mps2,
+        "attitude": traj.euler_rad,
+        "angular velocity": traj.euler_rate_rad_s,
+        "angular acceleration": traj.euler_acc_rad_s2,
+    }
+    for name, values in fields.items():
+        bad = ~np.isfinite(np.asarray(values, dtype=float))
+        if bad.any():
+            index = int(np.argwhere(bad)[0][0])
+            raise InputError(
+                f"trajectory.points[{index}].{name}: expected finite numbers, got "
+                f"{np.asarray(values)[index].tolist()}"
+            )
+    if traj.t_s[0] < 0.0:
+        raise InputError(
+            f"trajectory.points[0].time_from_start: expected >= 0 s, got {traj.t_s[0]:.6f} s"
+        )
+    if traj.duration_s > MAX_TRAJECTORY_DURATION_S:
+        raise InputError(
+            f"trajectory duration: expected at most {MAX_TRAJECTORY_DURATION_S:g} s, "
+            f"got {traj.duration_s:.3f} s"
+        )
+    if traj.start_stamp_s > now_s + MAX_TRAJECTORY_DURATION_S:
+        raise InputError(
+            f"trajectory.header.stamp: expected at most {MAX_TRAJECTORY_DURATION_S:g} s ahead "
+            f"of the clock ({now_s:.3f} s), got {traj.start_stamp_s:.3f} s"
+        )
+    if traj.end_stamp_s < now_s:
+        raise InputError(
+            f"trajectory end: expected at or after the clock ({now_s:.3f} s), "
+            f"got {traj.end_stamp_s:.3f} s (it is over already)"
+        )
+
+
+def admit_command(cmd: ActuatorCommand, rotor_speed_max_rad_s: float) -> None:
+    """Refuse a command the rotors cannot mean: non-finite, negative or beyond the maximum."""
+    _finite_stamp(cmd.stamp_s, "actuator command")
+    speeds = np.asarray(cmd.rotor_speed_cmd_rad_s, dtype=float)
+    if not (
+        np.all(np.isfinite(speeds))
+        and np.all(speeds >= 0.0)
+        and np.all(speeds <= rotor_speed_max_rad_s * (1.0 + 1e-9))
+    ):
+        raise InputError(
+            f"actuator command.velocity: expected 4 finite rotor speeds in "
+            f"[0, {rotor_speed_max_rad_s:g}] rad/s, got {speeds.tolist()}"
+        )

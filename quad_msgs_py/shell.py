@@ -1,0 +1,134 @@
+"""The rclpy shell every quad node is built on: guarded callbacks and status reporting.
+
+:class:`GuardedNode` is an ``rclpy.node.Node`` whose ``create_subscription`` and
+``create_timer`` wrap every callback in the node's :class:`~quad_msgs_py.guard.CallbackGuard`,
+so no callback of any node can be created unguarded. A refused message becomes a
+``rejected`` event on ``/quad/status`` (``error`` when a handler raised something it did not
+mean to), with the topic and the reason; the node keeps spinning.
+
+It also owns the node's ``/quad/status`` publisher (``status_pub``) and can watch topics that
+must have a single publisher (``/quad/actuator_cmd``, ``/quad/state``): a second one is
+reported as a ``warning`` naming the publishing nodes, once per change.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from quad_msgs_py import convert, topics
+from quad_msgs_py.guard import CallbackGuard, Incident, incident_event
+from quad_msgs_py.types import StatusEvent
+
+__all__ = ["GuardedNode"]
+
+#: How often single-publisher topics are checked [s of wall time].
+PUBLISHER_WATCH_PERIOD_S = 1.0
+
+
+class GuardedNode(Node):
+    """A Node whose callbacks cannot kill it (see the module docstring).
+
+    ``source`` names the node in status events; ``mission_name`` (overridable) is the mission
+    the events are about. ``unthrottled`` topics report every incident (missions must each
+    get their answer); the others at most one per second with a count of the rest.
+    """
+
+    def __init__(
+        self, node_name: str, *, source: str, unthrottled: Iterable[str] = (), **kwargs: Any
+    ) -> None:
+        # Before Node.__init__: it already creates a subscription (rclpy's /clock time source,
+        # guarded too: a hostile /clock message must not kill the node either).
+        self.source = source
+        self._unthrottled = frozenset(unthrottled)
+        self.guard = CallbackGuard(
+            report=self._report_incident,
+            now_s=time.monotonic,
+            passthrough=(ExternalShutdownException,),
+        )
+        super().__init__(node_name, **kwargs)
+        self.status_pub = self.create_publisher(
+            String, topics.STATUS, convert.TOPIC_QOS[topics.STATUS]
+        )
+        self._publisher_counts: dict[str, tuple[str, ...]] = {}
+
+    # --- guarded entities ------------------------------------------------------------------
+
+    def create_subscription(
+        self, msg_type: Any, topic: str, callback: Callable[..., Any], *args: Any, **kwargs: Any
+    ) -> Any:
+        wrapped = self.guard.wrap(topic, callback, throttle=topic not in self._unthrottled)
+        return super().create_subscription(msg_type, topic, wrapped, *args, **kwargs)
+
+    def create_timer(
+        self, timer_period_sec: float, callback: Callable[..., Any], *args: Any, **kwargs: Any
+    ) -> Any:
+        name = f"timer {getattr(callback, '__name__', 'callback')}"
+        return super().create_timer(
+            timer_period_sec, self.guard.wrap(name, callback), *args, **kwargs
+        )
+
+    # --- status ----------------------------------------------------------------------------
+
+    def mission_name(self) -> str:
+        """The mission status events are about (nodes that know one override this)."""
+        return ""
+
+    def status_stamp_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def publish_status(self, event: StatusEvent) -> None:
+        self.status_pub.publish(convert.status_to_msg(event))
+
+    def _report_incident(self, incident: Incident) -> None:
+        suppressed = (
+            f" ({incident.suppressed} more since the last report)" if incident.suppressed else ""
+        )
+        self.get_logger().warning(
+            f"{incident.event} on {incident.topic}: {incident.reason}{suppressed}"
+        )
+        self.publish_status(
+            incident_event(incident, self.source, self.mission_name(), self.status_stamp_s())
+        )
+
+    # --- single-publisher topics -----------------------------------------------------------
+
+    def watch_single_publisher(self, topic_names: Iterable[str]) -> None:
+        """Report a ``warning`` whenever one of ``topic_names`` has more than one publisher."""
+        watched = tuple(topic_names)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+        def check() -> None:
+            for name in watched:
+                infos = self.get_publishers_info_by_topic(name)
+                nodes = tuple(
+                    sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+                )
+                if nodes == self._publisher_counts.get(name, ()):
+                    continue
+                before = self._publisher_counts.get(name, ())
+                self._publisher_counts[name] = nodes
+                if len(nodes) > 1:
+                    self.publish_status(
+                        StatusEvent(
+                            event="warning",
+                            mission=self.mission_name(),
+                            stamp_s=self.status_stamp_s(),
+                            source=self.source,
+                            reason=(
+                                f"{name}: {len(nodes)} publishers ({', '.join(nodes)}); "
+                                "expected one"
+                            ),
+                            metrics={"topic": name, "publishers": list(nodes)},
+                        )
+                    )
+                elif len(before) > 1:
+                    self.get_logger().info(f"{name}: one publisher again ({', '.join(nodes)})")
+
+        self.create_timer(PUBLISHER_WATCH_PERIOD_S, check, clock=steady)
