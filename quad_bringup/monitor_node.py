@@ -17,12 +17,12 @@ import numpy as np
 import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_msgs_py import convert, topics
+from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 
 #: A witness must not drop what a lockstep flight publishes in bursts faster than Python
@@ -56,11 +56,11 @@ class Expectation:
     subscribers: int
 
 
-class MonitorNode(Node):
+class MonitorNode(GuardedNode):
     """Observer and mission sender of one run (wall clock; sim time comes from stamps)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("quad_orchestrator", **kwargs)
+        super().__init__("quad_orchestrator", source="quad_orchestrator", **kwargs)
         self._lock = threading.Lock()
         self.events: list[StatusEvent] = []
         self.trajectories: list[ReferenceTrajectory] = []

@@ -58,13 +58,13 @@ import yaml
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from quad_bringup import bagio
 from quad_msgs_py import topics
 from quad_msgs_py.convert import TOPIC_QOS
 from quad_msgs_py.errors import ConfigError, QuadError
+from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.vehicle import CONFIG_DIR
 
 CONFIG_FILE = CONFIG_DIR / "recorder.yaml"
@@ -153,12 +153,12 @@ _DURABILITY = {
 }
 
 
-class RecorderNode(Node):
+class RecorderNode(GuardedNode):
     """Records the graph into ``bag_dir``; see the module docstring. Call :meth:`finalize`
     (or ``destroy_node``) to close the bag."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("quad_recorder", **kwargs)
+        super().__init__("quad_recorder", source="quad_recorder", report_status=False, **kwargs)
         defaults = load_recorder_config()
         for f in fields(RecorderConfig):
             self.declare_parameter(f.name, getattr(defaults, f.name))

@@ -68,12 +68,11 @@ def admit_state(state: VehicleState, newest_stamp_s: float | None, now_s: float)
             f"got {state.stamp_s:.6f} s"
         )
     # A node (re)started mid-flight has no clock until its first /clock message (ROS time
-    # reads 0): it then measures "ahead" from the newest state it accepted, if any.
-    reference = now_s if now_s > 0.0 else newest_stamp_s
-    if reference is not None and state.stamp_s > reference + STATE_FUTURE_TOLERANCE_S:
+    # reads 0, as it does at the start of a lockstep run): no "ahead" can be measured then.
+    if now_s > 0.0 and state.stamp_s > now_s + STATE_FUTURE_TOLERANCE_S:
         raise InputError(
             f"state.stamp: expected at most {STATE_FUTURE_TOLERANCE_S:g} s ahead of the clock "
-            f"({reference:.3f} s), got {state.stamp_s:.3f} s"
+            f"({now_s:.3f} s), got {state.stamp_s:.3f} s"
         )
 
 

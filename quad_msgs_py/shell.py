@@ -38,10 +38,17 @@ class GuardedNode(Node):
     ``source`` names the node in status events; ``mission_name`` (overridable) is the mission
     the events are about. ``unthrottled`` topics report every incident (missions must each
     get their answer); the others at most one per second with a count of the rest.
+    ``report_status=False`` logs incidents without publishing them.
     """
 
     def __init__(
-        self, node_name: str, *, source: str, unthrottled: Iterable[str] = (), **kwargs: Any
+        self,
+        node_name: str,
+        *,
+        source: str,
+        unthrottled: Iterable[str] = (),
+        report_status: bool = True,
+        **kwargs: Any,
     ) -> None:
         # Before Node.__init__: it already creates a subscription (rclpy's /clock time source,
         # guarded too: a hostile /clock message must not kill the node either).
@@ -53,8 +60,12 @@ class GuardedNode(Node):
             passthrough=(ExternalShutdownException,),
         )
         super().__init__(node_name, **kwargs)
-        self.status_pub = self.create_publisher(
-            String, topics.STATUS, convert.TOPIC_QOS[topics.STATUS]
+        # A node that only observes (the recorder) logs its incidents instead: a publisher
+        # of its own on /quad/status would change what it records.
+        self.status_pub = (
+            self.create_publisher(String, topics.STATUS, convert.TOPIC_QOS[topics.STATUS])
+            if report_status
+            else None
         )
         self._publisher_counts: dict[str, tuple[str, ...]] = {}
 
@@ -84,7 +95,8 @@ class GuardedNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def publish_status(self, event: StatusEvent) -> None:
-        self.status_pub.publish(convert.status_to_msg(event))
+        if self.status_pub is not None:
+            self.status_pub.publish(convert.status_to_msg(event))
 
     def _report_incident(self, incident: Incident) -> None:
         suppressed = (

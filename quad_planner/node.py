@@ -26,14 +26,15 @@ import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy.node import Node
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from quad_msgs_py import convert, topics
+from quad_msgs_py.admit import admit_state
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.mission import Cylinder, MissionSpec, Shaft, Sphere, load_catalog, parse_mission
+from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.config import load_node_defaults, load_planner_config
@@ -62,11 +63,11 @@ def _holding(state: VehicleState) -> bool:
     return float(np.linalg.norm(state.vel_w_mps)) < HOLD_SPEED_MPS and tilt < HOLD_TILT_RAD
 
 
-class PlannerNode(Node):
+class PlannerNode(GuardedNode):
     """ROS 2 shell around :class:`quad_planner.planner.Planner`."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("quad_planner", **kwargs)
+        super().__init__("quad_planner", source="planner", unthrottled=(topics.MISSION,), **kwargs)
         defaults = {**NODE_DEFAULTS, **load_node_defaults()}
         params = {
             name: self.declare_parameter(name, value).value for name, value in defaults.items()
@@ -94,7 +95,6 @@ class PlannerNode(Node):
         )
         self.path_pub = self.create_publisher(Path, topics.PLANNED_PATH, convert.QOS_LATCHED)
         self.marker_pub = self.create_publisher(MarkerArray, topics.MARKERS, convert.QOS_LATCHED)
-        self.status_pub = self.create_publisher(String, topics.STATUS, convert.QOS_EVENTS)
         self.create_subscription(String, topics.MISSION, self._on_mission, convert.QOS_EVENTS)
         self.create_subscription(Odometry, topics.STATE, self._on_state, convert.QOS_STREAM)
         self._worker = threading.Thread(target=self._work, name="planner", daemon=True)
@@ -110,7 +110,7 @@ class PlannerNode(Node):
         with self._lock:
             stamp = self._state.stamp_s if self._state is not None else 0.0
         status = StatusEvent(event, mission, stamp, "planner", reason, metrics)
-        self.status_pub.publish(convert.status_to_msg(status))
+        self.publish_status(status)
         text = f"{event} {mission}: {reason or ''}".strip()
         # rclpy forbids one call site logging at two severities: one call per severity
         if event in ("rejected", "failed"):
@@ -137,6 +137,9 @@ class PlannerNode(Node):
         state = convert.state_from_msg(msg)
         if not state.is_finite():
             return
+        with self._lock:
+            newest = None if self._state is None else self._state.stamp_s
+        admit_state(state, newest, self.get_clock().now().nanoseconds * 1e-9)
         with self._wake:
             first = self._state is None
             self._state = state
