@@ -51,7 +51,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_lqr.controller import TrackingController
 from quad_lqr.gains import load_profile, read_controller_config
 from quad_msgs_py import convert, topics
-from quad_msgs_py.admit import admit_state, admit_trajectory, admit_trajectory_size
+from quad_msgs_py.admit import admit_state, admitted_trajectory
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ActuatorCommand, StatusEvent, VehicleState
@@ -200,9 +200,7 @@ class LqrNode(GuardedNode):
     def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
         # Checked before anything changes: a refused plan leaves the current one in force
         # (the guard reports it as `rejected` on /quad/status).
-        admit_trajectory_size(len(msg.points))
-        traj = convert.trajectory_from_msg(msg, mission=self.mission)
-        admit_trajectory(traj, self._now_ns() * 1e-9)
+        traj = admitted_trajectory(msg, self._now_ns() * 1e-9, self.mission)
         shift = self.controller.set_trajectory(traj)
         if shift > 0.0:
             self.get_logger().warning(

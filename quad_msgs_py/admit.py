@@ -13,7 +13,8 @@ and the node keeps its previous state. Decisions (README, "Hostile input"):
 * **trajectories** (LQR): at most :data:`MAX_TRAJECTORY_POINTS` points (checked before
   decoding), finite numbers, strictly increasing times, at most
   :data:`MAX_TRAJECTORY_DURATION_S` long (the longest mission horizon), starting at a
-  non-negative stamp no more than that far ahead, and not ending before now.
+  non-negative stamp no more than that far ahead. One that has ended already is accepted: the
+  LQR holds its end point, which is what a restarted LQR needs from the latched plan.
 * **actuator commands** (sim): four finite rotor speeds in
   ``[0, rotor_speed_max]``, a finite non-negative stamp; in lockstep on the tick grid and at
   most :data:`MAX_COMMAND_TICKS_AHEAD` ticks ahead (a far-future stamp would otherwise be
@@ -27,6 +28,7 @@ from typing import Any, Final
 
 import numpy as np
 
+from quad_msgs_py.decode import command_from_msg, trajectory_from_msg
 from quad_msgs_py.guard import InputError
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
 
@@ -39,6 +41,8 @@ __all__ = [
     "admit_state",
     "admit_trajectory",
     "admit_trajectory_size",
+    "admitted_command",
+    "admitted_trajectory",
 ]
 
 #: The longest mission horizon (quad_msgs_py.mission) is 600 s; the planner samples at 10 ms.
@@ -85,7 +89,7 @@ def admit_trajectory_size(points: int) -> None:
 
 
 def admit_trajectory(traj: ReferenceTrajectory, now_s: float) -> None:
-    """Refuse a non-finite, too long, far-future or already finished reference."""
+    """Refuse a non-finite, too long or far-future reference."""
     admit_trajectory_size(traj.num_samples)
     _finite_stamp(traj.start_stamp_s, "trajectory")
     fields: dict[str, Any] = {
@@ -119,11 +123,6 @@ def admit_trajectory(traj: ReferenceTrajectory, now_s: float) -> None:
             f"trajectory.header.stamp: expected at most {MAX_TRAJECTORY_DURATION_S:g} s ahead "
             f"of the clock ({now_s:.3f} s), got {traj.start_stamp_s:.3f} s"
         )
-    if traj.end_stamp_s < now_s:
-        raise InputError(
-            f"trajectory end: expected at or after the clock ({now_s:.3f} s), "
-            f"got {traj.end_stamp_s:.3f} s (it is over already)"
-        )
 
 
 def admit_command(cmd: ActuatorCommand, rotor_speed_max_rad_s: float) -> None:
@@ -139,3 +138,25 @@ def admit_command(cmd: ActuatorCommand, rotor_speed_max_rad_s: float) -> None:
             f"actuator command.velocity: expected 4 finite rotor speeds in "
             f"[0, {rotor_speed_max_rad_s:g}] rad/s, got {speeds.tolist()}"
         )
+
+
+# --- message -> admitted record: what the node callbacks run (duck-typed, as decode is) ----
+
+
+def admitted_trajectory(msg: Any, now_s: float, mission: str = "") -> ReferenceTrajectory:
+    """A ``MultiDOFJointTrajectory`` the LQR may follow, or :class:`InputError`/``ValueError``.
+
+    The point count is checked before decoding: a 10-million-point message is refused in
+    microseconds instead of holding the control loop while it is converted.
+    """
+    admit_trajectory_size(len(msg.points))
+    traj = trajectory_from_msg(msg, mission=mission)
+    admit_trajectory(traj, now_s)
+    return traj
+
+
+def admitted_command(msg: Any, rotor_speed_max_rad_s: float) -> ActuatorCommand:
+    """A ``JointState`` command the sim may apply, or :class:`InputError`/``ValueError``."""
+    cmd = command_from_msg(msg)
+    admit_command(cmd, rotor_speed_max_rad_s)
+    return cmd

@@ -49,7 +49,7 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_msgs_py import convert, topics
-from quad_msgs_py.admit import MAX_COMMAND_TICKS_AHEAD, admit_command
+from quad_msgs_py.admit import MAX_COMMAND_TICKS_AHEAD, admitted_command
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.guard import InputError
 from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
@@ -213,8 +213,7 @@ class SimNode(GuardedNode):
     def _on_command(self, msg: JointState) -> None:
         # Every check comes before any change: a refused command leaves the held one in
         # force (quad_msgs_py.admit; the guard reports it as `rejected`).
-        cmd = convert.command_from_msg(msg)
-        admit_command(cmd, self.vehicle.rotor_speed_max_rad_s)
+        cmd = admitted_command(msg, self.vehicle.rotor_speed_max_rad_s)
         if not self.lockstep:
             self.have_command = True
             if cmd.stamp_s >= self.latest_command_stamp_s:
