@@ -28,7 +28,6 @@ import json
 import os
 import re
 import shutil
-import struct
 import sys
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -346,17 +345,6 @@ def definition_has_leading_stamp(msgdef: str) -> bool:
             continue
         return words[0] in _STAMP_TYPES
     return False
-
-
-def leading_stamp_ns(data: bytes) -> int | None:
-    """Nanoseconds of the stamp at the start of a CDR payload, None if it is not plausible."""
-    if len(data) < 12 or data[0] != 0:
-        return None
-    fmt = "<iI" if data[1] & 1 else ">iI"
-    sec, nanosec = struct.unpack_from(fmt, data, 4)
-    if sec < 0 or nanosec >= 1_000_000_000:
-        return None
-    return int(sec) * 1_000_000_000 + int(nanosec)
 
 
 # --- writing -------------------------------------------------------------------------------

@@ -18,10 +18,12 @@ import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_msgs_py import convert, topics
+from quad_msgs_py.admit import admit_trajectory_bytes
 from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 
@@ -71,7 +73,11 @@ class MonitorNode(GuardedNode):
         self.create_subscription(String, topics.STATUS, self._on_status, convert.QOS_EVENTS)
         self.create_subscription(Odometry, topics.STATE, self._on_state, deep(topics.STATE))
         self.create_subscription(
-            MultiDOFJointTrajectory, topics.TRAJECTORY, self._on_trajectory, convert.QOS_LATCHED
+            MultiDOFJointTrajectory,
+            topics.TRAJECTORY,
+            self._on_trajectory,
+            convert.QOS_LATCHED,
+            raw=True,
         )
         for name, type_name in topics.TOPIC_TYPES.items():
             self.create_subscription(
@@ -105,8 +111,9 @@ class MonitorNode(GuardedNode):
             self.state_stamps_s.append(state.stamp_s)
             self.state_pos_w_m.append(state.pos_w_m)
 
-    def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
-        traj = convert.trajectory_from_msg(msg)
+    def _on_trajectory(self, data: bytes) -> None:
+        admit_trajectory_bytes(len(data))  # a 150,000-point message would block for seconds
+        traj = convert.trajectory_from_msg(deserialize_message(data, MultiDOFJointTrajectory))
         with self._lock:
             self.trajectories.append(traj)
 

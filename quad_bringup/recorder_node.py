@@ -62,6 +62,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from quad_bringup import bagio
 from quad_msgs_py import topics
+from quad_msgs_py.cdr import leading_stamp_ns
 from quad_msgs_py.convert import TOPIC_QOS
 from quad_msgs_py.errors import ConfigError, QuadError
 from quad_msgs_py.shell import GuardedNode
@@ -332,7 +333,7 @@ class RecorderNode(GuardedNode):
         try:
             if not self._bag.has_topic(name):
                 self._register(name)
-            stamp_ns = bagio.leading_stamp_ns(data) if self._stamped[name] else None
+            stamp_ns = leading_stamp_ns(data) if self._stamped[name] else None
             if self._sim_time:
                 if name == topics.CLOCK and stamp_ns is not None:
                     self._clock_ns = max(self._clock_ns if self._clock_seen else 0, stamp_ns)

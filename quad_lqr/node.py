@@ -44,6 +44,7 @@ from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -51,7 +52,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_lqr.controller import TrackingController
 from quad_lqr.gains import load_profile, read_controller_config
 from quad_msgs_py import convert, topics
-from quad_msgs_py.admit import admit_state, admitted_trajectory
+from quad_msgs_py.admit import admit_state, admit_trajectory_bytes, admitted_trajectory
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ActuatorCommand, StatusEvent, VehicleState
@@ -105,8 +106,14 @@ class LqrNode(GuardedNode):
         )
         # The trajectory subscription first: when a plan and a state are both waiting, the
         # executor takes them in creation order, and the plan must go first.
+        # Raw: an oversized trajectory is refused by its byte count before rclpy spends
+        # seconds deserialising it (quad_msgs_py.cdr).
         self.create_subscription(
-            MultiDOFJointTrajectory, topics.TRAJECTORY, self._on_trajectory, qos[topics.TRAJECTORY]
+            MultiDOFJointTrajectory,
+            topics.TRAJECTORY,
+            self._on_trajectory,
+            qos[topics.TRAJECTORY],
+            raw=True,
         )
         self.create_subscription(Odometry, topics.STATE, self._on_state, qos[topics.STATE])
         self.create_subscription(String, topics.STATUS, self._on_status, qos[topics.STATUS])
@@ -197,9 +204,11 @@ class LqrNode(GuardedNode):
         self._mark_due(self._now_ns() // self.period_ns)
         self._try_fulfil()
 
-    def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
+    def _on_trajectory(self, data: bytes) -> None:
         # Checked before anything changes: a refused plan leaves the current one in force
         # (the guard reports it as `rejected` on /quad/status).
+        admit_trajectory_bytes(len(data))
+        msg = deserialize_message(data, MultiDOFJointTrajectory)
         traj = admitted_trajectory(msg, self._now_ns() * 1e-9, self.mission)
         shift = self.controller.set_trajectory(traj)
         if shift > 0.0:

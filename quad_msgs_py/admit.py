@@ -34,12 +34,14 @@ from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleStat
 
 __all__ = [
     "MAX_COMMAND_TICKS_AHEAD",
+    "MAX_TRAJECTORY_BYTES",
     "MAX_TRAJECTORY_DURATION_S",
     "MAX_TRAJECTORY_POINTS",
     "STATE_FUTURE_TOLERANCE_S",
     "admit_command",
     "admit_state",
     "admit_trajectory",
+    "admit_trajectory_bytes",
     "admit_trajectory_size",
     "admitted_command",
     "admitted_trajectory",
@@ -47,8 +49,12 @@ __all__ = [
 
 #: The longest mission horizon (quad_msgs_py.mission) is 600 s; the planner samples at 10 ms.
 MAX_TRAJECTORY_DURATION_S: Final = 600.0
-#: 600 s at 100 Hz, plus the end point, with room for a finer user-made reference.
-MAX_TRAJECTORY_POINTS: Final = 120_001
+#: 600 s at the planner's 100 Hz, plus the end point.
+MAX_TRAJECTORY_POINTS: Final = 60_001
+#: A serialised trajectory of that many points (184 bytes each with one transform, velocity
+#: and acceleration) plus room for the header: bigger ones are refused before deserialising,
+#: which costs ~85 us a point (the largest admitted one ~5 s, once per plan).
+MAX_TRAJECTORY_BYTES: Final = 184 * MAX_TRAJECTORY_POINTS + 65_536
 #: A state may be stamped this far ahead of the receiving node's clock [s] (in lockstep the
 #: sim publishes ``/clock(t)`` just before ``state(t)``; one tick is 0.1 s).
 STATE_FUTURE_TOLERANCE_S: Final = 1.0
@@ -77,6 +83,15 @@ def admit_state(state: VehicleState, newest_stamp_s: float | None, now_s: float)
         raise InputError(
             f"state.stamp: expected at most {STATE_FUTURE_TOLERANCE_S:g} s ahead of the clock "
             f"({now_s:.3f} s), got {state.stamp_s:.3f} s"
+        )
+
+
+def admit_trajectory_bytes(size: int) -> None:
+    """Refuse a serialised trajectory too large to be one the LQR can follow."""
+    if size > MAX_TRAJECTORY_BYTES:
+        raise InputError(
+            f"trajectory: expected at most {MAX_TRAJECTORY_BYTES} bytes "
+            f"({MAX_TRAJECTORY_POINTS} points), got {size} bytes"
         )
 
 

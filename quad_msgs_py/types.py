@@ -34,6 +34,10 @@ STATUS_EVENTS = (
 )
 
 
+#: Longest status event decoded (events are a few hundred bytes; a hostile one may be 100 MB).
+MAX_STATUS_CHARS = 65_536
+
+
 def _frozen(values: ArrayLike, shape: tuple[int, ...], name: str) -> FloatArray:
     arr = np.array(values, dtype=float)
     if arr.shape != shape:
@@ -201,6 +205,10 @@ class StatusEvent:
 
     @classmethod
     def from_json(cls, text: str) -> StatusEvent:
+        if len(text) > MAX_STATUS_CHARS:
+            raise ValueError(
+                f"status: expected at most {MAX_STATUS_CHARS} characters, got {len(text)}"
+            )
         try:
             body = json.loads(text)
         except RecursionError as exc:  # "[[[[..." nested deeper than the parser recurses

@@ -50,6 +50,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_msgs_py import convert, topics
 from quad_msgs_py.admit import MAX_COMMAND_TICKS_AHEAD, admitted_command
+from quad_msgs_py.cdr import leading_stamp_ns
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.guard import InputError
 from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
@@ -115,11 +116,14 @@ class SimNode(GuardedNode):
             JointState, topics.ACTUATOR_CMD, self._on_command, qos[topics.ACTUATOR_CMD]
         )
         self.create_subscription(String, topics.MISSION, self._on_mission, qos[topics.MISSION])
+        # Raw: the sim needs only the plan's start stamp, read from the bytes (a plan of
+        # thousands of points would otherwise be deserialised for nothing).
         self.create_subscription(
             MultiDOFJointTrajectory,
             topics.TRAJECTORY,
             self._on_trajectory,
             qos[topics.TRAJECTORY],
+            raw=True,
         )
         self.create_subscription(String, topics.STATUS, self._on_status, qos[topics.STATUS])
         self.watch_single_publisher([topics.ACTUATOR_CMD])
@@ -271,8 +275,11 @@ class SimNode(GuardedNode):
             )
         self._step_lockstep()
 
-    def _on_trajectory(self, msg: MultiDOFJointTrajectory) -> None:
-        start_s = convert.time_from_msg(msg.header.stamp)
+    def _on_trajectory(self, data: bytes) -> None:
+        stamp_ns = leading_stamp_ns(data)
+        if stamp_ns is None:
+            raise InputError("trajectory.header.stamp: expected a CDR-encoded time, got none")
+        start_s = stamp_ns * 1e-9
         slack = PLAN_START_SLACK_TICKS * self.cfg.control_period_s
         if self.pending_mission is None or start_s < self.mission_arrival_s - slack:
             return  # an old (latched) plan, not the answer to the pending mission

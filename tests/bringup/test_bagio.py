@@ -28,6 +28,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from quad_bringup import bagio
 from quad_msgs_py import topics
+from quad_msgs_py.cdr import leading_stamp_ns
 
 LATCHED = bagio.OfferedQos(history="unknown", depth=0, durability="transient_local")
 STREAM = bagio.OfferedQos(history="unknown", depth=0)
@@ -190,9 +191,9 @@ def test_header_stamp_detection() -> None:
     assert not bagio.definition_has_leading_stamp(marker_array)
     point = PointStamped()
     point.header.stamp.sec, point.header.stamp.nanosec = 12, 345
-    assert bagio.leading_stamp_ns(serialize_message(point)) == 12_000_000_345
-    assert bagio.leading_stamp_ns(serialize_message(Vector3Stamped())) == 0
-    assert bagio.leading_stamp_ns(b"\x00\x01") is None
+    assert leading_stamp_ns(serialize_message(point)) == 12_000_000_345
+    assert leading_stamp_ns(serialize_message(Vector3Stamped())) == 0
+    assert leading_stamp_ns(b"\x00\x01") is None
 
 
 def test_qos_profiles_round_trip_and_adaptation() -> None:
