@@ -38,6 +38,8 @@ from quad_msgs_py.vehicle import VehicleParams
 FloatArray = NDArray[np.float64]
 #: Two stamps closer than this are the same tick.
 STAMP_EPS_S = 1e-6
+#: Longest blind prediction of one failsafe step [s] (see :meth:`failsafe_step`).
+MAX_DEAD_RECKONING_S = 1.0
 
 MODES = ("idle", "hold", "track", "failsafe")
 
@@ -290,7 +292,11 @@ class TrackingController:
             self._mode = "failsafe"
             w = np.full(4, self.vehicle.hover_rotor_speed_rad_s)
             return ActuatorCommand(stamp_s, self.lag.command(stamp_s, w, self.dt_s))
-        elapsed = stamp_s - self._last_stamp
+        # Dead-reckon at most MAX_DEAD_RECKONING_S per call: the model integrates in 10 ms
+        # substeps, and a clock that jumps by 1e9 s (another /clock publisher) would
+        # otherwise hold the control loop for hours. Further than that blind, the prediction
+        # means nothing anyway; the failsafe levels and descends from where it got to.
+        elapsed = min(stamp_s - self._last_stamp, MAX_DEAD_RECKONING_S)
         x = self._last_x
         applied = self._applied_input()
         assert applied is not None

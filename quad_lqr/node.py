@@ -95,6 +95,7 @@ class LqrNode(GuardedNode):
         self.failsafe_since_s = 0.0
         self.mission = ""
         self.commands_sent = 0
+        self.trajectories_accepted = 0
         #: Wall-clock lateness of each timer callback behind its tick (for `quad bench`).
         self.tick_lateness_s: list[float] = []
         self.command_log: list[ActuatorCommand] = []
@@ -211,6 +212,7 @@ class LqrNode(GuardedNode):
         msg = deserialize_message(data, MultiDOFJointTrajectory)
         traj = admitted_trajectory(msg, self._now_ns() * 1e-9, self.mission)
         shift = self.controller.set_trajectory(traj)
+        self.trajectories_accepted += 1
         if shift > 0.0:
             self.get_logger().warning(
                 f"trajectory arrived {shift:.3f} s late while holding: starts at the next tick"

@@ -99,6 +99,9 @@ class CallbackGuard:
     now_s: Callable[[], float]
     passthrough: tuple[type[BaseException], ...] = ()
     min_interval_s: float = 1.0
+    #: Exceptions that mean "the node is being torn down" (a publisher destroyed under a
+    #: running callback): dropped without a report.
+    ignore: tuple[type[Exception], ...] = ()
     counts: dict[str, _TopicCount] = field(default_factory=dict)
 
     def wrap(
@@ -112,6 +115,8 @@ class CallbackGuard:
                 callback(*args, **kwargs)
             except self.passthrough:
                 raise
+            except self.ignore:
+                return
             except Exception as exc:
                 self.handle(topic, exc, throttle=throttle)
 

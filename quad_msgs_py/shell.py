@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -58,6 +59,7 @@ class GuardedNode(Node):
             report=self._report_incident,
             now_s=time.monotonic,
             passthrough=(ExternalShutdownException,),
+            ignore=(InvalidHandle,),
         )
         super().__init__(node_name, **kwargs)
         # A node that only observes (the recorder) logs its incidents instead: a publisher

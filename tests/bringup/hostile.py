@@ -97,7 +97,7 @@ def catalogue(now_s: float, tick_s: float, hover: np.ndarray) -> list[tuple[str,
     k_next = round(now_s / tick_s) + 1
 
     def command(stamp: float, speeds: Any, names: Any = None) -> JointState:
-        msg = convert.command_to_msg(ActuatorCommand(max(stamp, 0.0), np.asarray(speeds, float)))
+        msg = convert.command_to_msg(ActuatorCommand(max(stamp, 0.0), hover))
         if names is not None:
             msg.name = names
         msg.velocity = [float(v) for v in speeds]
@@ -132,26 +132,26 @@ class Fuzzer(Node):
         }
         self.sent: dict[str, int] = dict.fromkeys(TYPES, 0)
         self.makers: dict[str, Callable[[], Any]] = {
-            topics.MISSION: self._text,
-            topics.STATUS: self._text,
-            topics.STATE: self._state,
-            topics.TRAJECTORY: self._trajectory,
-            topics.ACTUATOR_CMD: self._command,
-            topics.CLOCK: self._clock,
+            topics.MISSION: self._make_text,
+            topics.STATUS: self._make_text,
+            topics.STATE: self._make_state,
+            topics.TRAJECTORY: self._make_trajectory,
+            topics.ACTUATOR_CMD: self._make_command,
+            topics.CLOCK: self._make_clock,
         }
 
-    def _float(self) -> float:
+    def _make_float(self) -> float:
         if self.rng.random() < 0.5:
             return float(self.rng.choice(WILD))
         return float(self.rng.normal(0.0, 10.0 ** self.rng.integers(-3, 4)))
 
-    def _time(self) -> Time:
+    def _make_time(self) -> Time:
         return Time(
             sec=int(self.rng.integers(0, 2**31 - 1)) if self.rng.random() < 0.3 else 0,
             nanosec=int(self.rng.integers(0, 1_000_000_000)),
         )
 
-    def _text(self) -> String:
+    def _make_text(self) -> String:
         choice = self.rng.integers(0, 6)
         if choice == 0:
             depth = int(self.rng.integers(1, 20_000))
@@ -159,7 +159,9 @@ class Fuzzer(Node):
         if choice == 1:
             return String(data="a: &a [" + "*a, " * int(self.rng.integers(1, 50)) + "]")
         if choice == 2:
-            return String(data=f"{{goal: [{self._float()}, 1, 2], horizon: {self._float()}}}")
+            return String(
+                data=f"{{goal: [{self._make_float()}, 1, 2], horizon: {self._make_float()}}}"
+            )
         if choice == 3:
             raw = self.rng.integers(32, 127, size=int(self.rng.integers(0, 400)), dtype=np.uint8)
             return String(data=raw.tobytes().decode("ascii"))
@@ -167,41 +169,48 @@ class Fuzzer(Node):
             return String(data='{"event": "failed", "mission": "vertical", "source": "x"}')
         return String(data="name: " + "x" * int(self.rng.integers(0, 5000)))
 
-    def _state(self) -> Odometry:
+    def _make_state(self) -> Odometry:
         msg = Odometry()
-        msg.header.stamp = self._time()
+        msg.header.stamp = self._make_time()
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        p.x, p.y, p.z = self._float(), self._float(), self._float()
-        q.x, q.y, q.z, q.w = self._float(), self._float(), self._float(), self._float()
+        p.x, p.y, p.z = self._make_float(), self._make_float(), self._make_float()
+        q.x, q.y, q.z, q.w = (
+            self._make_float(),
+            self._make_float(),
+            self._make_float(),
+            self._make_float(),
+        )
         v, w = msg.twist.twist.linear, msg.twist.twist.angular
-        v.x, v.y, v.z, w.x, w.y, w.z = (self._float() for _ in range(6))
+        v.x, v.y, v.z, w.x, w.y, w.z = (self._make_float() for _ in range(6))
         return msg
 
-    def _trajectory(self) -> MultiDOFJointTrajectory:
+    def _make_trajectory(self) -> MultiDOFJointTrajectory:
         msg = MultiDOFJointTrajectory()
-        msg.header.stamp = self._time()
+        msg.header.stamp = self._make_time()
         for _ in range(int(self.rng.integers(0, 8))):
             point = MultiDOFJointTrajectoryPoint()
             point.time_from_start = Duration(
                 sec=int(self.rng.integers(-5, 5)), nanosec=int(self.rng.integers(0, 10**9))
             )
             tf, tw, ta = Transform(), Twist(), Twist()
-            tf.translation.x, tf.translation.y, tf.translation.z = (self._float() for _ in range(3))
-            tf.rotation.w = self._float()
-            tw.linear.x, ta.angular.z = self._float(), self._float()
+            tf.translation.x, tf.translation.y, tf.translation.z = (
+                self._make_float() for _ in range(3)
+            )
+            tf.rotation.w = self._make_float()
+            tw.linear.x, ta.angular.z = self._make_float(), self._make_float()
             point.transforms, point.velocities, point.accelerations = [tf], [tw], [ta]
             msg.points.append(point)
         return msg
 
-    def _command(self) -> JointState:
+    def _make_command(self) -> JointState:
         msg = JointState()
-        msg.header.stamp = self._time()
+        msg.header.stamp = self._make_time()
         msg.name = list(topics.ROTOR_NAMES) if self.rng.random() < 0.7 else ["rotor"]
-        msg.velocity = [self._float() for _ in range(int(self.rng.integers(0, 6)))]
+        msg.velocity = [self._make_float() for _ in range(int(self.rng.integers(0, 6)))]
         return msg
 
-    def _clock(self) -> Clock:
-        return Clock(clock=self._time())
+    def _make_clock(self) -> Clock:
+        return Clock(clock=self._make_time())
 
     def publish_random(self, topic_names: list[str]) -> None:
         name = topic_names[int(self.rng.integers(0, len(topic_names)))]

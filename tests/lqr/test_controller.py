@@ -269,3 +269,16 @@ def test_late_trajectory_while_holding_starts_at_the_next_tick() -> None:
     again = rest_to_rest_reference([0, 0, 0], [1.0, 0, 0], 3.0, start_stamp_s=0.5)
     assert ctrl.set_trajectory(again) == 0.0
     assert ctrl._pending[-1][0].start_stamp_s == pytest.approx(0.5)
+
+
+def test_failsafe_after_a_clock_jump_answers_at_once() -> None:
+    """A failsafe tick 1e9 s after the last state (a foreign /clock publisher) is one bounded
+    prediction, not 1e11 model substeps: it returns a finite command immediately."""
+    import time
+
+    ctrl = TrackingController(VEHICLE, TUNED)
+    ctrl.step(_state(0.0))
+    started = time.perf_counter()
+    cmd = ctrl.failsafe_step(1e9)
+    assert time.perf_counter() - started < 1.0  # unbounded, this took hours
+    assert np.all(np.isfinite(cmd.rotor_speed_cmd_rad_s)) and ctrl.mode == "failsafe"
