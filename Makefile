@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test lint env clean
+.PHONY: run test test-fast lint env clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,6 +26,10 @@ lint: $(STAMP)
 
 test: lint
 	$(BIN)/python -m pytest -q -p no:cacheprovider
+
+# The tier to run while you work: pure cores only (no DDS, no processes), under a minute.
+test-fast: $(STAMP)
+	QUAD_TEST_TIER=fast $(BIN)/python -m pytest -q -p no:cacheprovider -m "not ros and not slow"
 
 clean:
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache

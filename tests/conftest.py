@@ -33,3 +33,43 @@ def ros_context() -> Iterator[Any]:
         yield context
     finally:
         rclpy.try_shutdown(context=context)
+
+
+# --- tiers -------------------------------------------------------------------------------
+# `make test-fast` runs `-m "not ros and not slow"` with QUAD_TEST_TIER=fast: the pure cores,
+# no DDS, no child processes, in well under a minute. A test that starts DDS or a process
+# must say so with `@pytest.mark.ros` (tests taking `ros_context` are marked automatically);
+# in the fast tier an unmarked one fails at once, naming the marker it lacks.
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    del config
+    for item in items:
+        if "ros_context" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.ros)
+
+
+class UnmarkedTestError(AssertionError):
+    """A fast-tier test started DDS or a process."""
+
+
+@pytest.fixture(autouse=True)
+def _fast_tier_guard(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> None:
+    if os.environ.get("QUAD_TEST_TIER") != "fast" or request.node.get_closest_marker("ros"):
+        return
+    import subprocess
+
+    name = request.node.nodeid
+
+    def refuse(what: str) -> Any:
+        def raiser(*_args: Any, **_kwargs: Any) -> Any:
+            raise UnmarkedTestError(f"{name} {what}: mark it @pytest.mark.ros (and slow)")
+
+        return raiser
+
+    monkeypatch.setattr(subprocess.Popen, "__init__", refuse("starts a process"))
+    try:
+        import rclpy
+    except ImportError:
+        return
+    monkeypatch.setattr(rclpy, "init", refuse("starts DDS (rclpy.init)"))

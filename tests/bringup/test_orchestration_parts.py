@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from quad_bringup.domain import acquire_domain, graph_env
 from quad_bringup.metrics import clearance_m, flight_metrics, tracking_errors_m
@@ -72,6 +73,7 @@ def test_domain_locks_are_exclusive() -> None:
     again.release()
 
 
+@pytest.mark.ros
 def test_child_stop_escalates_from_sigint_to_sigterm(tmp_path: Path) -> None:
     # a child that ignores SIGINT (like a node stuck in a callback) is stopped by SIGTERM
     script = tmp_path / "stubborn.py"

@@ -628,6 +628,7 @@ def write_killed_bag(path: Path, flight: Flight, kill_at_s: float, torn_bytes: i
     return path
 
 
+@pytest.mark.slow
 def test_partial_bag_reports_what_is_there(obstacle_flight: Flight, tmp_path: Path) -> None:
     f = obstacle_flight
     bag = write_killed_bag(tmp_path / "killed", f, KILL_AT_S, torn_bytes=3000)
@@ -752,6 +753,8 @@ def _raw_run(bag: Path) -> dict[str, Any]:
     }
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_report_on_a_real_run_agrees_with_the_raw_messages(
     real_run: tuple[Path, dict[str, Any]], tmp_path: Path
 ) -> None:

@@ -66,6 +66,7 @@ def _fly(
     return worst, len(sim.collisions)
 
 
+@pytest.mark.slow
 def test_obstacle_plan_flown_open_loop(dragless: VehicleParams) -> None:
     spec = parse_mission("obstacle", load_catalog(), clearance_m=dragless.collision_radius_m)
     result = Planner(dragless).plan(spec, VehicleState.hover(), 0.0)

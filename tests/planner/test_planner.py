@@ -74,6 +74,7 @@ def _assert_good(result: PlanResult, spec: MissionSpec, planner: Planner) -> Non
     assert result.cost >= result.cost_bound * (1.0 - 1e-3)  # the bound is a bound
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("basis", BASES)
 @pytest.mark.parametrize("name", PAPER_MISSIONS)
 def test_every_basis_plans_every_paper_mission_with_ipopt(

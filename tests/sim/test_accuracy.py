@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import VehicleParams
@@ -13,6 +14,7 @@ from quad_sim.core import SimConfig, Simulation, hover_command
 from quad_sim.pilot import aggressive_reference
 
 
+@pytest.mark.slow
 def test_rk4_within_1_mm_of_solve_ivp_over_25_s_aggressive_flight(
     vehicle: VehicleParams, config: SimConfig
 ) -> None:
