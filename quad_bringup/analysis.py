@@ -191,7 +191,7 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
                 trajs[traj.start_stamp_s] = traj
             elif item.topic == topics.STATUS:
                 events.append(StatusEvent.from_json(msg.data))
-            elif item.topic == topics.MISSION:
+            elif item.topic in (topics.MISSION_ACCEPTED, topics.MISSION):  # older bags: raw
                 missions.append(str(msg.data))
             elif item.topic == topics.WIND:
                 wind_stamp.append(time_from_decoded(msg.header.stamp))

@@ -1,8 +1,9 @@
 """The orchestrator's own node: graph readiness, the mission request, and what it observes.
 
 It plays the user's part (``ros2 topic pub /quad/mission``), and it is an independent witness
-of the run: it counts every message on every topic of the contract, so the summary can compare
-what was published with what the recorder wrote.
+of the run: it counts every message on every topic of the contract but the request topics
+(``/quad/mission`` has the planner as its only subscriber), so the summary can compare what
+was published with what the recorder wrote.
 """
 
 from __future__ import annotations
@@ -74,6 +75,8 @@ class MonitorNode(Node):
             MultiDOFJointTrajectory, topics.TRAJECTORY, self._on_trajectory, convert.QOS_LATCHED
         )
         for name, type_name in topics.TOPIC_TYPES.items():
+            if name in topics.REQUEST_TOPICS:
+                continue  # the planner must be its only subscriber
             self.create_subscription(
                 message_class(type_name),
                 name,

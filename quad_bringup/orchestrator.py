@@ -158,7 +158,8 @@ def _expectations(record: bool) -> tuple[list[str], list[Any]]:
         Expectation(topics.STATE, 1, 2 + 1 + extra),  # lqr, planner, monitor (+ recorder)
         Expectation(topics.ACTUATOR_CMD, 1, 1 + 1 + extra),
         Expectation(topics.TRAJECTORY, 1, 1 + 1 + extra),  # lqr (+ sim gate), monitor
-        Expectation(topics.MISSION, 1, 1 + 1 + extra),  # planner, sim, monitor counter
+        Expectation(topics.MISSION, 1, 1),  # monitor -> planner, its only subscriber
+        Expectation(topics.MISSION_ACCEPTED, 1, 1 + 1 + extra),  # sim, monitor (+ recorder)
         Expectation(topics.CLOCK, 1, 1 + extra),
         Expectation(topics.STATUS, 3, 1 + 1 + extra),  # planner, sim, lqr -> sim, monitor
     ]
@@ -365,7 +366,7 @@ def _unmatched_by_recorder(monitor: Any, bag_dir: Path) -> dict[str, tuple[int, 
         summary = None  # being rewritten
     matched = summary.matched_publishers if summary is not None else {}
     out = {}
-    for name in topics.TOPIC_TYPES:
+    for name in topics.TOPIC_TYPES.keys() - topics.REQUEST_TOPICS:  # requests: not recorded
         graph = monitor.count_publishers(name)
         if matched.get(name, 0) < graph:
             out[name] = (matched.get(name, 0), graph)

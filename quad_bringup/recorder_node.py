@@ -9,9 +9,13 @@ What it does, and why:
 * **Topics**: the contract's topics (``quad_msgs_py.topics.TOPIC_TYPES``) are subscribed at
   start with the contract's QoS (``TOPIC_QOS``), so nothing early is missed and the latched
   (transient_local) trajectory, path and markers published before the recorder started are
-  still delivered on match. Every ``discovery_period_s`` the graph is scanned for other
-  topics matching ``topics_regex``, which are subscribed with a QoS adapted to their
-  publishers (rosbag2's rule: reliable / transient_local only if every publisher offers it).
+  still delivered on match. Request topics (``topics.REQUEST_TOPICS``: ``/quad/mission``)
+  are never subscribed: a second subscriber could be the one match ``ros2 topic pub --once``
+  waits for, and the planner would miss the request; the request texts are in the status
+  events and in ``/quad/mission/accepted``. Every ``discovery_period_s`` the graph is
+  scanned for other topics matching ``topics_regex``, which are subscribed with a QoS
+  adapted to their publishers (rosbag2's rule: reliable / transient_local only if every
+  publisher offers it).
 * **Offered QoS**: each topic's publishers' profiles (``get_publishers_info_by_topic``) go to
   the channel metadata and ``metadata.yaml``, so ``ros2 bag play`` and ``quad replay``
   re-offer them (latched stays latched).
@@ -195,7 +199,7 @@ class RecorderNode(Node):
         self.stop_reason = "shutdown"
 
         for name, msgtype in topics.TOPIC_TYPES.items():
-            if self._regex.search(name):
+            if self._regex.search(name) and name not in topics.REQUEST_TOPICS:
                 qos = TOPIC_QOS[name]
                 self._subscribe(name, msgtype, qos.reliability, qos.durability)
         self._discover()
@@ -256,6 +260,8 @@ class RecorderNode(Node):
         for name, types in self.get_topic_names_and_types():
             if not self._regex.search(name) or name in self._subs:
                 continue
+            if name in topics.REQUEST_TOPICS:
+                continue  # its addressee's alone; the requests are in the status events
             if len(types) != 1:
                 self.get_logger().warning(f"{name} has types {types}; recording {types[0]}")
             offers = self._refresh_offers(name)

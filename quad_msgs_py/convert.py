@@ -83,7 +83,9 @@ QOS_LATCHED = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
-#: Missions and status events: reliable, deep enough that a burst is not dropped.
+#: Missions and status events: reliable, deep enough that a burst is not dropped. Mission
+#: requests must stay VOLATILE: ``ros2 topic pub`` offers volatile (its ``default`` preset), and a
+#: transient_local reader does not match a volatile writer at all (requested > offered).
 QOS_EVENTS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=50,
@@ -92,6 +94,7 @@ QOS_EVENTS = QoSProfile(
 )
 TOPIC_QOS = {
     topics.MISSION: QOS_EVENTS,
+    topics.MISSION_ACCEPTED: QOS_LATCHED,
     topics.TRAJECTORY: QOS_LATCHED,
     topics.STATE: QOS_STREAM,
     topics.ACTUATOR_CMD: QOS_STREAM,

@@ -5,7 +5,12 @@ QoS profiles are rclpy objects and therefore live in :mod:`quad_msgs_py.convert`
 
 from typing import Final
 
+#: Mission requests (user -> planner). The planner is the ONLY subscriber: ``ros2 topic pub
+#: --once`` publishes as soon as one subscription matched (its ``-w 1``) on a volatile writer, so
+#: any other subscriber could be that first match and the planner would miss the request.
 MISSION: Final = "/quad/mission"
+#: The request text of each mission the planner accepted (planner -> sim, recorder), latched.
+MISSION_ACCEPTED: Final = "/quad/mission/accepted"
 TRAJECTORY: Final = "/quad/trajectory"
 STATE: Final = "/quad/state"
 ACTUATOR_CMD: Final = "/quad/actuator_cmd"
@@ -15,6 +20,10 @@ MARKERS: Final = "/quad/markers"
 WIND: Final = "/quad/wind"
 COLLISION: Final = "/quad/collision"
 CLOCK: Final = "/clock"
+
+#: Request topics: only their addressee subscribes (recorders and witnesses must not, see
+#: :data:`MISSION`); what was asked is on ``/quad/status`` and :data:`MISSION_ACCEPTED`.
+REQUEST_TOPICS: Final = frozenset({MISSION})
 
 #: World frame: ENU, z up (REP 103). Child frame of the vehicle: FLU (REP 103).
 WORLD_FRAME: Final = "world"
@@ -27,6 +36,7 @@ ROTOR_NAMES: Final = ("rotor_1_front", "rotor_2_back", "rotor_3_left", "rotor_4_
 #: Message types on each topic, as ``package/msg/Type`` strings.
 TOPIC_TYPES: Final = {
     MISSION: "std_msgs/msg/String",
+    MISSION_ACCEPTED: "std_msgs/msg/String",
     TRAJECTORY: "trajectory_msgs/msg/MultiDOFJointTrajectory",
     STATE: "nav_msgs/msg/Odometry",
     ACTUATOR_CMD: "sensor_msgs/msg/JointState",

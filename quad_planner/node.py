@@ -1,8 +1,11 @@
 """The planner node: missions in, checked optimal trajectories out (thin rclpy shell).
 
-Subscribes ``/quad/mission`` (std_msgs/String, YAML) and ``/quad/state``; publishes
-``/quad/trajectory`` (transient_local), ``/quad/planned_path``, ``/quad/markers`` and status
-events on ``/quad/status``. Planning runs in a worker thread so the node's other callbacks
+Subscribes ``/quad/mission`` (std_msgs/String, YAML; the planner is its only subscriber) and
+``/quad/state``; publishes ``/quad/trajectory`` (transient_local), ``/quad/planned_path``,
+``/quad/markers``, the text of each accepted request on ``/quad/mission/accepted`` (latched,
+for the sim and the recorder) and status events on ``/quad/status``. Every request is
+answered exactly once, ``accepted`` or ``rejected``, naming it by text and digest
+(:mod:`quad_msgs_py.requests`). Planning runs in a worker thread so the node's other callbacks
 (state, reached detection) keep running; one plan at a time, and a mission that arrives while
 planning replaces any queued one. A rejected or failed request leaves the current plan in force.
 
@@ -19,6 +22,7 @@ from __future__ import annotations
 import signal
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -31,7 +35,7 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from quad_msgs_py import convert, topics
+from quad_msgs_py import convert, requests, topics
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.mission import Cylinder, MissionSpec, Shaft, Sphere, load_catalog, parse_mission
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
@@ -95,7 +99,13 @@ class PlannerNode(Node):
         self.path_pub = self.create_publisher(Path, topics.PLANNED_PATH, convert.QOS_LATCHED)
         self.marker_pub = self.create_publisher(MarkerArray, topics.MARKERS, convert.QOS_LATCHED)
         self.status_pub = self.create_publisher(String, topics.STATUS, convert.QOS_EVENTS)
-        self.create_subscription(String, topics.MISSION, self._on_mission, convert.QOS_EVENTS)
+        self.accepted_pub = self.create_publisher(
+            String, topics.MISSION_ACCEPTED, convert.TOPIC_QOS[topics.MISSION_ACCEPTED]
+        )
+        self._ledger = requests.RequestLedger()
+        # two parameters: rclpy passes the message info too (rclpy's stubs say one)
+        on_mission: Callable[..., None] = self._on_mission
+        self.create_subscription(String, topics.MISSION, on_mission, convert.QOS_EVENTS)
         self.create_subscription(Odometry, topics.STATE, self._on_state, convert.QOS_STREAM)
         self._worker = threading.Thread(target=self._work, name="planner", daemon=True)
         self._worker.start()
@@ -120,15 +130,32 @@ class PlannerNode(Node):
         else:
             self.get_logger().info(text)
 
-    def _on_mission(self, msg: String) -> None:
+    def _on_mission(self, msg: String, info: Any) -> None:
+        """One request, one answer (``info``: rclpy's message info, for :mod:`requests`)."""
+        request = requests.request_fields(msg.data)
+        key = requests.sample_key(info, request["request_sha256"])
+        with self._lock:
+            first = self._ledger.first_time(key)
+        if not first:
+            self.get_logger().warning(
+                f"request {request['request_sha256']} delivered again: already answered"
+            )
+            return
         try:
             spec = parse_mission(
                 msg.data, self.catalog, clearance_m=self.vehicle.collision_radius_m
             )
         except MissionError as exc:
-            self._status("rejected", "", str(exc))
+            self._status("rejected", "", str(exc), **request)
             return
-        self._status("accepted", spec.name, goal=list(spec.goal_w_m), horizon_s=spec.horizon_s)
+        self.accepted_pub.publish(convert.mission_to_msg(msg.data))
+        self._status(
+            "accepted",
+            spec.name,
+            goal=list(spec.goal_w_m),
+            horizon_s=spec.horizon_s,
+            **request,
+        )
         with self._wake:
             self._queued = spec
             self._wake.notify()

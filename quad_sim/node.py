@@ -3,9 +3,10 @@
 ``python -m quad_sim.node [--ros-args -p name:=value ...]``; every key of ``config/sim.yaml``
 is a parameter (plus ``vehicle_file``). Topics (DESIGN.md section 4):
 
-* in: ``/quad/actuator_cmd`` (JointState, rotor speeds), ``/quad/mission`` (String YAML: wind
-  and obstacles of the mission being flown), ``/quad/trajectory`` and ``/quad/status`` (only
-  to end the lockstep planning pause);
+* in: ``/quad/actuator_cmd`` (JointState, rotor speeds), ``/quad/mission/accepted`` (String
+  YAML, latched: the planner's copy of each request it accepted, for the wind and obstacles of
+  the mission being flown; the raw ``/quad/mission`` is the planner's alone),
+  ``/quad/trajectory`` and ``/quad/status`` (only to end the lockstep planning pause);
 * out: ``/clock``, ``/quad/state`` (Odometry), ``/quad/wind`` (Vector3Stamped, world frame,
   the wind at the vehicle), ``/quad/collision`` (PointStamped) and a ``collision``
   StatusEvent on ``/quad/status``.
@@ -14,7 +15,7 @@ is a parameter (plus ``vehicle_file``). Topics (DESIGN.md section 4):
 stamped ``t_k`` has arrived (the newest per stamp is kept). The sim starts paused at t = 0
 (``start_paused``) until the first command and the first mission message have arrived; after
 each mission message it stays paused until a new trajectory arrives or the planner publishes
-``rejected``/``failed`` (planning takes no sim time). While it waits it re-publishes
+``failed`` (planning takes no sim time). While it waits it re-publishes
 ``/clock`` and the state every ``paused_republish_period_s`` of wall time and logs why
 (throttled). Each tick is integrated in ``state_rate / control_rate`` chunks, publishing
 ``/clock(t)`` then ``state(t)`` and the wind after each chunk.
@@ -25,8 +26,9 @@ first command arrives the vehicle waits on the pad at t = 0 (state and ``/clock`
 every ``paused_republish_period_s``), so the LQR's first command, which it sends on the first
 state, starts the clock; flying open loop while the controller starts would tumble it.
 
-A mission message sets the wind and obstacles once its plan arrives (a rejected or failed
-mission leaves the previous one in force); the ``mission`` parameter sets them from t = 0.
+An accepted mission sets the wind and obstacles once its plan arrives (a failed one, like a
+rejected request, which never reaches the sim, leaves the previous one in force); the
+``mission`` parameter sets them from t = 0.
 """
 
 from __future__ import annotations
@@ -113,7 +115,9 @@ class SimNode(Node):
         self.create_subscription(
             JointState, topics.ACTUATOR_CMD, self._on_command, qos[topics.ACTUATOR_CMD]
         )
-        self.create_subscription(String, topics.MISSION, self._on_mission, qos[topics.MISSION])
+        self.create_subscription(
+            String, topics.MISSION_ACCEPTED, self._on_mission, qos[topics.MISSION_ACCEPTED]
+        )
         self.create_subscription(
             MultiDOFJointTrajectory,
             topics.TRAJECTORY,
@@ -261,7 +265,8 @@ class SimNode(Node):
             event = convert.status_from_msg(msg)
         except ValueError:
             return
-        if event.source == SOURCE or event.event not in ("rejected", "failed"):
+        # "rejected" is never about a mission of ours: only accepted requests reach the sim
+        if event.source == SOURCE or event.event != "failed":
             return
         pending = self.pending_mission
         if pending is not None and event.mission and event.mission != pending.name:
@@ -302,7 +307,7 @@ class SimNode(Node):
         if self.awaiting_plan:
             return (
                 f"paused at t={self.sim.time_s:.3f} s for planning: waiting for "
-                f"{topics.TRAJECTORY} or a rejected/failed status"
+                f"{topics.TRAJECTORY} or a failed status"
             )
         if self.tick not in self.commands:
             t_k = self.tick * self.cfg.control_period_s

@@ -72,8 +72,8 @@ def fly(context: Any, mission: str, profile: str, seed: int = 0) -> User:
         executor.add_node(node)
     try:
         deadline = time.monotonic() + 30.0
-        # the planner and the sim both subscribe to missions: send once both are matched
-        while user.mission_pub.get_subscription_count() < 2 and time.monotonic() < deadline:
+        # the planner alone subscribes to requests (the sim gets its latched accepted copy)
+        while user.mission_pub.get_subscription_count() < 1 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         user.mission_pub.publish(convert.mission_to_msg(mission))
         deadline = time.monotonic() + 240.0

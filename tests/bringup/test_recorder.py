@@ -28,6 +28,7 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
+from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -37,7 +38,11 @@ from quad_msgs_py import convert, topics
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent, VehicleState
 
 REPO = Path(__file__).resolve().parents[2]
-LATCHED = (topics.TRAJECTORY, topics.PLANNED_PATH, topics.MARKERS)
+LATCHED = (topics.TRAJECTORY, topics.PLANNED_PATH, topics.MARKERS, topics.MISSION_ACCEPTED)
+#: What the recorder records: the contract but the request topics (the planner's alone).
+RECORDED_TYPES = {
+    name: kind for name, kind in topics.TOPIC_TYPES.items() if name not in topics.REQUEST_TOPICS
+}
 STREAM_COUNT = 5
 
 
@@ -74,7 +79,7 @@ def graph_samples() -> dict[str, Any]:
     collision.header.stamp = convert.time_to_msg(0.7)
     collision.point.x = 3.0
     return {
-        topics.MISSION: convert.mission_to_msg("name: well"),
+        topics.MISSION_ACCEPTED: convert.mission_to_msg("name: well"),
         topics.TRAJECTORY: convert.trajectory_to_msg(traj),
         topics.STATE: convert.state_to_msg(state),
         topics.ACTUATOR_CMD: convert.command_to_msg(
@@ -100,8 +105,10 @@ def _spin_until(executor: SingleThreadedExecutor, done: Any, timeout_s: float, w
 
 def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path) -> None:
     samples = graph_samples()
-    assert set(samples) == set(topics.TOPIC_TYPES)
+    assert set(samples) == set(RECORDED_TYPES)
     talker = Node("graph_talker", context=ros_context)
+    # a request publisher, as `ros2 topic pub` is: the recorder must not subscribe to it
+    request_pub = talker.create_publisher(String, topics.MISSION, convert.TOPIC_QOS[topics.MISSION])
     pubs = {
         name: talker.create_publisher(type(msg), name, convert.TOPIC_QOS[name])
         for name, msg in samples.items()
@@ -150,6 +157,7 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
             10.0,
             f"{expected} received",
         )
+        assert request_pub.get_subscription_count() == 0
         summary = recorder.finalize("test")
     finally:
         executor.shutdown()
@@ -163,7 +171,7 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
 
     info = bagio.bag_info(bag_dir)
     assert not info.partial and info.counts == expected
-    assert info.types == topics.TOPIC_TYPES
+    assert info.types == RECORDED_TYPES
     for name in samples:
         (offer,) = info.topic(name).offered_qos
         assert offer.durability == ("transient_local" if name in LATCHED else "volatile")
@@ -172,7 +180,7 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
     # Reader 1: rosbags (rosbag2 directory reader), raw bytes.
     with Reader(bag_dir) as reader:
         assert {c.topic: c.msgcount for c in reader.connections} == expected
-        assert {c.topic: c.msgtype for c in reader.connections} == topics.TOPIC_TYPES
+        assert {c.topic: c.msgtype for c in reader.connections} == RECORDED_TYPES
         got: dict[str, list[bytes]] = {name: [] for name in samples}
         for conn, _, data in reader.messages():
             got[conn.topic].append(bytes(data))
@@ -192,7 +200,7 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for schema, channel, message, msg in reader.iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-            assert schema is not None and schema.name == topics.TOPIC_TYPES[channel.topic]
+            assert schema is not None and schema.name == RECORDED_TYPES[channel.topic]
             assert message.data in wire[channel.topic]
             if channel.topic == topics.STATE:
                 assert message.publish_time == 500_000_000  # the header stamp

@@ -226,7 +226,7 @@ def flight_messages(flight: Flight) -> Iterator[tuple[str, float, Any]]:
     from quad_msgs_py.types import ActuatorCommand
 
     out: list[tuple[str, float, Any]] = []
-    out.append((topics.MISSION, 0.0, convert.mission_to_msg(flight.mission_text)))
+    out.append((topics.MISSION_ACCEPTED, 0.0, convert.mission_to_msg(flight.mission_text)))
     out.append((topics.TRAJECTORY, 0.0, convert.trajectory_to_msg(flight.traj)))
     for _ in range(3):  # the paused sim re-publishes state(0) until it starts
         out.append(

@@ -120,7 +120,8 @@ def test_bag_is_read_by_two_independent_readers(runs: dict) -> None:  # type: ig
             if c.topic == topics.STATE
         )
     assert first_state.child_frame_id == "base_link" and first_state.header.frame_id == "world"
-    expected = {t for t in topics.TOPIC_TYPES if t != topics.COLLISION}  # no collision, no message
+    # no collision, no message; requests are the planner's alone (their text is in the status)
+    expected = {t for t in topics.TOPIC_TYPES if t != topics.COLLISION} - topics.REQUEST_TOPICS
     assert expected <= set(counts), set(counts)
     for topic in expected:
         assert types[topic] == topics.TOPIC_TYPES[topic]
@@ -130,7 +131,8 @@ def test_bag_is_read_by_two_independent_readers(runs: dict) -> None:  # type: ig
     assert mcap_counts == counts
     for topic, c in summary["message_counts"].items():
         assert counts[topic] == c["recorded"]
-    assert counts[topics.TRAJECTORY] == 1 and counts[topics.MISSION] == 1
+    assert counts[topics.TRAJECTORY] == 1 and counts[topics.MISSION_ACCEPTED] == 1
+    assert topics.MISSION not in counts
     assert counts[topics.ACTUATOR_CMD] >= 10 * 15  # 10 Hz over the 15 s horizon
 
 
@@ -154,7 +156,7 @@ def test_same_seed_gives_identical_recorded_payloads(runs: dict, tmp_path: Path)
         return out
 
     a, b = payloads(first), payloads(tmp_path / "again")
-    for topic in (topics.TRAJECTORY, topics.PLANNED_PATH, topics.MARKERS, topics.MISSION):
+    for topic in (topics.TRAJECTORY, topics.PLANNED_PATH, topics.MARKERS, topics.MISSION_ACCEPTED):
         assert a[topic] == b[topic], topic
     for topic in (topics.STATE, topics.ACTUATOR_CMD, topics.WIND):
         n = min(len(a[topic]), len(b[topic]))
@@ -285,4 +287,4 @@ def test_serve_takes_missions_from_another_process(tmp_path: Path) -> None:
     from quad_bringup.bagio import bag_info
 
     info = bag_info(tmp_path / "bag")
-    assert info.counts[topics.MISSION] == 2 and info.counts[topics.TRAJECTORY] == 2
+    assert info.counts[topics.MISSION_ACCEPTED] == 2 and info.counts[topics.TRAJECTORY] == 2

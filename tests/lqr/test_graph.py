@@ -52,7 +52,9 @@ def test_lockstep_flight_with_the_sim_node(ros_context: Any) -> None:
 
     node = Node("lqr_graph_test", context=ros_context)
     qos = convert.TOPIC_QOS
-    mission_pub = node.create_publisher(String, topics.MISSION, qos[topics.MISSION])
+    mission_pub = node.create_publisher(
+        String, topics.MISSION_ACCEPTED, qos[topics.MISSION_ACCEPTED]
+    )
     traj_pub = node.create_publisher(
         MultiDOFJointTrajectory, topics.TRAJECTORY, qos[topics.TRAJECTORY]
     )
@@ -85,7 +87,7 @@ def test_lockstep_flight_with_the_sim_node(ros_context: Any) -> None:
     try:
         assert spin_until(
             lambda: (
-                node.count_subscribers(topics.MISSION) >= 1
+                node.count_subscribers(topics.MISSION_ACCEPTED) >= 1
                 and node.count_subscribers(topics.TRAJECTORY) >= 2  # sim (gate) and lqr
                 and node.count_publishers(topics.ACTUATOR_CMD) >= 1
                 and bool(states)

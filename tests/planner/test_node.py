@@ -14,11 +14,12 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from quad_msgs_py import convert, topics
+from quad_msgs_py import convert, requests, topics
 from quad_msgs_py.types import VehicleState
 from quad_planner.node import PlannerNode
 
@@ -146,3 +147,73 @@ def test_infeasible_request_fails_with_a_reason(ros_context: Any) -> None:
         executor.shutdown()
         planner.destroy_node()
         harness.destroy_node()
+
+
+def test_each_request_is_answered_once_naming_it_and_accepted_ones_are_latched(
+    ros_context: Any,
+) -> None:
+    """Answers carry the request's text and digest; a redelivered sample is not answered
+    again; a latched (transient_local) request from before the planner started is never
+    delivered to it (the request subscription is volatile), so a restart answers nothing old."""
+    early = Node("early_user", context=ros_context)
+    latched_request = QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+    )
+    early_pub = early.create_publisher(String, topics.MISSION, latched_request)
+    early_pub.publish(convert.mission_to_msg("name: well"))  # before any planner exists
+    planner = PlannerNode(context=ros_context)
+    harness = Harness(context=ros_context)
+    accepted: list[str] = []
+    harness.create_subscription(
+        String,
+        topics.MISSION_ACCEPTED,
+        lambda m: accepted.append(m.data),
+        convert.TOPIC_QOS[topics.MISSION_ACCEPTED],
+    )
+    executor = MultiThreadedExecutor(num_threads=3, context=ros_context)
+    for node in (early, planner, harness):
+        executor.add_node(node)
+    try:
+        assert _spin_until(
+            executor,
+            lambda: (
+                harness.mission_pub.get_subscription_count() > 0
+                and early_pub.get_subscription_count() > 0
+            ),
+            10,
+        )
+        executor.spin_once(timeout_sec=0.5)
+        assert harness.events == []  # the latched request of before is not delivered
+        good, bad = "{goal: [1.0, 0.0, 1.0], horizon: 6}", "{goal: [1, 2], horizon: 5}"
+        harness.state_pub.publish(convert.state_to_msg(VehicleState.hover()))
+        harness.mission_pub.publish(convert.mission_to_msg(good))
+        harness.mission_pub.publish(convert.mission_to_msg(bad))
+        assert _spin_until(executor, lambda: {"accepted", "rejected"} <= set(harness.kinds()), 10)
+        answers = {e["event"]: e for e in harness.events}
+        assert answers["accepted"]["request"] == good
+        assert answers["accepted"]["request_sha256"] == requests.request_digest(good)
+        assert answers["rejected"]["request"] == bad
+        assert answers["rejected"]["request_sha256"] == requests.request_digest(bad)
+        assert _spin_until(executor, lambda: accepted == [good], 5), accepted
+        # the same sample delivered again (same writer stamp and sequence number): no answer
+        info = {"source_timestamp": 1_000_000_007, "publication_sequence_number": 3}
+        planner._on_mission(String(data=bad), info)
+        planner._on_mission(String(data=bad), info)
+        # a long request: the answer carries its first 200 characters and the full digest
+        long = "{goal: [1.0, 0.0, 1.0], horizon: 6, basis: " + "x" * 300 + "}"
+        harness.mission_pub.publish(convert.mission_to_msg(long))
+        executor.spin_once(timeout_sec=0.5)
+        assert _spin_until(executor, lambda: harness.kinds().count("rejected") == 3, 10)
+        executor.spin_once(timeout_sec=0.5)
+        rejected = [e for e in harness.events if e["event"] == "rejected"]
+        assert [e["request_sha256"] for e in rejected] == [
+            requests.request_digest(t) for t in (bad, bad, long)
+        ]
+        assert rejected[2]["request"] == long[: requests.REQUEST_TEXT_CHARS]
+        assert rejected[2]["request_chars"] == len(long)
+        assert harness.kinds().count("accepted") == 1 and accepted == [good]
+        assert _spin_until(executor, lambda: "planned" in harness.kinds(), 60), harness.events
+    finally:
+        executor.shutdown()
+        for node in (early, planner, harness):
+            node.destroy_node()

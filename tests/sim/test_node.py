@@ -50,7 +50,9 @@ class Driver(Node):
         )
         self.create_subscription(String, topics.STATUS, self._on_status, qos[topics.STATUS])
         self.cmd_pub = self.create_publisher(JointState, topics.ACTUATOR_CMD, qos[topics.STATE])
-        self.mission_pub = self.create_publisher(String, topics.MISSION, qos[topics.MISSION])
+        self.mission_pub = self.create_publisher(
+            String, topics.MISSION_ACCEPTED, qos[topics.MISSION_ACCEPTED]
+        )
         self.status_pub = self.create_publisher(String, topics.STATUS, qos[topics.STATUS])
         self.traj_pub = self.create_publisher(
             MultiDOFJointTrajectory, topics.TRAJECTORY, qos[topics.TRAJECTORY]
@@ -130,12 +132,17 @@ def test_lockstep_pauses_ticks_and_matches_the_core(graph: Any) -> None:
     driver.command(0.0, cmd0)  # ... so this one is held over [0, 0.1)
     spin_for(ex, 0.3)
     assert driver.latest_clock() == 0.0  # still waiting for the first mission
-    # A mission pauses for planning; the planner's rejection ends the pause.
+    # An accepted mission pauses for planning; a rejection (never about an accepted mission)
+    # does not end the pause, the planner's failure does.
     driver.mission_pub.publish(String(data="vertical"))
     spin_for(ex, 0.3)
     assert driver.latest_clock() == 0.0
-    rejected = StatusEvent("rejected", "vertical", source="quad_planner", reason="test")
+    rejected = StatusEvent("rejected", "", source="quad_planner", reason="another request")
     driver.status_pub.publish(convert.status_to_msg(rejected))
+    spin_for(ex, 0.3)
+    assert driver.latest_clock() == 0.0
+    failed = StatusEvent("failed", "vertical", source="quad_planner", reason="test")
+    driver.status_pub.publish(convert.status_to_msg(failed))
     assert spin_until(ex, lambda: driver.latest_clock() >= 0.1 - 1e-9)
     spin_for(ex, 0.3)
     # Exactly one tick: it waits for the command stamped 0.1 s.
