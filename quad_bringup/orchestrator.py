@@ -36,6 +36,7 @@ from quad_msgs_py.vehicle import load_vehicle
 
 REPO_DIR = Path(__file__).resolve().parent.parent
 BAGS_DIR = REPO_DIR / "bags"
+FASTDDS_PROFILES = REPO_DIR / "config" / "fastdds_profiles.xml"
 READY_TIMEOUT_S = 60.0
 GRAPH_SETTLE_S = 0.2
 END_GRACE_S = 0.3
@@ -190,6 +191,8 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
     run_dir = Path(tempfile.mkdtemp(prefix=f"quad-{label}-"))
     lock = acquire_domain()
     env = graph_env(lock.domain_id)
+    # frequent participant announcements: a new process (`ros2 topic pub`) finds the graph fast
+    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
     children = _children(opts, opts.mission, run_dir, bag_dir, env)
     result = RunResult(
         False, "error", label, opts.profile, opts.seed, str(bag_dir) if bag_dir else None, 0.0

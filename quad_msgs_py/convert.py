@@ -43,6 +43,7 @@ from quad_msgs_py.decode import (
 )
 
 __all__ = [
+    "QOS_ACCEPTED",
     "QOS_EVENTS",
     "QOS_LATCHED",
     "QOS_STREAM",
@@ -92,9 +93,18 @@ QOS_EVENTS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+#: Accepted requests (planner -> sim, recorder): latched so a late reader gets the mission in
+#: force (the newest of the last 10), and 10 deep so a burst of requests does not overwrite
+#: one before the recorder acknowledged it (reliable KEEP_LAST drops unacknowledged samples).
+QOS_ACCEPTED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 TOPIC_QOS = {
     topics.MISSION: QOS_EVENTS,
-    topics.MISSION_ACCEPTED: QOS_LATCHED,
+    topics.MISSION_ACCEPTED: QOS_ACCEPTED,
     topics.TRAJECTORY: QOS_LATCHED,
     topics.STATE: QOS_STREAM,
     topics.ACTUATOR_CMD: QOS_STREAM,

@@ -164,6 +164,7 @@ class Delivery:
     answers: dict[int, int]
     sender_codes: list[int]
     send_wall_s: float
+    events: list[dict[str, Any]]
 
     @property
     def answered(self) -> int:
@@ -183,8 +184,13 @@ def deliver(
     settle_s: float = 5.0,
     extra_args: tuple[str, ...] = (),
     mixed: bool = True,
+    parallel: int = 1,
 ) -> Delivery:
-    """Send ``count`` requests back to back, each from a new process, and count the answers."""
+    """Send ``count`` requests back to back, each from a new process, and count the answers.
+
+    ``parallel`` > 1 starts the senders in waves of that many processes at once (one new
+    process per request still; more discovery traffic at a time, less wall time).
+    """
     tally = Tally()
     listener = StatusListener(domain_id, tally)
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
@@ -197,12 +203,18 @@ def deliver(
             time.sleep(0.05)
         time.sleep(0.5)  # the listener's subscription matched the status publishers
         t0 = time.monotonic()
-        for text in texts:
-            argv = sender_argv(text, sender) + list(extra_args)
-            done = subprocess.run(
-                argv, check=False, cwd=REPO, env=env, capture_output=True, timeout=60
-            )
-            codes.append(done.returncode)
+        for start in range(0, count, parallel):
+            wave = [
+                subprocess.Popen(
+                    sender_argv(text, sender) + list(extra_args),
+                    cwd=REPO,
+                    env=env,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+                for text in texts[start : start + parallel]
+            ]
+            codes.extend(proc.wait(timeout=60) for proc in wave)
         send_wall_s = time.monotonic() - t0
         deadline = time.monotonic() + settle_s
         while time.monotonic() < deadline:
@@ -212,7 +224,7 @@ def deliver(
         time.sleep(0.5)  # a late duplicate would show up here
     finally:
         listener.close()
-    return Delivery(texts, dict(tally.answers(texts, match)), codes, send_wall_s)
+    return Delivery(texts, dict(tally.answers(texts, match)), codes, send_wall_s, tally.events)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -222,6 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sender", choices=("mirror", "ros2"), default="mirror")
     p.add_argument("--match", choices=("digest", "goal"), default="digest")
     p.add_argument("--all-valid", action="store_true", help="no malformed requests")
+    p.add_argument("--parallel", type=int, default=1, help="senders started at once")
     p.add_argument("extra", nargs="*", help="extra sender arguments, after --")
     args = p.parse_args(argv)
     if args.sender == "ros2" and shutil.which("ros2") is None:
@@ -242,6 +255,7 @@ def main(argv: list[str] | None = None) -> int:
             match=args.match,
             extra_args=tuple(args.extra),
             mixed=not args.all_valid,
+            parallel=args.parallel,
         )
     finally:
         if serve is not None:

@@ -1,6 +1,6 @@
 """Child process of the serve test: plays ``ros2 topic pub --once /quad/mission ...``.
 
-Usage: python -m tests.bringup.send_mission 'YAML' ; waits until a subscriber matched, publishes
+Usage: python -m tests.bringup.send_mission 'YAML' ; waits until the planner matched, publishes
 once, and then prints every /quad/status event as a JSON line until the event named in
 ``--until`` (default reached) or failed/rejected arrives, or 60 s pass.
 """
@@ -23,9 +23,8 @@ def main() -> int:
     parser.add_argument("mission")
     parser.add_argument("--until", default="reached")
     parser.add_argument("--timeout", type=float, default=60.0)
-    # planner, sim, recorder and the orchestrator's monitor all subscribe to missions; with
-    # fewer matched the planner may not have matched yet (as with `ros2 topic pub --once`)
-    parser.add_argument("--subscribers", type=int, default=4)
+    # the planner is the only subscriber of /quad/mission (as `ros2 topic pub --once` waits)
+    parser.add_argument("--subscribers", type=int, default=1)
     args = parser.parse_args()
     rclpy.init()
     node = rclpy.create_node("mission_sender")
