@@ -191,7 +191,7 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
     run_dir = Path(tempfile.mkdtemp(prefix=f"quad-{label}-"))
     lock = acquire_domain()
     env = graph_env(lock.domain_id)
-    # frequent participant announcements: a new process (`ros2 topic pub`) finds the graph fast
+    # a new one-shot process (`ros2 topic pub --once`) finds the graph fast and is not lost
     env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
     children = _children(opts, opts.mission, run_dir, bag_dir, env)
     result = RunResult(
