@@ -36,6 +36,7 @@ from quad_msgs_py.vehicle import load_vehicle
 
 REPO_DIR = Path(__file__).resolve().parent.parent
 BAGS_DIR = REPO_DIR / "bags"
+FASTDDS_PROFILES = REPO_DIR / "config" / "fastdds_profiles.xml"
 READY_TIMEOUT_S = 60.0
 GRAPH_SETTLE_S = 0.2
 END_GRACE_S = 0.3
@@ -158,7 +159,8 @@ def _expectations(record: bool) -> tuple[list[str], list[Any]]:
         Expectation(topics.STATE, 1, 2 + 1 + extra),  # lqr, planner, monitor (+ recorder)
         Expectation(topics.ACTUATOR_CMD, 1, 1 + 1 + extra),
         Expectation(topics.TRAJECTORY, 1, 1 + 1 + extra),  # lqr (+ sim gate), monitor
-        Expectation(topics.MISSION, 1, 1 + 1 + extra),  # planner, sim, monitor counter
+        Expectation(topics.MISSION, 1, 1),  # monitor -> planner, its only subscriber
+        Expectation(topics.MISSION_ACCEPTED, 1, 1 + 1 + extra),  # sim, monitor (+ recorder)
         Expectation(topics.CLOCK, 1, 1 + extra),
         Expectation(topics.STATUS, 3, 1 + 1 + extra),  # planner, sim, lqr -> sim, monitor
     ]
@@ -189,6 +191,8 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
     run_dir = Path(tempfile.mkdtemp(prefix=f"quad-{label}-"))
     lock = acquire_domain()
     env = graph_env(lock.domain_id)
+    # a new one-shot process (`ros2 topic pub --once`) finds the graph fast and is not lost
+    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
     children = _children(opts, opts.mission, run_dir, bag_dir, env)
     result = RunResult(
         False, "error", label, opts.profile, opts.seed, str(bag_dir) if bag_dir else None, 0.0
@@ -365,7 +369,7 @@ def _unmatched_by_recorder(monitor: Any, bag_dir: Path) -> dict[str, tuple[int, 
         summary = None  # being rewritten
     matched = summary.matched_publishers if summary is not None else {}
     out = {}
-    for name in topics.TOPIC_TYPES:
+    for name in topics.TOPIC_TYPES.keys() - topics.REQUEST_TOPICS:  # requests: not recorded
         graph = monitor.count_publishers(name)
         if matched.get(name, 0) < graph:
             out[name] = (matched.get(name, 0), graph)

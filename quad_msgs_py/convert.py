@@ -43,6 +43,7 @@ from quad_msgs_py.decode import (
 )
 
 __all__ = [
+    "QOS_ACCEPTED",
     "QOS_EVENTS",
     "QOS_LATCHED",
     "QOS_STREAM",
@@ -83,15 +84,27 @@ QOS_LATCHED = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
-#: Missions and status events: reliable, deep enough that a burst is not dropped.
+#: Missions and status events: reliable, deep enough that a burst is not dropped. Mission
+#: requests must stay VOLATILE: ``ros2 topic pub`` offers volatile (its ``default`` preset), and a
+#: transient_local reader does not match a volatile writer at all (requested > offered).
 QOS_EVENTS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=50,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+#: Accepted requests (planner -> sim, recorder): latched so a late reader gets the mission in
+#: force (the newest of the last 10), and 10 deep so a burst of requests does not overwrite
+#: one before the recorder acknowledged it (reliable KEEP_LAST drops unacknowledged samples).
+QOS_ACCEPTED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 TOPIC_QOS = {
     topics.MISSION: QOS_EVENTS,
+    topics.MISSION_ACCEPTED: QOS_ACCEPTED,
     topics.TRAJECTORY: QOS_LATCHED,
     topics.STATE: QOS_STREAM,
     topics.ACTUATOR_CMD: QOS_STREAM,

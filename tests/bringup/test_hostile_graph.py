@@ -33,6 +33,8 @@ from tests.bringup.hostile import TYPES, Fuzzer, catalogue
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 ENDS = {"reached", "failed", "collision"}
+#: Status sources of the graph's nodes (the fuzzer forges events from others).
+GRAPH_SOURCES = {"planner", "quad_sim", "quad_lqr"}
 
 
 class Watcher(Node):
@@ -47,11 +49,12 @@ class Watcher(Node):
         self.create_subscription(Clock, topics.CLOCK, self._on_clock, convert.QOS_STREAM)
 
     def _on_status(self, msg: String) -> None:
-        try:  # the hostile nodes publish junk on /quad/status too
+        try:  # the hostile nodes publish junk, and fake events, on /quad/status too
             event = convert.status_from_msg(msg)
         except ValueError:
             return
-        self.events.append(json.loads(event.to_json()))
+        if event.source in GRAPH_SOURCES:
+            self.events.append(json.loads(event.to_json()))
 
     def _on_clock(self, msg: Clock) -> None:
         self.clock_s = max(self.clock_s, convert.clock_from_msg(msg))
@@ -103,7 +106,7 @@ def test_every_hostile_case_is_refused_and_the_mission_still_flies(ros_context: 
         executor.add_node(node)
     hover = hover_command(load_vehicle())
     try:
-        assert _spin_until(executor, lambda: watcher.mission_pub.get_subscription_count() >= 2, 20)
+        assert _spin_until(executor, lambda: watcher.mission_pub.get_subscription_count() >= 1, 20)
         assert _spin_until(executor, lambda: pubs[topics.STATE].get_subscription_count() >= 2, 20)
         watcher.mission_pub.publish(convert.mission_to_msg("name: vertical"))
         assert _spin_until(executor, lambda: "planned" in watcher.kinds(), 60), watcher.events
@@ -167,7 +170,7 @@ def test_random_payloads_on_every_input_topic(ros_context: Any, tmp_path: Path) 
     fuzzed = [n for n in TYPES if n != topics.CLOCK] * 10 + [topics.CLOCK]
     recorder = nodes[-1]
     try:
-        assert _spin_until(executor, lambda: watcher.mission_pub.get_subscription_count() >= 3, 20)
+        assert _spin_until(executor, lambda: watcher.mission_pub.get_subscription_count() >= 1, 20)
         watcher.mission_pub.publish(convert.mission_to_msg("name: vertical"))
         assert _spin_until(executor, lambda: "planned" in watcher.kinds(), 60), watcher.events
         deadline = time.monotonic() + 6.0
