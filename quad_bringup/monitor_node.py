@@ -19,6 +19,7 @@ from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -148,7 +149,13 @@ class MonitorSession:
 
     def __init__(self, domain_id: int) -> None:
         self._context = rclpy.Context()
-        rclpy.init(context=self._context, domain_id=domain_id)
+        # no rclpy signal handlers: they would shut this context down from their own thread
+        # while the orchestrator spins it; the orchestrator handles SIGINT/SIGTERM itself
+        rclpy.init(
+            context=self._context,
+            domain_id=domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
         self.node = MonitorNode(context=self._context)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)

@@ -20,7 +20,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import yaml
@@ -31,6 +30,7 @@ from quad_bringup.metrics import flight_metrics
 from quad_bringup.processes import Child, ChildDiedError
 from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError, QuadError
+from quad_msgs_py.lifecycle import StopSignals
 from quad_msgs_py.mission import load_catalog, parse_mission
 from quad_msgs_py.vehicle import load_vehicle
 
@@ -195,12 +195,9 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
     )
     result.disturbances = opts.disturbances
 
-    interrupted: list[int] = []
-
-    def on_signal(signum: int, _frame: FrameType | None) -> None:
-        interrupted.append(signum)
-
-    old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    # SIGINT/SIGTERM only set a flag; the watch loop ends on it and the children are stopped
+    # in order (quad_msgs_py.lifecycle says why not rclpy's handlers)
+    stop = StopSignals().install()
     session = MonitorSession(lock.domain_id)
     monitor = session.node
 
@@ -210,7 +207,7 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
             session.spin_once(0.02)
             for child in children.values():
                 child.check_alive()
-            if interrupted:
+            if stop.requested:
                 raise _StopRunError
             if pred():
                 return True
@@ -280,8 +277,8 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         result.outcome = str(died)
         log(f"[quad] {died}\n{children[died.name].log_tail()}")
     except _StopRunError:
-        if interrupted:
-            result.outcome = f"interrupted by signal {interrupted[0]}"
+        if stop.requested:
+            result.outcome = f"interrupted by {stop.reason}"
             result.success = opts.serve
     finally:
         for role in STOP_ORDER:
@@ -296,8 +293,7 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         counts = dict(monitor.counts)
         session.close()
         lock.release()
-        for sig, handler in old_handlers.items():
-            signal.signal(sig, handler)
+        stop.restore()
     result.wall_time_s = time.monotonic() - started
     if spec is not None:
         from quad_sim.config import load_sim_config
@@ -462,6 +458,9 @@ def _parser(serve: bool) -> argparse.ArgumentParser:
 
 
 def main_run(argv: Sequence[str]) -> int:
+    # the run installs its own stop handlers; these keep a late signal (while the summary is
+    # printed, after the children are gone) from turning a finished run into a traceback
+    StopSignals().install()
     args = _parser(serve=False).parse_args(list(argv))
     opts = RunOptions(
         mission=args.mission,
@@ -491,6 +490,7 @@ def main_run(argv: Sequence[str]) -> int:
 
 
 def main_serve(argv: Sequence[str]) -> int:
+    StopSignals().install()  # as in main_run
     args = _parser(serve=True).parse_args(list(argv))
     opts = RunOptions(
         mission="",
@@ -506,5 +506,6 @@ def main_serve(argv: Sequence[str]) -> int:
     except QuadError as exc:
         print(f"quad serve: {exc}", file=sys.stderr)
         return 2
-    print(f"quad serve: stopped ({result.outcome}); bag {result.bag}")
+    codes = json.dumps(result.children)
+    print(f"quad serve: stopped ({result.outcome}); exit codes {codes}; bag {result.bag}")
     return 0 if result.success else 1

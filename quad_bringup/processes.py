@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from quad_msgs_py.errors import QuadError
+from quad_msgs_py.lifecycle import stop_signals_blocked
 
 STOP_SEQUENCE = ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0))
 
@@ -43,10 +44,13 @@ class Child:
         log = self.log_path.open("wb")
         cmd = [sys.executable, "-m", self.module, "--ros-args", *self.ros_args]
         # own process group: a Ctrl-C in the terminal reaches the orchestrator, which then
-        # stops the children in order (recorder last), instead of all of them at once
-        self.popen = subprocess.Popen(
-            cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
-        )
+        # stops the children in order (recorder last), instead of all of them at once.
+        # SIGINT/SIGTERM blocked until the node's handlers exist (quad_msgs_py.lifecycle):
+        # a stop during its imports waits for them instead of killing it half-started.
+        with stop_signals_blocked():
+            self.popen = subprocess.Popen(
+                cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
+            )
         log.close()
 
     @property

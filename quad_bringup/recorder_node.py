@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import importlib
 import re
-import signal
 import sys
 import time
 from collections.abc import Callable
@@ -53,18 +52,17 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-import rclpy
 import yaml
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from quad_bringup import bagio
 from quad_msgs_py import topics
 from quad_msgs_py.convert import TOPIC_QOS
-from quad_msgs_py.errors import ConfigError, QuadError
+from quad_msgs_py.errors import ConfigError
+from quad_msgs_py.node import run_node
 from quad_msgs_py.vehicle import CONFIG_DIR
 
 CONFIG_FILE = CONFIG_DIR / "recorder.yaml"
@@ -426,33 +424,10 @@ class RecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    # Record which signal stopped us; rclpy's own handlers (installed by init, chained to
-    # these) shut the context down, which ends spin.
-    caught: list[str] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, _frame: caught.append(signal.Signals(signum).name))
-    rclpy.init(args=args)
-    node: RecorderNode | None = None
-    code = 0
-    try:
-        node = RecorderNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except QuadError as exc:  # a bad bag_dir or parameter: say so, no traceback
-        print(f"quad_recorder: {exc}", file=sys.stderr)
-        code = 2
-    except Exception:
-        # A signal can shut the context down inside the executor's wait, which then raises
-        # RCLError ("context is not valid") instead of ExternalShutdownException.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.stop_reason = caught[0] if caught else "shutdown"
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    def note_reason(node: RecorderNode, reason: str) -> None:
+        node.stop_reason = reason  # which signal stopped the recording, in its summary
+
+    return run_node(RecorderNode, name="quad_recorder", args=args, on_stop=note_reason)
 
 
 if __name__ == "__main__":

@@ -7,19 +7,21 @@ rclpy's raw publish), so what subscribers receive is byte for byte what was reco
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import rclpy
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
 from quad_bringup import bagio, replay
 from quad_bringup.recorder_node import message_class
 from quad_msgs_py import topics
 from quad_msgs_py.convert import QOS_STREAM
+from quad_msgs_py.lifecycle import StopSignals
 
 _RELIABILITY = {
     "reliable": ReliabilityPolicy.RELIABLE,
@@ -63,12 +65,14 @@ class ReplayNode(Node):
         self.items = replay.schedule(messages, options.rate)
         self.published: dict[str, int] = dict.fromkeys(self._pubs, 0)
         self.passes = 0
+        #: True once the replay must end (a signal, or the context shut down by the caller)
+        self.stopping: Callable[[], bool] = lambda: not self.context.ok()
 
     def wait_for_subscribers(self, timeout_s: float) -> bool:
         """Wait until every publisher is matched by at least one subscription."""
         deadline = time.monotonic() + timeout_s
         pubs = list(self._pubs.values()) + ([self._clock_pub] if self._clock_pub else [])
-        while self.context.ok():
+        while not self.stopping():
             if all(p.get_subscription_count() > 0 for p in pubs):
                 return True
             if time.monotonic() >= deadline:
@@ -93,7 +97,7 @@ class ReplayNode(Node):
         for item in self.items:
             target = start + item.offset_s
             while True:
-                if not self.context.ok():
+                if self.stopping():
                     return False
                 now = time.monotonic()
                 if self._clock_pub is not None and now >= next_clock:
@@ -113,7 +117,7 @@ class ReplayNode(Node):
         try:
             while self.items and self.play_pass() and self.options.loop:
                 pass
-            if self.context.ok():
+            if not self.stopping():
                 for pub in self._pubs.values():  # reliable delivery of the tail before exit
                     pub.wait_for_all_acked(Duration(seconds=2.0))
         except Exception:
@@ -124,12 +128,19 @@ class ReplayNode(Node):
 
 
 def run(options: replay.ReplayOptions, info: bagio.BagInfo, chosen: list[bagio.TopicInfo]) -> int:
-    """``quad replay`` after argument checks: the ros2/examples node idiom around :meth:`play`."""
-    rclpy.init()
+    """``quad replay`` after argument checks: :meth:`play` until done or SIGINT/SIGTERM.
+
+    As in :func:`quad_msgs_py.node.run_node`: the signals set a flag that the play loop
+    checks, rclpy gets no signal handlers (which would shut the context down under a
+    publish), and the node and context are torn down in order; exit 0.
+    """
+    stop = StopSignals().install()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node: ReplayNode | None = None
     started = time.monotonic()
     try:
         node = ReplayNode(options, info, chosen)
+        node.stopping = lambda: stop.requested or not rclpy.ok()
         if options.wait_for_subscribers_s > 0.0 and not node.wait_for_subscribers(
             options.wait_for_subscribers_s
         ):
@@ -137,18 +148,13 @@ def run(options: replay.ReplayOptions, info: bagio.BagInfo, chosen: list[bagio.T
                 f"a topic has no subscriber after {options.wait_for_subscribers_s} s; playing"
             )
         if options.delay_s > 0.0:
-            time.sleep(options.delay_s)
+            stop.wait(options.delay_s)
         node.get_logger().info(
             f"replaying {len(node.items)} messages on {sorted(node.published)} from {info.path} "
             f"at rate {options.rate}" + (" (loop)" if options.loop else "")
         )
         started = time.monotonic()
         node.play()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():  # otherwise a publish raced the shutdown by Ctrl-C
-            raise
     finally:
         if node is not None:
             counts = ", ".join(f"{n}={c}" for n, c in sorted(node.published.items()))

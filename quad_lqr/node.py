@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -52,6 +52,7 @@ from quad_lqr.controller import TrackingController
 from quad_lqr.gains import load_profile, read_controller_config
 from quad_msgs_py import convert, topics
 from quad_msgs_py.errors import QuadError
+from quad_msgs_py.node import run_node
 from quad_msgs_py.types import ActuatorCommand, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 
@@ -381,22 +382,7 @@ def measure_tick_jitter(profile_name: str, rate_hz: float, duration_s: float) ->
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node: LqrNode | None = None
-    code = 0
-    try:
-        node = LqrNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except QuadError as exc:
-        print(f"quad_lqr: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(LqrNode, name="quad_lqr", args=args)
 
 
 if __name__ == "__main__":

@@ -16,16 +16,14 @@ the measured state itself).
 
 from __future__ import annotations
 
-import signal
 import threading
 import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -34,6 +32,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from quad_msgs_py import convert, topics
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.mission import Cylinder, MissionSpec, Shaft, Sphere, load_catalog, parse_mission
+from quad_msgs_py.node import run_node
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.config import load_node_defaults, load_planner_config
@@ -318,22 +317,13 @@ class PlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    # SIGTERM ends the spin like Ctrl-C does (rclpy's default handler covers SIGINT)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
-    node = None
-    try:
-        node = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=2)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # two threads: a mission or state callback never waits behind another one
+    return run_node(
+        PlannerNode,
+        name="quad_planner",
+        args=args,
+        make_executor=lambda: MultiThreadedExecutor(num_threads=2),
+    )
 
 
 if __name__ == "__main__":

@@ -36,12 +36,10 @@ import sys
 import time
 from typing import Any
 
-import rclpy
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -51,6 +49,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_msgs_py import convert, topics
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
+from quad_msgs_py.node import run_node
 from quad_msgs_py.types import StatusEvent
 from quad_msgs_py.vehicle import load_vehicle
 from quad_sim.collision import CollisionEvent
@@ -386,22 +385,7 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node: SimNode | None = None
-    code = 0
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except QuadError as exc:
-        print(f"quad_sim: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(SimNode, name="quad_sim", args=args)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,87 @@
+"""How a quad process stops: SIGINT and SIGTERM only set a flag (no rclpy here).
+
+Why not rclpy's own handlers: ``rclpy.init`` installs C-level handlers that, on SIGINT or
+SIGTERM, shut every context down *from another thread* (rclpy's deferred signal thread) and,
+for SIGINT, chain to Python's handler, which raises ``KeyboardInterrupt`` at whatever
+bytecode the main thread is running. The executor checks ``context.ok()`` and then builds a
+wait set on the context, and a callback publishes on it; a shutdown that lands in between
+makes ``spin()`` raise ``RCLError`` ("failed to initialize wait set: the given context is not
+valid", "Failed to publish: publisher's context is invalid") instead of
+``ExternalShutdownException``. The ros2/examples idiom (catch ``KeyboardInterrupt`` and
+``ExternalShutdownException``) lets that ``RCLError`` through: a traceback and exit code 1, a
+few times in a hundred stops under load. A ``KeyboardInterrupt`` raised inside
+``destroy_node`` or during imports is another way out.
+
+So a quad node initialises rclpy without signal handlers, and :class:`StopSignals` turns
+SIGINT/SIGTERM into a flag that the node's spin loop checks between callbacks; the context is
+shut down by the main thread after the node is destroyed, in order, and the process exits 0.
+
+Signals that arrive before the handlers exist (while Python imports rclpy, numpy, CasADi:
+seconds on a loaded machine) get the default action. :func:`stop_signals_blocked` closes that
+window for processes the orchestrator starts: they are spawned with SIGINT and SIGTERM
+blocked, the signal stays pending, and :meth:`StopSignals.install` unblocks it once the flag
+handler is in place.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import FrameType
+from typing import Any
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class StopSignals:
+    """SIGINT/SIGTERM -> :attr:`requested`; the first signal's name is :attr:`reason`."""
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+        self.reason: str | None = None
+        self._previous: dict[int, Any] = {}
+
+    def install(self) -> StopSignals:
+        """Install the flag handlers (main thread only), then unblock the stop signals."""
+        for sig in STOP_SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+        return self
+
+    def restore(self) -> None:
+        """Put the handlers that were there before :meth:`install` back."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+    def _handle(self, signum: int, _frame: FrameType | None) -> None:
+        self.request(signal.Signals(signum).name)
+
+    def request(self, reason: str) -> None:
+        """Ask for a stop (what a signal does); the first reason is kept."""
+        if self.reason is None:
+            self.reason = reason
+        self._event.set()
+
+    @property
+    def requested(self) -> bool:
+        return self._event.is_set()
+
+    def wait(self, timeout_s: float) -> bool:
+        """Sleep until a stop is requested or ``timeout_s`` has passed; True if requested."""
+        return self._event.wait(timeout_s)
+
+
+@contextmanager
+def stop_signals_blocked() -> Iterator[None]:
+    """Block SIGINT/SIGTERM in this thread meanwhile: children spawned inside inherit the mask.
+
+    A signal sent to this process meanwhile is delivered when the block ends.
+    """
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)

@@ -1,0 +1,77 @@
+"""``run_node``: the one ``main()`` of every quad node process (see :mod:`quad_msgs_py.lifecycle`).
+
+1. SIGINT/SIGTERM set a flag (:class:`~quad_msgs_py.lifecycle.StopSignals`), installed
+   before anything else and unblocked then (the orchestrator spawns nodes with them blocked).
+2. ``rclpy.init`` without rclpy's signal handlers: nothing shuts the context down behind
+   the executor's back.
+3. The node is built (a :class:`~quad_msgs_py.errors.QuadError`, e.g. a bad parameter or
+   config file, is printed and exits 2), then spun in steps of at most ``SPIN_STEP_S`` until
+   the flag is set: a signal is seen between two callbacks, within one step.
+4. In order: ``on_stop(node, reason)``, executor shutdown, ``destroy_node``, context shutdown;
+   exit 0. An exception out of a callback (a bug; the nodes guard their callbacks) is logged
+   with its traceback, the node is torn down the same way, and the exit code is 1.
+"""
+
+from __future__ import annotations
+
+import sys
+import traceback
+from collections.abc import Callable
+from typing import TypeVar
+
+import rclpy
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from quad_msgs_py.errors import QuadError
+from quad_msgs_py.lifecycle import StopSignals
+
+#: Longest wait of one spin step [s]: the bound on how long a signal waits to be seen
+#: when no callback is ready.
+SPIN_STEP_S = 0.05
+
+N = TypeVar("N", bound=Node)
+
+
+def run_node(
+    make_node: Callable[[], N],
+    *,
+    name: str,
+    args: list[str] | None = None,
+    make_executor: Callable[[], Executor] | None = None,
+    on_stop: Callable[[N, str], None] | None = None,
+) -> int:
+    """Build, spin and tear down one node; the process exit code (0 on SIGINT/SIGTERM)."""
+    stop = StopSignals().install()
+    if stop.requested:  # a signal was pending since the spawn
+        return 0
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node: N | None = None
+    executor: Executor | None = None
+    code = 0
+    try:
+        try:
+            node = make_node()
+        except QuadError as exc:  # a bad parameter or config file: say so, no traceback
+            print(f"{name}: {exc}", file=sys.stderr, flush=True)
+            return 2
+        executor = make_executor() if make_executor is not None else SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.requested:
+            executor.spin_once(timeout_sec=SPIN_STEP_S)
+            if not rclpy.ok():  # someone shut the context down on purpose
+                stop.request("shutdown")
+    except Exception:
+        print(f"{name}: a callback raised:\n{traceback.format_exc()}", file=sys.stderr, flush=True)
+        code = 1
+    finally:
+        # the flag handlers stay until the process exits: a second signal changes nothing
+        if node is not None and on_stop is not None:
+            on_stop(node, stop.reason or "shutdown")
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
