@@ -101,7 +101,11 @@ def _stop_all(
             proc.wait()
             code = None
         text = log.read_text(errors="replace") if log.exists() else ""
-        out.append(Stop(name, sigs[name].name, delays[name], started[name], code, text[-3000:]))
+        out.append(
+            Stop(
+                name, sigs[name].name, delays[name], started[name], doing[name], code, text[-3000:]
+            )
+        )
     return out
 
 
