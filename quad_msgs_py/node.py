@@ -8,13 +8,16 @@
    config file, is printed and exits 2), then spun in steps of at most ``SPIN_STEP_S`` until
    the flag is set: a signal is seen between two callbacks, within one step.
 4. In order: ``on_stop(node, reason)``, executor shutdown, ``destroy_node``, context shutdown;
-   exit 0. An exception out of a callback (a bug; the nodes guard their callbacks) is logged
-   with its traceback, the node is torn down the same way, and the exit code is 1.
+   exit 0 (without finalising the interpreter if a daemon thread is still in native code).
+   An exception out of a callback (a bug; the nodes guard their callbacks) is logged with its
+   traceback, the node is torn down the same way, and the exit code is 1.
 """
 
 from __future__ import annotations
 
+import os
 import sys
+import threading
 import traceback
 from collections.abc import Callable
 from typing import TypeVar
@@ -74,4 +77,11 @@ def run_node(
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    if threading.active_count() > 1:
+        # A daemon thread is still inside native code (the planner's worker in IPOPT, which
+        # cannot be interrupted): finalising the interpreter under it can crash (seen: SIGSEGV,
+        # SIGABRT at exit). Everything is torn down and flushed; leave without finalising.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     return code

@@ -39,6 +39,8 @@ from quad_planner.config import load_node_defaults, load_planner_config
 from quad_planner.planner import FlatPlan, Planner, PlanResult, StartFlat, predict_start
 
 STATE_WAIT_S = 10.0
+#: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
+WORKER_JOIN_S = 3.0
 NODE_DEFAULTS: dict[str, Any] = {
     "start_delay_s": 0.1,  # one control period: the sim holds time while we plan (lockstep)
     "backend": "ipopt",
@@ -106,6 +108,8 @@ class PlannerNode(Node):
 
     # --- callbacks ----------------------------------------------------------------------
     def _status(self, event: str, mission: str, reason: Any = None, **metrics: Any) -> None:
+        if self._stop:
+            return
         with self._lock:
             stamp = self._state.stamp_s if self._state is not None else 0.0
         status = StatusEvent(event, mission, stamp, "planner", reason, metrics)
@@ -236,6 +240,8 @@ class PlannerNode(Node):
         result: PlanResult = self.planner.plan(
             spec, state, start_stamp, self.backend, start_flat=start_flat
         )
+        if self._stop:  # stopped while solving: the node is going away
+            return
         if not result.ok or result.trajectory is None or result.plan is None:
             self._status("failed", spec.name, result.reason or "no plan", **result.metrics())
             return
@@ -313,6 +319,9 @@ class PlannerNode(Node):
         with self._wake:
             self._stop = True
             self._wake.notify()
+        # a plan under way finishes (it publishes nothing once stopped); an endless one is
+        # left to the process exit (quad_msgs_py.node.run_node)
+        self._worker.join(timeout=WORKER_JOIN_S)
         super().destroy_node()
 
 

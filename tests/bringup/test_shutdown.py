@@ -175,7 +175,8 @@ def serve_iteration(rng: random.Random, workdir: Path) -> list[Stop]:
     for line in stops[0].log.splitlines():
         if line.startswith("quad serve: stopped"):
             codes = json.loads(line.split("exit codes ", 1)[1].split("; bag ", 1)[0])
-            if any(code != 0 for code in codes.values()):
+            # None: stopped before that child was started
+            if any(code not in (0, None) for code in codes.values()):
                 stops[0].code = stops[0].code or 99  # a child did not exit 0
                 stops[0].log += f"\nchildren: {codes}"
     return stops
@@ -236,7 +237,8 @@ def main() -> int:
     if "ROS_DOMAIN_ID" not in os.environ:
         from quad_bringup.domain import acquire_domain
 
-        os.environ["ROS_DOMAIN_ID"] = str(acquire_domain().domain_id)
+        lock = acquire_domain()  # held until exit: no one else picks this domain meanwhile
+        os.environ["ROS_DOMAIN_ID"] = str(lock.domain_id)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     context = rclpy.Context()
     rclpy.init(context=context)
