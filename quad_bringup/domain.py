@@ -1,10 +1,18 @@
-"""A private ROS domain per run: the first free id, held by a file lock for the run's life."""
+"""Which ROS domain a run uses.
+
+``quad run`` takes a private domain (the first free id, held by a file lock for the run's
+life, discovery on localhost) so batch runs never meet; ``quad serve`` joins the caller's
+domain (``ROS_DOMAIN_ID``, 0 when unset, as every ROS node does) with the caller's
+``ROS_AUTOMATIC_DISCOVERY_RANGE``, so a ``ros2`` CLI in the same shell reaches it. ``--domain N``
+overrides either.
+"""
 
 from __future__ import annotations
 
 import fcntl
 import os
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 from typing import IO
 
@@ -14,6 +22,8 @@ from quad_msgs_py.errors import QuadError
 #: Leave 0 (the default a user's own graph is on) and the ids tests pick (1..100 random) alone
 #: by searching from the top down.
 DOMAIN_RANGE = range(101, 0, -1)
+#: ROS 2 allows 0..232 (Fast DDS ports overflow above); 0..101 is the safe range on Linux.
+MAX_DOMAIN_ID = 232
 
 
 class DomainLock:
@@ -28,29 +38,68 @@ class DomainLock:
         self._handle.close()
 
 
-def acquire_domain(preferred: int | None = None) -> DomainLock:
-    """Lock a domain id no other quad run on this machine holds."""
+def _try_lock(lock_dir: Path, domain_id: int) -> DomainLock | None:
+    handle = (lock_dir / f"{domain_id}.lock").open("w")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        return None
+    handle.write(str(os.getpid()))
+    handle.flush()
+    return DomainLock(domain_id, handle)
+
+
+def _lock_dir() -> Path:
     lock_dir = Path(tempfile.gettempdir()) / "quad-domains"
     lock_dir.mkdir(exist_ok=True)
+    return lock_dir
+
+
+def acquire_domain(preferred: int | None = None) -> DomainLock:
+    """Lock a domain id no other quad run on this machine holds."""
     candidates = [preferred] if preferred is not None else list(DOMAIN_RANGE)
+    lock_dir = _lock_dir()
     for domain_id in candidates:
-        handle = (lock_dir / f"{domain_id}.lock").open("w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        handle.write(str(os.getpid()))
-        handle.flush()
-        return DomainLock(domain_id, handle)
+        lock = _try_lock(lock_dir, domain_id)
+        if lock is not None:
+            return lock
     raise QuadError(f"no free ROS domain id among {candidates}")
 
 
-def graph_env(domain_id: int) -> dict[str, str]:
-    """Environment for every process of a run: its domain, discovery on localhost only."""
+def try_lock_domain(domain_id: int) -> DomainLock | None:
+    """Lock ``domain_id`` if no one on this machine holds it, so private picks avoid it.
+
+    A shared domain (``quad serve``, ``--domain``) does not need the lock: its lock may be
+    held by whoever started us (a test session in its own domain); the graph check of the
+    orchestrator is what refuses a second quad graph.
+    """
+    return _try_lock(_lock_dir(), domain_id)
+
+
+def check_domain_id(value: object, field: str) -> int:
+    """A valid ROS domain id, or a QuadError naming the field, what is expected and what came."""
+    text = str(value).strip()
+    if not text.isdigit() or int(text) > MAX_DOMAIN_ID:
+        raise QuadError(f"{field}: expected an integer in [0, {MAX_DOMAIN_ID}], got {value!r}")
+    return int(text)
+
+
+def domain_from_env(env: Mapping[str, str]) -> int:
+    """The caller's domain: ``ROS_DOMAIN_ID``, 0 when unset or empty (as rcl does)."""
+    raw = env.get("ROS_DOMAIN_ID", "")
+    return 0 if raw.strip() == "" else check_domain_id(raw, "ROS_DOMAIN_ID")
+
+
+def graph_env(domain_id: int, discovery_range: str | None = "LOCALHOST") -> dict[str, str]:
+    """Environment for every process of a run: its domain and discovery range.
+
+    ``discovery_range=None`` keeps the caller's ``ROS_AUTOMATIC_DISCOVERY_RANGE`` (set or not).
+    """
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if discovery_range is not None:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
     return env

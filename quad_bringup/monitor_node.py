@@ -125,6 +125,20 @@ class MonitorNode(Node):
                 out.append(f"{exp.topic}: {subs}/{exp.subscribers} subscribers")
         return out
 
+    def other_quad_nodes(self) -> list[str]:
+        """Nodes of a quad graph already in this domain (``/quad_*`` or under ``/quad``)."""
+        own = (self.get_name(), self.get_namespace())
+        seen_own = False
+        out = []
+        for name, namespace in self.get_node_names_and_namespaces():
+            if (name, namespace) == own and not seen_own:
+                seen_own = True  # this node; another orchestrator has the same name
+                continue
+            full = f"{namespace.rstrip('/')}/{name}"
+            if name.startswith("quad_") or full.startswith("/quad/"):
+                out.append(full)
+        return sorted(out)
+
     def mission_subscribers(self) -> int:
         return self._mission_pub.get_subscription_count()
 

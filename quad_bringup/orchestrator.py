@@ -13,6 +13,7 @@ import argparse
 import importlib
 import json
 import math
+import os
 import signal
 import sys
 import tempfile
@@ -25,7 +26,14 @@ from typing import Any
 import yaml
 
 from quad_bringup.bagio import read_recorder_summary, recover_bag
-from quad_bringup.domain import acquire_domain, graph_env
+from quad_bringup.domain import (
+    DomainLock,
+    acquire_domain,
+    check_domain_id,
+    domain_from_env,
+    graph_env,
+    try_lock_domain,
+)
 from quad_bringup.metrics import flight_metrics
 from quad_bringup.processes import Child, ChildDiedError
 from quad_msgs_py import topics
@@ -37,6 +45,9 @@ from quad_msgs_py.vehicle import load_vehicle
 REPO_DIR = Path(__file__).resolve().parent.parent
 BAGS_DIR = REPO_DIR / "bags"
 READY_TIMEOUT_S = 60.0
+#: how long a run in a shared domain listens for another quad graph before starting its own
+#: (DDS discovery on one machine takes well under a second)
+GRAPH_PROBE_S = 2.0
 GRAPH_SETTLE_S = 0.2
 END_GRACE_S = 0.3
 #: sim seconds after the horizon before a run that has not reached its goal is failed
@@ -67,6 +78,8 @@ class RunOptions:
     #: /quad/state rate; every message costs each Python subscriber, and in lockstep the
     #: flight runs as fast as the slowest of them, so the default is the sim's config
     state_rate_hz: float = 50.0
+    #: ROS domain: None = private for a run, the caller's ROS_DOMAIN_ID (0 if unset) for serve
+    domain: int | None = None
 
 
 @dataclass
@@ -165,6 +178,22 @@ def _expectations(record: bool) -> tuple[list[str], list[Any]]:
     return names, exps
 
 
+class DomainBusyError(QuadError):
+    """The domain chosen for a run already has quad nodes in it."""
+
+
+def _choose_domain(opts: RunOptions) -> tuple[int, DomainLock | None, str | None]:
+    """(domain id, its lock if we hold one, discovery range to force or None = the caller's)."""
+    if opts.domain is None and not opts.serve:
+        lock = acquire_domain()
+        return lock.domain_id, lock, "LOCALHOST"
+    if opts.domain is not None:
+        domain_id = check_domain_id(opts.domain, "--domain")
+    else:
+        domain_id = domain_from_env(os.environ)
+    return domain_id, try_lock_domain(domain_id), None
+
+
 class _StopRunError(Exception):
     """Ends the watch loop early (signal, graph never ready, serve interrupted)."""
 
@@ -187,8 +216,8 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         if bag_dir.exists() and any(bag_dir.iterdir()):
             raise QuadError(f"bag directory {bag_dir} exists and is not empty")
     run_dir = Path(tempfile.mkdtemp(prefix=f"quad-{label}-"))
-    lock = acquire_domain()
-    env = graph_env(lock.domain_id)
+    domain_id, lock, discovery = _choose_domain(opts)
+    env = graph_env(domain_id, discovery)
     children = _children(opts, opts.mission, run_dir, bag_dir, env)
     result = RunResult(
         False, "error", label, opts.profile, opts.seed, str(bag_dir) if bag_dir else None, 0.0
@@ -198,7 +227,7 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
     # SIGINT/SIGTERM only set a flag; the watch loop ends on it and the children are stopped
     # in order (quad_msgs_py.lifecycle says why not rclpy's handlers)
     stop = StopSignals().install()
-    session = MonitorSession(lock.domain_id)
+    session = MonitorSession(domain_id)
     monitor = session.node
 
     def spin_until(pred: Any, timeout_s: float) -> bool:
@@ -214,6 +243,15 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         return False
 
     try:
+        if discovery is None:
+            # a shared domain: listen for a quad graph already there before starting ours
+            spin_until(monitor.other_quad_nodes, GRAPH_PROBE_S)
+            others = monitor.other_quad_nodes()
+            if others:
+                raise DomainBusyError(
+                    f"ROS domain {domain_id} already runs a quad graph ({', '.join(others)}): "
+                    "stop it, or start this one in another domain with --domain N"
+                )
         if "recorder" in children and bag_dir is not None:
             # the recorder first, and the others only once its subscriptions exist (it writes
             # its summary file then), so nothing early goes unrecorded
@@ -224,7 +262,8 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
                 raise _StopRunError
         for role in ("sim", "lqr", "planner"):
             children[role].start()
-        log(f"[quad] domain {lock.domain_id}; logs in {run_dir}", flush=True)
+        where = "private, localhost only" if discovery else "shared"
+        log(f"[quad] domain {domain_id} ({where}); logs in {run_dir}", flush=True)
         names, exps = _expectations(opts.record)
         if not spin_until(lambda: not monitor.missing(names, exps), READY_TIMEOUT_S):
             result.outcome = "graph not ready: " + ", ".join(monitor.missing(names, exps))
@@ -292,7 +331,8 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         events, trajs, stamps, pos = monitor.snapshot()
         counts = dict(monitor.counts)
         session.close()
-        lock.release()
+        if lock is not None:
+            lock.release()
         stop.restore()
     result.wall_time_s = time.monotonic() - started
     if spec is not None:
@@ -452,6 +492,17 @@ def _parser(serve: bool) -> argparse.ArgumentParser:
         help="all: drift, gusts and voltage noise (the paper's); wind: drift and gusts only; "
         "noise: voltage noise only; none",
     )
+    p.add_argument(
+        "--domain",
+        type=int,
+        default=None,
+        help="ROS domain id; default: "
+        + (
+            "ROS_DOMAIN_ID (0 when unset), discovery as ROS_AUTOMATIC_DISCOVERY_RANGE"
+            if serve
+            else "a free private one, discovery on localhost"
+        ),
+    )
     p.add_argument("--rate-factor", type=float, default=1.0, help="realtime pacing factor")
     p.add_argument("--bag", type=Path, default=None, help="bag directory to write")
     return p
@@ -473,6 +524,7 @@ def main_run(argv: Sequence[str]) -> int:
         wall_timeout_s=args.timeout,
         disturbances=args.disturbances,
         state_rate_hz=args.state_rate,
+        domain=args.domain,
     )
     try:
         result = execute(opts, log=(lambda *_, **__: None) if args.json else print)
@@ -500,6 +552,8 @@ def main_serve(argv: Sequence[str]) -> int:
         bag=args.bag,
         serve=True,
         wall_timeout_s=math.inf,
+        state_rate_hz=args.state_rate,
+        domain=args.domain,
     )
     try:
         result = execute(opts)
