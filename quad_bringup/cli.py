@@ -11,6 +11,8 @@ import importlib
 import sys
 from collections.abc import Callable, Sequence
 
+from quad_msgs_py.lifecycle import ignore_stop_signals
+
 #: subcommand -> (module, function, one-line help). Each function takes argv, returns an exit code.
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "run": (
@@ -65,5 +67,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     return _load(args[0])(args[1:])
 
 
+def entry() -> None:
+    """The ``quad`` executable: :func:`main`, then exit with its code."""
+    try:
+        code = main()
+    finally:
+        # only exiting from here: a late SIGINT/SIGTERM must not kill a command that has
+        # finished while the interpreter finalises (see quad_msgs_py.lifecycle)
+        ignore_stop_signals()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -21,7 +21,7 @@ from quad_bringup import bagio, replay
 from quad_bringup.recorder_node import message_class
 from quad_msgs_py import topics
 from quad_msgs_py.convert import QOS_STREAM
-from quad_msgs_py.lifecycle import StopSignals
+from quad_msgs_py.lifecycle import StopSignals, ignore_stop_signals
 
 _RELIABILITY = {
     "reliable": ReliabilityPolicy.RELIABLE,
@@ -165,4 +165,5 @@ def run(options: replay.ReplayOptions, info: bagio.BagInfo, chosen: list[bagio.T
             )
             node.destroy_node()
         rclpy.try_shutdown()
+        ignore_stop_signals()  # only exiting from here (see quad_msgs_py.lifecycle)
     return 0

@@ -74,6 +74,18 @@ class StopSignals:
         return self._event.wait(timeout_s)
 
 
+def ignore_stop_signals() -> None:
+    """Ignore SIGINT/SIGTERM from here on: call it when the process is about to exit.
+
+    Python's finalisation puts the default action back on every signal with a Python handler
+    (not on ignored ones), so without this a stop signal that lands while the interpreter
+    finalises (slow on a loaded machine; the orchestrator sends SIGTERM 5 s after SIGINT)
+    kills a process that had already stopped cleanly, with -SIGTERM instead of 0.
+    """
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
+
+
 @contextmanager
 def stop_signals_blocked() -> Iterator[None]:
     """Block SIGINT/SIGTERM in this thread meanwhile: children spawned inside inherit the mask.

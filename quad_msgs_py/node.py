@@ -28,7 +28,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from quad_msgs_py.errors import QuadError
-from quad_msgs_py.lifecycle import StopSignals
+from quad_msgs_py.lifecycle import StopSignals, ignore_stop_signals
 
 #: Longest wait of one spin step [s]: the bound on how long a signal waits to be seen
 #: when no callback is ready.
@@ -48,6 +48,7 @@ def run_node(
     """Build, spin and tear down one node; the process exit code (0 on SIGINT/SIGTERM)."""
     stop = StopSignals().install()
     if stop.requested:  # a signal was pending since the spawn
+        ignore_stop_signals()
         return 0
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: N | None = None
@@ -55,21 +56,22 @@ def run_node(
     code = 0
     try:
         try:
-            node = make_node()
+            if not stop.requested:  # building a node takes seconds on a loaded machine
+                node = make_node()
         except QuadError as exc:  # a bad parameter or config file: say so, no traceback
             print(f"{name}: {exc}", file=sys.stderr, flush=True)
-            return 2
-        executor = make_executor() if make_executor is not None else SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.requested:
-            executor.spin_once(timeout_sec=SPIN_STEP_S)
-            if not rclpy.ok():  # someone shut the context down on purpose
-                stop.request("shutdown")
+            code = 2
+        if node is not None:
+            executor = make_executor() if make_executor is not None else SingleThreadedExecutor()
+            executor.add_node(node)
+            while not stop.requested:
+                executor.spin_once(timeout_sec=SPIN_STEP_S)
+                if not rclpy.ok():  # someone shut the context down on purpose
+                    stop.request("shutdown")
     except Exception:
         print(f"{name}: a callback raised:\n{traceback.format_exc()}", file=sys.stderr, flush=True)
         code = 1
     finally:
-        # the flag handlers stay until the process exits: a second signal changes nothing
         if node is not None and on_stop is not None:
             on_stop(node, stop.reason or "shutdown")
         if executor is not None:
@@ -77,6 +79,8 @@ def run_node(
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        # from here the process only exits: a late signal must not turn that into -SIGTERM
+        ignore_stop_signals()
     if threading.active_count() > 1:
         # A daemon thread is still inside native code (the planner's worker in IPOPT, which
         # cannot be interrupted): finalising the interpreter under it can crash (seen: SIGSEGV,
