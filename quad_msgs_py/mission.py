@@ -3,18 +3,29 @@
 A request is YAML text (the payload of ``/quad/mission``). ``name: well`` alone loads a
 catalogue mission; any other field overrides it field by field; without ``name`` the request
 is a full inline spec. Every problem raises :class:`MissionError` naming the field, what was
-expected and what came.
+expected and what came, and nothing else escapes :func:`parse_mission` (a property test
+holds it to that).
+
+The text is read by :class:`MissionLoader`: the YAML 1.2 core schema (``1e3``, ``1e308`` and
+``-2.5E-3`` are numbers, ``yes``/``no`` are strings, ``0777`` is decimal, no timestamps or
+merge keys), and bounded while the node tree is composed, before any object is built: at most
+``MAX_DEPTH`` levels of nesting and ``MAX_NODES`` nodes, aliases counted as the nodes they
+stand for (an alias bomb is as big as its expansion), so no payload can exhaust the stack or
+the memory of the node that parses it.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import yaml
+from yaml.constructor import ConstructorError
+from yaml.nodes import Node, ScalarNode
 
 from quad_msgs_py.errors import ConfigError, MissionError
 from quad_msgs_py.vehicle import CONFIG_DIR
@@ -23,6 +34,10 @@ BASES = ("polynomial", "laguerre", "chebyshev", "taylor")
 ORDER_RANGE = (4, 30)
 MAX_REQUEST_BYTES = 64 * 1024
 MAX_OBSTACLES = 64
+#: Nesting a mission needs: request -> obstacles -> [i] -> kind -> center -> [x, y, z] is 6.
+MAX_DEPTH = 16
+#: YAML nodes in one request (a 64-obstacle mission has about 900), aliases expanded.
+MAX_NODES = 4096
 Vec3 = tuple[float, float, float]
 Vec2 = tuple[float, float]
 
@@ -126,6 +141,163 @@ class MissionCatalog:
     geofence: Geofence
 
 
+# --- YAML 1.2 core schema, bounded ------------------------------------------------------
+
+_INT_RE = re.compile(r"[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+")
+_FLOAT_RE = re.compile(
+    r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?"
+    r"|[-+]?\.(inf|Inf|INF)|\.(nan|NaN|NAN)"
+)
+_CORE_RESOLVERS: list[tuple[str, re.Pattern[str], str]] = [
+    ("tag:yaml.org,2002:null", re.compile(r"~|null|Null|NULL|"), "~nN"),
+    ("tag:yaml.org,2002:bool", re.compile(r"true|True|TRUE|false|False|FALSE"), "tTfF"),
+    ("tag:yaml.org,2002:int", re.compile(_INT_RE.pattern), "-+0123456789"),
+    ("tag:yaml.org,2002:float", re.compile(_FLOAT_RE.pattern), "-+.0123456789"),
+]
+
+
+class MissionLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` with the YAML 1.2 core schema and bounds on depth and node count."""
+
+    def __init__(self, stream: str | bytes) -> None:
+        super().__init__(stream)
+        self._depth = 0
+        self._nodes = 0
+        self._sizes: dict[int, int] = {}  # id(node) -> nodes in its subtree (for aliases)
+
+    def _count(self, n: int) -> None:
+        self._nodes += n
+        if self._nodes > MAX_NODES:
+            raise MissionError(
+                "request", f"at most {MAX_NODES} YAML nodes", f"more than {MAX_NODES}"
+            )
+
+    def compose_node(self, parent: Node | None, index: Any) -> Node | None:
+        if self.check_event(yaml.AliasEvent):
+            anchor = self.peek_event().anchor  # type: ignore[no-untyped-call]
+            target = self.anchors.get(anchor)
+            if target is not None:  # an unknown anchor is the composer's error below
+                self._count(self._sizes.get(id(target), 1))
+            return super().compose_node(parent, index)
+        self._depth += 1
+        if self._depth > MAX_DEPTH:
+            raise MissionError(
+                "request", f"YAML nested at most {MAX_DEPTH} deep", f"more than {MAX_DEPTH} levels"
+            )
+        before = self._nodes
+        self._count(1)
+        node: Node | None = super().compose_node(parent, index)
+        self._depth -= 1
+        self._sizes[id(node)] = self._nodes - before
+        return node
+
+    def construct_yaml_int(self, node: ScalarNode) -> int:
+        text = str(self.construct_scalar(node))
+        sign = -1 if text.startswith("-") else 1
+        digits = text.lstrip("+-")
+        try:
+            if digits.startswith("0o"):
+                return sign * int(digits[2:], 8)
+            if digits.startswith("0x"):
+                return sign * int(digits[2:], 16)
+            return sign * int(digits, 10)
+        except ValueError as exc:  # e.g. more digits than Python converts
+            problem = f"integer {text[:40]!r}: {exc}"
+            raise ConstructorError(None, None, problem, node.start_mark) from None
+
+    def construct_yaml_float(self, node: ScalarNode) -> float:
+        text = str(self.construct_scalar(node))
+        lowered = text.lower()
+        if lowered.endswith(".inf"):
+            return -math.inf if lowered.startswith("-") else math.inf
+        if lowered == ".nan":
+            return math.nan
+        return float(text)
+
+
+MissionLoader.yaml_implicit_resolvers = {}
+for _tag, _regexp, _first in _CORE_RESOLVERS:
+    # the resolver matches at the start only: anchor the whole scalar
+    _whole = re.compile(f"^(?:{_regexp.pattern})$")
+    MissionLoader.add_implicit_resolver(_tag, _whole, list(_first))
+MissionLoader.add_constructor("tag:yaml.org,2002:int", MissionLoader.construct_yaml_int)
+MissionLoader.add_constructor("tag:yaml.org,2002:float", MissionLoader.construct_yaml_float)
+for _tag in ("tag:yaml.org,2002:timestamp", "tag:yaml.org,2002:merge"):
+    MissionLoader.yaml_constructors.pop(_tag, None)
+
+
+_TOKEN_START = set("[{,:-?")
+
+
+def flow_depth_exceeds(text: str, limit: int) -> bool:
+    """True if flow collections (``[``, ``{``) nest deeper than ``limit`` outside quotes.
+
+    PyYAML's scanner looks ahead over every open flow collection for a possible simple key,
+    which is quadratic in the nesting (0.7 s for a 10 kB ``[[[[...``): this linear pre-scan
+    refuses such text before the scanner sees it. It follows YAML closely enough for that:
+    quotes open a scalar only where a token starts, brackets count inside flow collections or
+    where a token starts, and ``#`` after a blank starts a comment.
+    """
+    depth = 0
+    quote = ""
+    prev = "\n"  # the previous character that is not a blank
+    last = "\n"  # the previous character
+    i = 0
+    n = len(text)
+    while i < n:
+        c = text[i]
+        if quote:
+            if c == "\\" and quote == '"':
+                i += 2
+                continue
+            if c == quote:
+                if quote == "'" and i + 1 < n and text[i + 1] == "'":
+                    i += 2  # '' is a quote inside a single-quoted scalar
+                    continue
+                quote = ""
+                prev = c
+        elif c == "#" and last in " \t\n":
+            while i < n and text[i] != "\n":
+                i += 1
+            last = prev = "\n"
+            continue
+        elif c in "'\"" and (prev in _TOKEN_START or prev == "\n" or last in " \t"):
+            quote = c
+        elif c in "[{" and (depth > 0 or prev in _TOKEN_START or prev == "\n" or last in " \t"):
+            depth += 1
+            if depth > limit:
+                return True
+        elif c in "]}" and depth > 0:
+            depth -= 1
+        if c not in " \t":
+            prev = c
+        last = c
+        i += 1
+    return False
+
+
+def load_yaml(text: str | bytes) -> Any:
+    """One YAML document by :class:`MissionLoader`; YAML errors as ``yaml.YAMLError``.
+
+    Raises :class:`MissionError` when the text nests deeper than ``MAX_DEPTH`` or has more
+    than ``MAX_NODES`` nodes.
+    """
+    if isinstance(text, str) and flow_depth_exceeds(text, MAX_DEPTH):
+        raise MissionError(
+            "request", f"YAML nested at most {MAX_DEPTH} deep", f"more than {MAX_DEPTH} levels"
+        )
+    loader = MissionLoader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
+def _keys(keys: set[Any]) -> list[str]:
+    """Unknown keys for a message: any YAML scalar can be a key, so sort them as text."""
+    return sorted(repr(k) if not isinstance(k, str) else k for k in keys)
+
+
 KEYS = {
     "name",
     "goal",
@@ -144,7 +316,10 @@ WIND_KEYS = {"drift", "gust_sigma", "gust_length", "above_z"}
 def _float(value: object, fieldname: str, *, positive: bool = False, nonneg: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise MissionError(fieldname, "a number", value)
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:  # an integer beyond the float range
+        raise MissionError(fieldname, "a finite number", value) from None
     if not math.isfinite(out):
         raise MissionError(fieldname, "a finite number", value)
     if positive and out <= 0.0:
@@ -180,7 +355,7 @@ def _obstacle(item: object, index: int) -> Obstacle:
         raise MissionError(where, "an obstacle kind sphere, cylinder or shaft", kind)
     unknown = set(spec) - allowed[kind]
     if unknown:
-        raise MissionError(f"{where}.{kind}", f"only keys {sorted(allowed[kind])}", sorted(unknown))
+        raise MissionError(f"{where}.{kind}", f"only keys {sorted(allowed[kind])}", _keys(unknown))
     for key in allowed[kind]:
         if key not in spec:
             raise MissionError(f"{where}.{kind}.{key}", "a value (required)", None)
@@ -198,7 +373,7 @@ def _wind(value: object) -> WindSpec:
     body = _mapping(value, "wind")
     unknown = set(body) - WIND_KEYS
     if unknown:
-        raise MissionError("wind", f"only keys {sorted(WIND_KEYS)}", sorted(unknown))
+        raise MissionError("wind", f"only keys {sorted(WIND_KEYS)}", _keys(unknown))
     drift = _vector(body.get("drift", [0.0, 0.0, 0.0]), "wind.drift", (3,))
     above = body.get("above_z")
     return WindSpec(
@@ -223,7 +398,7 @@ def build_mission(
     """
     unknown = set(fields) - KEYS
     if unknown:
-        raise MissionError("mission", f"only keys {sorted(KEYS)}", sorted(unknown))
+        raise MissionError("mission", f"only keys {sorted(KEYS)}", _keys(unknown))
     for required in ("goal", "horizon"):
         if required not in fields:
             raise MissionError(required, "a value (required for an inline mission)", None)
@@ -289,11 +464,11 @@ def parse_mission(
     text: str | bytes, catalog: MissionCatalog, *, clearance_m: float = 0.0
 ) -> MissionSpec:
     """Parse and validate one ``/quad/mission`` payload."""
-    size = len(text.encode() if isinstance(text, str) else text)
+    size = len(text.encode("utf-8", "surrogatepass") if isinstance(text, str) else text)
     if size > MAX_REQUEST_BYTES:
         raise MissionError("request", f"at most {MAX_REQUEST_BYTES} bytes", f"{size} bytes")
     try:
-        raw = yaml.safe_load(text)
+        raw = load_yaml(text)
     except yaml.YAMLError as exc:
         problem = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise MissionError("request", "YAML text", f"unparsable YAML ({problem})") from None
@@ -323,8 +498,8 @@ def load_catalog(path: Path | str | None = None) -> MissionCatalog:
     """Load ``config/missions.yaml`` (or ``path``); every entry is validated on load."""
     path = Path(path) if path is not None else CONFIG_DIR / "missions.yaml"
     try:
-        raw = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
+        raw = load_yaml(path.read_text())
+    except (OSError, yaml.YAMLError, MissionError) as exc:
         raise ConfigError(f"{path}: cannot read missions: {exc}") from exc
     if not isinstance(raw, dict) or not isinstance(raw.get("missions"), dict):
         raise ConfigError(f"{path}: expected a mapping with a 'missions' mapping")
