@@ -43,7 +43,8 @@ from quad_msgs_py.mission import load_catalog, parse_mission
 from quad_msgs_py.vehicle import load_vehicle
 
 REPO_DIR = Path(__file__).resolve().parent.parent
-BAGS_DIR = REPO_DIR / "bags"
+#: bags/ of the checkout; an installed quad (no checkout around it) writes ./bags
+BAGS_DIR = REPO_DIR / "bags" if (REPO_DIR / "pyproject.toml").is_file() else Path("bags")
 READY_TIMEOUT_S = 60.0
 #: how long a run in a shared domain listens for another quad graph before starting its own
 #: (DDS discovery on one machine takes well under a second)

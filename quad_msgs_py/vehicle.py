@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +14,22 @@ import yaml
 from quad_msgs_py.errors import ConfigError
 
 GRAVITY_MPS2 = 9.81
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+
+
+def find_config_dir() -> Path:
+    """The default configuration: ``config/`` of the checkout, or its copy in the package.
+
+    ``config/`` at the top of the repository is the one source (DESIGN.md layout). A wheel
+    or ``pip install .`` ships it as package data, ``quad_msgs_py/config`` (pyproject.toml
+    maps that package to ``config/``), so an installed quad runs from any directory.
+    """
+    packaged = Path(str(resources.files("quad_msgs_py"))) / "config"
+    if (packaged / "vehicle.yaml").is_file():
+        return packaged
+    return Path(__file__).resolve().parent.parent / "config"
+
+
+CONFIG_DIR = find_config_dir()
 
 
 @dataclass(frozen=True)

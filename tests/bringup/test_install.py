@@ -1,0 +1,108 @@
+"""An installed quad (a built wheel, not the checkout) flies from any directory.
+
+The wheel is built from the checkout and installed with ``--no-deps`` into a fresh venv
+(no system site-packages), whose only other path is a ``.pth`` to this venv's site-packages
+for the dependencies (numpy, CasADi, the ROS wheels): installing those again from the index
+costs minutes and tests pip, not quad. The editable install of the checkout in that
+site-packages is not active there (``.pth`` files of a path added by a ``.pth`` are not run),
+and the test checks that every quad module comes from the fresh venv. Then ``quad run
+vertical --no-record`` runs from a directory outside the checkout.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import site
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _env() -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env["PYTHONNOUSERSITE"] = "1"
+    return env
+
+
+def test_wheel_installed_in_a_fresh_venv_runs_a_mission_from_elsewhere(tmp_path: Path) -> None:
+    started = time.monotonic()
+    # from a copy of the sources: an in-tree build would leave build/ in the checkout
+    src = tmp_path / "src"
+    junk = (".venv", ".git", "bags", "build", "dist", "*.egg-info", "__pycache__", ".*_cache")
+    shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(*junk, ".hypothesis", "tests"))
+    dist = tmp_path / "dist"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "-w", str(dist), str(src)],
+        check=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
+    (wheel,) = dist.glob("quad-*.whl")
+    built_s = time.monotonic() - started
+
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    py = venv / "bin" / "python"
+    purelib = subprocess.run(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    deps = site.getsitepackages()[0]  # this venv's: numpy, CasADi, rclpy and the ROS wheels
+    (Path(purelib) / "quad_deps.pth").write_text(f"{deps}\nimport ros_wheels_bootstrapper\n")
+    pip = [sys.executable, "-m", "pip", "--python", str(py), "install", "--quiet"]
+    subprocess.run(
+        [*pip, "--no-deps", "--no-index", str(wheel)],
+        check=True,
+        timeout=300,
+        env=_env(),
+    )
+    installed_s = time.monotonic() - started
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    where = subprocess.run(
+        [
+            str(py),
+            "-c",
+            "import json, quad_msgs_py, quad_sim, quad_bringup.orchestrator as o, "
+            "quad_msgs_py.vehicle as v; print(json.dumps([quad_msgs_py.__file__, "
+            "quad_sim.__file__, str(v.CONFIG_DIR), str(o.BAGS_DIR)]))",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=elsewhere,
+        env=_env(),
+    )
+    msgs_file, sim_file, config_dir, bags_dir = json.loads(where.stdout)
+    for path in (msgs_file, sim_file, config_dir):
+        assert Path(path).is_relative_to(venv), (path, "not from the installed wheel")
+    assert Path(config_dir, "missions.yaml").is_file() and bags_dir == "bags"
+
+    run = subprocess.run(
+        [str(venv / "bin" / "quad"), "run", "vertical", "--no-record", "--json"],
+        capture_output=True,
+        text=True,
+        cwd=elsewhere,
+        env=_env(),
+        timeout=300,
+        check=False,
+    )
+    flown_s = time.monotonic() - started
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
+    result = json.loads(run.stdout.splitlines()[-1])
+    assert result["success"] and result["outcome"] == "reached", result
+    print(
+        f"wheel built in {built_s:.1f} s, installed at {installed_s:.1f} s, "
+        f"vertical flown at {flown_s:.1f} s"
+    )
