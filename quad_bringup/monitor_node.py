@@ -69,6 +69,8 @@ class MonitorNode(Node):
         self.state_pos_w_m: list[np.ndarray] = []
         self.counts: Counter[str] = Counter()
         self._mission_pub = self.create_publisher(String, topics.MISSION, convert.QOS_EVENTS)
+        # the orchestrator's own events (respawned children) go where every node's go
+        self._status_pub = self.create_publisher(String, topics.STATUS, convert.QOS_EVENTS)
         self.create_subscription(String, topics.STATUS, self._on_status, convert.QOS_EVENTS)
         self.create_subscription(Odometry, topics.STATE, self._on_state, deep(topics.STATE))
         self.create_subscription(
@@ -141,6 +143,9 @@ class MonitorNode(Node):
 
     def mission_subscribers(self) -> int:
         return self._mission_pub.get_subscription_count()
+
+    def publish_status(self, event: StatusEvent) -> None:
+        self._status_pub.publish(convert.status_to_msg(event))
 
     def send_mission(self, yaml_text: str) -> None:
         self._mission_pub.publish(convert.mission_to_msg(yaml_text))

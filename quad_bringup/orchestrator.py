@@ -35,11 +35,12 @@ from quad_bringup.domain import (
     try_lock_domain,
 )
 from quad_bringup.metrics import flight_metrics
-from quad_bringup.processes import Child, ChildDiedError
+from quad_bringup.processes import Child, ChildDiedError, RestartBudget
 from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.lifecycle import StopSignals
 from quad_msgs_py.mission import load_catalog, parse_mission
+from quad_msgs_py.types import StatusEvent
 from quad_msgs_py.vehicle import load_vehicle
 
 REPO_DIR = Path(__file__).resolve().parent.parent
@@ -60,6 +61,12 @@ NODES = {  # role -> (module, node name forced by remapping)
     "planner": ("quad_planner.node", "quad_planner"),
 }
 STOP_ORDER = ("planner", "lqr", "sim", "recorder")
+#: quad serve restarts these when they die (like launch's respawn). Not the recorder: a new
+#: one could not continue the bag, so its death ends the serve.
+RESPAWNED = ("sim", "lqr", "planner")
+#: restarts of one child within a window before quad serve gives up and stops
+RESPAWN_LIMIT = 3
+RESPAWN_WINDOW_S = 60.0
 DISTURBANCES = ("all", "wind", "noise", "none")
 
 
@@ -231,12 +238,35 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
     session = MonitorSession(domain_id)
     monitor = session.node
 
+    budget = RestartBudget(RESPAWN_LIMIT, RESPAWN_WINDOW_S)
+
+    def supervise() -> None:
+        """A dead child ends a run; in serve it is restarted, within the budget."""
+        for role, child in children.items():
+            code = child.poll()
+            if code is None:
+                continue
+            if not (opts.serve and role in RESPAWNED and budget.allow(role, time.monotonic())):
+                raise ChildDiedError(role, code, child.log_path)
+            kept = child.restart()
+            how = f"signal {-code}" if code < 0 else f"exit code {code}"
+            used = budget.used(role)
+            reason = (
+                f"{role} died with {how}; restarted ({used} of {RESPAWN_LIMIT} "
+                f"within {RESPAWN_WINDOW_S:g} s)"
+            )
+            log(f"[quad] {reason}: pid {child.pid}, log of the dead one {kept}", flush=True)
+            metrics = {"role": role, "exit_code": code, "restarts": used, "pid": child.pid}
+            event = StatusEvent(
+                "respawned", "", monitor.latest_sim_time_s(), "orchestrator", reason, metrics
+            )
+            monitor.publish_status(event)
+
     def spin_until(pred: Any, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             session.spin_once(0.02)
-            for child in children.values():
-                child.check_alive()
+            supervise()
             if stop.requested:
                 raise _StopRunError
             if pred():
@@ -263,6 +293,8 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
                 raise _StopRunError
         for role in ("sim", "lqr", "planner"):
             children[role].start()
+        pids = ", ".join(f"{role} {child.pid}" for role, child in children.items())
+        log(f"[quad] started: {pids}", flush=True)
         where = "private, localhost only" if discovery else "shared"
         log(f"[quad] domain {domain_id} ({where}); logs in {run_dir}", flush=True)
         names, exps = _expectations(opts.record)

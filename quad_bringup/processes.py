@@ -38,6 +38,7 @@ class Child:
     log_path: Path
     env: dict[str, str]
     popen: subprocess.Popen[bytes] | None = field(default=None, repr=False)
+    restarts: int = 0
 
     def start(self) -> None:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -52,6 +53,17 @@ class Child:
                 cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
             )
         log.close()
+
+    def restart(self) -> Path:
+        """Start again after an exit; the log of the run that ended is kept as ROLE.N.log."""
+        self.restarts += 1
+        kept = self.log_path.with_name(
+            f"{self.log_path.stem}.{self.restarts}{self.log_path.suffix}"
+        )
+        if self.log_path.exists():
+            self.log_path.rename(kept)
+        self.start()
+        return kept
 
     @property
     def pid(self) -> int:
@@ -89,6 +101,30 @@ class Child:
         except OSError:
             return ""
         return "\n".join(text.splitlines()[-lines:])
+
+
+@dataclass
+class RestartBudget:
+    """At most ``limit`` restarts of one child within any ``window_s`` (like systemd's
+    StartLimitBurst/StartLimitIntervalSec): a child that keeps dying ends the run instead of
+    looping."""
+
+    limit: int = 3
+    window_s: float = 60.0
+    _times: dict[str, list[float]] = field(default_factory=dict)
+
+    def allow(self, name: str, now_s: float) -> bool:
+        """Whether ``name`` may restart at ``now_s``; counts the restart if so."""
+        recent = [t for t in self._times.get(name, []) if now_s - t < self.window_s]
+        allowed = len(recent) < self.limit
+        if allowed:
+            recent.append(now_s)
+        self._times[name] = recent
+        return allowed
+
+    def used(self, name: str) -> int:
+        """Restarts of ``name`` within the current window."""
+        return len(self._times.get(name, []))
 
 
 def wait_any_exit(children: Sequence[Child], timeout_s: float) -> Child | None:

@@ -29,6 +29,7 @@ STATUS_EVENTS = (
     "failsafe",
     "recovered",
     "info",
+    "respawned",
 )
 
 

@@ -63,6 +63,9 @@ MAX_TICKS_PER_CALLBACK = 10
 STAMP_TOLERANCE_S = 1e-6
 #: A plan counts for a mission if it starts no earlier than this before the mission arrived.
 PLAN_START_SLACK_TICKS = 1.5
+#: Realtime: with no command newer than this many control periods of sim time (the LQR
+#: process died or hangs), sim time holds instead of flying the last command open loop.
+COMMAND_TIMEOUT_PERIODS = 5
 
 
 class SimNode(Node):
@@ -100,6 +103,7 @@ class SimNode(Node):
         self._wait_since: float | None = None
         self._last_wait_log = -math.inf
         self._last_wait_reason = ""
+        self._holding = False  # realtime: sim time held for want of commands
 
         qos = convert.TOPIC_QOS
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos[topics.CLOCK])
@@ -355,6 +359,8 @@ class SimNode(Node):
         elif self.latest_command is None:
             self._note_wait("waiting on the pad for the first command on /quad/actuator_cmd")
             self._publish_now()
+        elif self._holding:  # a restarted controller needs a state to answer
+            self._publish_now()
 
     # --- realtime ---------------------------------------------------------------------------
 
@@ -367,6 +373,9 @@ class SimNode(Node):
         if self._rt_wall0 is None:
             self._rt_wall0 = now
             self._rt_sim0 = self.sim.time_s
+        if self._command_stale():
+            self._rt_wall0 = None  # resume paced from where it held, without catching up
+            return
         target = self._rt_sim0 + (now - self._rt_wall0) * self.cfg.rate_factor
         cmd = self.latest_command
         for _ in range(MAX_TICKS_PER_CALLBACK):
@@ -374,6 +383,33 @@ class SimNode(Node):
                 break
             self.sim.advance(cmd, self.chunk_s)
             self._publish_now()
+
+    def _command_stale(self) -> bool:
+        """Realtime command watchdog: hold sim time while the controller is silent.
+
+        The vehicle must not fly its last rotor speeds open loop for ever when the LQR
+        process dies (``quad serve`` restarts it). Holding the sim time is the sim's stand-in
+        for the vehicle hovering in place: the state is re-published while held, so a
+        restarted controller gets one, answers, and the flight goes on from the same state.
+        A ``failsafe`` event marks the hold and ``recovered`` its end.
+        """
+        age_s = self.sim.time_s - self.latest_command_stamp_s
+        stale = age_s > COMMAND_TIMEOUT_PERIODS * self.cfg.control_period_s + STAMP_TOLERANCE_S
+        if stale != self._holding:
+            self._holding = stale
+            name = self.mission.name if self.mission is not None else ""
+            if stale:
+                reason = f"no actuator command for {age_s:.2f} s of sim time"
+                self.get_logger().warning(f"{reason}: holding sim time at {self.sim.time_s:.3f} s")
+                metrics: dict[str, Any] = {"action": "sim time held until a command arrives"}
+                status = StatusEvent("failsafe", name, self.sim.time_s, SOURCE, reason, metrics)
+            else:
+                self.get_logger().info(
+                    f"actuator commands again: resuming at {self.sim.time_s:.3f} s"
+                )
+                status = StatusEvent("recovered", name, self.sim.time_s, SOURCE, None, {})
+            self.status_pub.publish(convert.status_to_msg(status))
+        return stale
 
     # --- helpers ----------------------------------------------------------------------------
 

@@ -80,6 +80,9 @@ def test_child_stop_escalates_from_sigint_to_sigterm(tmp_path: Path) -> None:
             """
             import signal, sys, time
             signal.signal(signal.SIGINT, signal.SIG_IGN)
+            # children start with SIGINT/SIGTERM blocked until their handlers exist
+            # (quad_msgs_py.lifecycle); a quad node unblocks them in StopSignals.install
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
             print("up", flush=True)
             time.sleep(60)
             """

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -212,21 +213,44 @@ def test_wind_follows_the_mission_in_realtime(graph: Any) -> None:
     # No command yet: the vehicle waits on the pad at t = 0 (state and clock re-published).
     assert spin_until(ex, lambda: len(driver.states) >= 3, timeout_s=5.0)
     assert driver.latest_clock() == 0.0
-    # The first command starts the clock, paced by the wall at 4x.
-    driver.command(0.0, hover_command(load_vehicle()))
+    # The first command starts the clock, paced by the wall at 4x; a controller commands
+    # every tick (the sim holds when commands stop, below).
+    hover = hover_command(load_vehicle())
+
+    def commanding(until_s: float, speeds: np.ndarray = hover) -> Any:
+        def step() -> bool:
+            t = driver.latest_clock()
+            driver.command(math.floor(t * 10.0 + 1e-9) / 10.0, speeds)
+            return t >= until_s
+
+        return step
+
+    driver.command(0.0, hover)
     t0 = time.monotonic()
-    assert spin_until(ex, lambda: driver.latest_clock() >= 2.0, timeout_s=5.0)
+    assert spin_until(ex, commanding(2.0), timeout_s=5.0)
     wall = time.monotonic() - t0
     assert 0.3 < wall < 2.0  # 2 s of sim time at 4x real time is ~0.5 s of wall time
     # The hover command is held; the vertical mission's wind blows.
     assert driver.winds[-1][1] == pytest.approx(0.01, abs=0.05)
     assert abs(driver.states[-1].pos_w_m[2]) < 0.02  # carried by the vertical gusts only
-    # One more command, then silence: the sim keeps integrating it (climbing).
-    driver.command(driver.latest_clock(), hover_command(load_vehicle()) * 1.02)
-    assert spin_until(ex, lambda: driver.latest_clock() >= 4.0, timeout_s=5.0)
-    climb = [s.pos_w_m[2] for s in driver.states if s.stamp_s > 3.0]
-    assert climb[-1] > 0.1
-    assert np.all(np.diff(climb) > 0.0)
+    # Climbing on commands, then silence (the controller died): the sim does not fly the
+    # last command open loop, it holds sim time 5 control periods on, and says so.
+    assert spin_until(ex, commanding(3.0, hover * 1.02), timeout_s=5.0)
+    last = math.floor(driver.latest_clock() * 10.0 + 1e-9) / 10.0
+    driver.command(last, hover * 1.02)
+    assert spin_until(ex, lambda: any(e.event == "failsafe" for e in driver.events), 5.0)
+    spin_for(ex, 0.5)
+    held = driver.latest_clock()
+    assert last + 0.5 <= held <= last + 0.5 + 0.1 + 1e-6
+    spin_for(ex, 0.5)
+    assert driver.latest_clock() == held  # held, the state re-published meanwhile
+    failsafe = next(e for e in driver.events if e.event == "failsafe")
+    assert failsafe.source == "quad_sim" and "no actuator command" in (failsafe.reason or "")
+    # A command again (a restarted controller answering the held state): flying on.
+    assert spin_until(ex, commanding(held + 0.5), timeout_s=5.0)
+    assert any(e.event == "recovered" for e in driver.events)
+    climb = [s.pos_w_m[2] for s in driver.states if s.stamp_s > 2.5]
+    assert climb[-1] > 0.01
 
 
 def test_cross_process_lockstep_and_clean_signal_exit() -> None:
