@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import random
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -19,8 +20,7 @@ from typing import IO
 from quad_msgs_py.errors import QuadError
 
 #: Fast DDS derives UDP ports from the domain id; 0..101 are valid with default settings.
-#: Leave 0 (the default a user's own graph is on) and the ids tests pick (1..100 random) alone
-#: by searching from the top down.
+#: 0 is left alone: it is where a user's own graph (and quad serve by default) lives.
 DOMAIN_RANGE = range(101, 0, -1)
 #: ROS 2 allows 0..232 (Fast DDS ports overflow above); 0..101 is the safe range on Linux.
 MAX_DOMAIN_ID = 232
@@ -58,13 +58,19 @@ def _lock_dir() -> Path:
 
 def acquire_domain(preferred: int | None = None) -> DomainLock:
     """Lock a domain id no other quad run on this machine holds."""
-    candidates = [preferred] if preferred is not None else list(DOMAIN_RANGE)
+    if preferred is not None:
+        candidates = [preferred]
+    else:
+        # in random order: the run that just ended in a domain may linger in its discovery
+        # for a while (a killed process until its DDS lease expires), so do not take the
+        # same id straight away
+        candidates = random.Random().sample(list(DOMAIN_RANGE), len(DOMAIN_RANGE))
     lock_dir = _lock_dir()
     for domain_id in candidates:
         lock = _try_lock(lock_dir, domain_id)
         if lock is not None:
             return lock
-    raise QuadError(f"no free ROS domain id among {candidates}")
+    raise QuadError(f"no free ROS domain id among {sorted(candidates)}")
 
 
 def try_lock_domain(domain_id: int) -> DomainLock | None:
