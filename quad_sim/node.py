@@ -20,7 +20,10 @@ each mission message it stays paused until a new trajectory arrives or the plann
 ``/clock(t)`` then ``state(t)`` and the wind after each chunk.
 
 **Realtime**: a steady wall timer paces sim time at ``rate_factor`` x wall time and holds
-the newest command (ZOH); if commands stop, the last one keeps being integrated. Until the
+the newest command (ZOH); if commands stop for more than ``COMMAND_TIMEOUT_PERIODS`` control
+periods of sim time (the LQR died or hangs), sim time holds (``failsafe`` event, state
+re-published) until a command arrives (``recovered``), instead of flying the last rotor
+speeds open loop. Until the
 first command arrives the vehicle waits on the pad at t = 0 (state and ``/clock`` re-published
 every ``paused_republish_period_s``), so the LQR's first command, which it sends on the first
 state, starts the clock; flying open loop while the controller starts would tumble it.
