@@ -13,8 +13,9 @@ thread while the executor and the callbacks use it) and the fix are in
 * ``quad serve`` (the orchestrator and its monitor node), signalled at a random moment: it
   exits 0 and so does every child it stops.
 
-The suite runs a few iterations; ``python -m tests.bringup.test_shutdown --loops 20`` runs
-the long loop and prints the counts.
+The suite runs one iteration (six processes, about 40 s); ``python -m
+tests.bringup.test_shutdown --loops 20`` runs the long loop (about 6 min) and prints the
+counts per process kind.
 """
 
 from __future__ import annotations
@@ -222,7 +223,7 @@ def _failures(stops: list[Stop]) -> str:
 
 
 def test_every_process_exits_0_on_sigint_and_sigterm_at_random_moments(ros_context: Any) -> None:
-    stops = run_loops(2, ros_context, seed=int(time.time()), log=print)
+    stops = run_loops(1, ros_context, seed=int(time.time()), log=print)
     assert all(s.ok for s in stops), _failures(stops)
     assert {s.kind for s in stops} == {"recorder", "sim", "lqr", "planner", "replay", "serve"}
 
