@@ -61,9 +61,12 @@ NODES = {  # role -> (module, node name forced by remapping)
     "planner": ("quad_planner.node", "quad_planner"),
 }
 STOP_ORDER = ("planner", "lqr", "sim", "recorder")
-#: quad serve restarts these when they die (like launch's respawn). Not the recorder: a new
-#: one could not continue the bag, so its death ends the serve.
-RESPAWNED = ("sim", "lqr", "planner")
+#: quad serve restarts these when they die (like launch's respawn): the latched trajectory
+#: and the sim's hold make an LQR restart mid-flight safe; a new planner takes new missions
+#: (the one in flight goes on, without its reached/failed verdict). Not the recorder (a new
+#: one could not continue the bag) nor the sim (a new one is a new world at t = 0: sim time
+#: would run backwards for every other node and in the bag): their death ends the serve.
+RESPAWNED = ("lqr", "planner")
 #: restarts of one child within a window before quad serve gives up and stops
 RESPAWN_LIMIT = 3
 RESPAWN_WINDOW_S = 60.0
