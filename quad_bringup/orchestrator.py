@@ -279,7 +279,8 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
     try:
         if discovery is None:
             # a shared domain: listen for a quad graph already there before starting ours
-            spin_until(monitor.other_quad_nodes, GRAPH_PROBE_S)
+            if spin_until(monitor.other_quad_nodes, GRAPH_PROBE_S):
+                spin_until(lambda: False, 0.5)  # discovery goes on: name them all
             others = monitor.other_quad_nodes()
             if others:
                 raise DomainBusyError(

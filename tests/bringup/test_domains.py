@@ -125,7 +125,9 @@ def test_serve_in_the_callers_domain_is_reached_and_a_second_graph_refused(
         refused_s = time.monotonic() - started
         assert second.returncode == 2, second.stdout + second.stderr
         assert f"ROS domain {domain} already runs a quad graph" in second.stderr
-        assert "/quad_sim" in second.stderr and "--domain N" in second.stderr
+        named = second.stderr.split("quad graph (", 1)[1].split(")", 1)[0].split(", ")
+        assert named and all(n.startswith("/quad_") for n in named), second.stderr
+        assert "--domain N" in second.stderr
         assert not (tmp_path / "bag2").exists()
         # --domain overrides ROS_DOMAIN_ID: told the busy domain explicitly from another one
         other = acquire_domain()
