@@ -20,6 +20,7 @@ from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -71,6 +72,7 @@ class MonitorNode(GuardedNode):
         self.state_pos_w_m: list[np.ndarray] = []
         self.counts: Counter[str] = Counter()
         self._mission_pub = self.create_publisher(String, topics.MISSION, convert.QOS_EVENTS)
+        # the orchestrator's own events (respawned children) go where every node's go
         self.create_subscription(String, topics.STATUS, self._on_status, convert.QOS_EVENTS)
         self.create_subscription(Odometry, topics.STATE, self._on_state, deep(topics.STATE))
         self.create_subscription(
@@ -134,8 +136,25 @@ class MonitorNode(GuardedNode):
                 out.append(f"{exp.topic}: {subs}/{exp.subscribers} subscribers")
         return out
 
+    def other_quad_nodes(self) -> list[str]:
+        """Nodes of a quad graph already in this domain (``/quad_*`` or under ``/quad``)."""
+        own = (self.get_name(), self.get_namespace())
+        seen_own = False
+        out = []
+        for name, namespace in self.get_node_names_and_namespaces():
+            if (name, namespace) == own and not seen_own:
+                seen_own = True  # this node; another orchestrator has the same name
+                continue
+            full = f"{namespace.rstrip('/')}/{name}"
+            if name.startswith("quad_") or full.startswith("/quad/"):
+                out.append(full)
+        return sorted(out)
+
     def mission_subscribers(self) -> int:
         return self._mission_pub.get_subscription_count()
+
+    def publish_status(self, event: StatusEvent) -> None:
+        self.publish_status(event)
 
     def send_mission(self, yaml_text: str) -> None:
         self._mission_pub.publish(convert.mission_to_msg(yaml_text))
@@ -158,7 +177,13 @@ class MonitorSession:
 
     def __init__(self, domain_id: int) -> None:
         self._context = rclpy.Context()
-        rclpy.init(context=self._context, domain_id=domain_id)
+        # no rclpy signal handlers: they would shut this context down from their own thread
+        # while the orchestrator spins it; the orchestrator handles SIGINT/SIGTERM itself
+        rclpy.init(
+            context=self._context,
+            domain_id=domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
         self.node = MonitorNode(context=self._context)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)

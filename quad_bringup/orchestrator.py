@@ -13,6 +13,7 @@ import argparse
 import importlib
 import json
 import math
+import os
 import signal
 import sys
 import tempfile
@@ -20,24 +21,36 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import yaml
 
 from quad_bringup.bagio import read_recorder_summary, recover_bag
-from quad_bringup.domain import acquire_domain, graph_env
+from quad_bringup.domain import (
+    DomainLock,
+    acquire_domain,
+    check_domain_id,
+    domain_from_env,
+    graph_env,
+    try_lock_domain,
+)
 from quad_bringup.metrics import flight_metrics
-from quad_bringup.processes import Child, ChildDiedError
+from quad_bringup.processes import Child, ChildDiedError, RestartBudget
 from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError, QuadError
+from quad_msgs_py.lifecycle import StopSignals
 from quad_msgs_py.mission import load_catalog, parse_mission
-from quad_msgs_py.vehicle import load_vehicle
+from quad_msgs_py.types import StatusEvent
+from quad_msgs_py.vehicle import find_config_dir, load_vehicle
 
 REPO_DIR = Path(__file__).resolve().parent.parent
-BAGS_DIR = REPO_DIR / "bags"
-FASTDDS_PROFILES = REPO_DIR / "config" / "fastdds_profiles.xml"
+#: bags/ of the checkout; an installed quad (no checkout around it) writes ./bags
+BAGS_DIR = REPO_DIR / "bags" if (REPO_DIR / "pyproject.toml").is_file() else Path("bags")
+FASTDDS_PROFILES = find_config_dir() / "fastdds_profiles.xml"
 READY_TIMEOUT_S = 60.0
+#: how long a run in a shared domain listens for another quad graph before starting its own
+#: (DDS discovery on one machine takes well under a second)
+GRAPH_PROBE_S = 2.0
 GRAPH_SETTLE_S = 0.2
 END_GRACE_S = 0.3
 #: sim seconds after the horizon before a run that has not reached its goal is failed
@@ -49,6 +62,15 @@ NODES = {  # role -> (module, node name forced by remapping)
     "planner": ("quad_planner.node", "quad_planner"),
 }
 STOP_ORDER = ("planner", "lqr", "sim", "recorder")
+#: quad serve restarts these when they die (like launch's respawn): the latched trajectory
+#: and the sim's hold make an LQR restart mid-flight safe; a new planner takes new missions
+#: (the one in flight goes on, without its reached/failed verdict). Not the recorder (a new
+#: one could not continue the bag) nor the sim (a new one is a new world at t = 0: sim time
+#: would run backwards for every other node and in the bag): their death ends the serve.
+RESPAWNED = ("lqr", "planner")
+#: restarts of one child within a window before quad serve gives up and stops
+RESPAWN_LIMIT = 3
+RESPAWN_WINDOW_S = 60.0
 DISTURBANCES = ("all", "wind", "noise", "none")
 
 
@@ -68,6 +90,8 @@ class RunOptions:
     #: /quad/state rate; every message costs each Python subscriber, and in lockstep the
     #: flight runs as fast as the slowest of them, so the default is the sim's config
     state_rate_hz: float = 50.0
+    #: ROS domain: None = private for a run, the caller's ROS_DOMAIN_ID (0 if unset) for serve
+    domain: int | None = None
 
 
 @dataclass
@@ -167,6 +191,22 @@ def _expectations(record: bool) -> tuple[list[str], list[Any]]:
     return names, exps
 
 
+class DomainBusyError(QuadError):
+    """The domain chosen for a run already has quad nodes in it."""
+
+
+def _choose_domain(opts: RunOptions) -> tuple[int, DomainLock | None, str | None]:
+    """(domain id, its lock if we hold one, discovery range to force or None = the caller's)."""
+    if opts.domain is None and not opts.serve:
+        lock = acquire_domain()
+        return lock.domain_id, lock, "LOCALHOST"
+    if opts.domain is not None:
+        domain_id = check_domain_id(opts.domain, "--domain")
+    else:
+        domain_id = domain_from_env(os.environ)
+    return domain_id, try_lock_domain(domain_id), None
+
+
 class _StopRunError(Exception):
     """Ends the watch loop early (signal, graph never ready, serve interrupted)."""
 
@@ -189,8 +229,8 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         if bag_dir.exists() and any(bag_dir.iterdir()):
             raise QuadError(f"bag directory {bag_dir} exists and is not empty")
     run_dir = Path(tempfile.mkdtemp(prefix=f"quad-{label}-"))
-    lock = acquire_domain()
-    env = graph_env(lock.domain_id)
+    domain_id, lock, discovery = _choose_domain(opts)
+    env = graph_env(domain_id, discovery)
     # a new one-shot process (`ros2 topic pub --once`) finds the graph fast and is not lost
     env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
     children = _children(opts, opts.mission, run_dir, bag_dir, env)
@@ -199,28 +239,58 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
     )
     result.disturbances = opts.disturbances
 
-    interrupted: list[int] = []
-
-    def on_signal(signum: int, _frame: FrameType | None) -> None:
-        interrupted.append(signum)
-
-    old_handlers = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    session = MonitorSession(lock.domain_id)
+    # SIGINT/SIGTERM only set a flag; the watch loop ends on it and the children are stopped
+    # in order (quad_msgs_py.lifecycle says why not rclpy's handlers)
+    stop = StopSignals().install()
+    session = MonitorSession(domain_id)
     monitor = session.node
+
+    budget = RestartBudget(RESPAWN_LIMIT, RESPAWN_WINDOW_S)
+
+    def supervise() -> None:
+        """A dead child ends a run; in serve it is restarted, within the budget."""
+        for role, child in children.items():
+            code = child.poll()
+            if code is None:
+                continue
+            if not (opts.serve and role in RESPAWNED and budget.allow(role, time.monotonic())):
+                raise ChildDiedError(role, code, child.log_path)
+            kept = child.restart()
+            how = f"signal {-code}" if code < 0 else f"exit code {code}"
+            used = budget.used(role)
+            reason = (
+                f"{role} died with {how}; restarted ({used} of {RESPAWN_LIMIT} "
+                f"within {RESPAWN_WINDOW_S:g} s)"
+            )
+            log(f"[quad] {reason}: pid {child.pid}, log of the dead one {kept}", flush=True)
+            metrics = {"role": role, "exit_code": code, "restarts": used, "pid": child.pid}
+            event = StatusEvent(
+                "respawned", "", monitor.latest_sim_time_s(), "orchestrator", reason, metrics
+            )
+            monitor.publish_status(event)
 
     def spin_until(pred: Any, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             session.spin_once(0.02)
-            for child in children.values():
-                child.check_alive()
-            if interrupted:
+            supervise()
+            if stop.requested:
                 raise _StopRunError
             if pred():
                 return True
         return False
 
     try:
+        if discovery is None:
+            # a shared domain: listen for a quad graph already there before starting ours
+            if spin_until(monitor.other_quad_nodes, GRAPH_PROBE_S):
+                spin_until(lambda: False, 0.5)  # discovery goes on: name them all
+            others = monitor.other_quad_nodes()
+            if others:
+                raise DomainBusyError(
+                    f"ROS domain {domain_id} already runs a quad graph ({', '.join(others)}): "
+                    "stop it, or start this one in another domain with --domain N"
+                )
         if "recorder" in children and bag_dir is not None:
             # the recorder first, and the others only once its subscriptions exist (it writes
             # its summary file then), so nothing early goes unrecorded
@@ -231,7 +301,10 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
                 raise _StopRunError
         for role in ("sim", "lqr", "planner"):
             children[role].start()
-        log(f"[quad] domain {lock.domain_id}; logs in {run_dir}", flush=True)
+        pids = ", ".join(f"{role} {child.pid}" for role, child in children.items())
+        log(f"[quad] started: {pids}", flush=True)
+        where = "private, localhost only" if discovery else "shared"
+        log(f"[quad] domain {domain_id} ({where}); logs in {run_dir}", flush=True)
         names, exps = _expectations(opts.record)
         if not spin_until(lambda: not monitor.missing(names, exps), READY_TIMEOUT_S):
             result.outcome = "graph not ready: " + ", ".join(monitor.missing(names, exps))
@@ -284,8 +357,8 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         result.outcome = str(died)
         log(f"[quad] {died}\n{children[died.name].log_tail()}")
     except _StopRunError:
-        if interrupted:
-            result.outcome = f"interrupted by signal {interrupted[0]}"
+        if stop.requested:
+            result.outcome = f"interrupted by {stop.reason}"
             result.success = opts.serve
     finally:
         for role in STOP_ORDER:
@@ -299,9 +372,9 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         events, trajs, stamps, pos = monitor.snapshot()
         counts = dict(monitor.counts)
         session.close()
-        lock.release()
-        for sig, handler in old_handlers.items():
-            signal.signal(sig, handler)
+        if lock is not None:
+            lock.release()
+        stop.restore()
     result.wall_time_s = time.monotonic() - started
     if spec is not None:
         from quad_sim.config import load_sim_config
@@ -460,12 +533,26 @@ def _parser(serve: bool) -> argparse.ArgumentParser:
         help="all: drift, gusts and voltage noise (the paper's); wind: drift and gusts only; "
         "noise: voltage noise only; none",
     )
+    p.add_argument(
+        "--domain",
+        type=int,
+        default=None,
+        help="ROS domain id; default: "
+        + (
+            "ROS_DOMAIN_ID (0 when unset), discovery as ROS_AUTOMATIC_DISCOVERY_RANGE"
+            if serve
+            else "a free private one, discovery on localhost"
+        ),
+    )
     p.add_argument("--rate-factor", type=float, default=1.0, help="realtime pacing factor")
     p.add_argument("--bag", type=Path, default=None, help="bag directory to write")
     return p
 
 
 def main_run(argv: Sequence[str]) -> int:
+    # the run installs its own stop handlers; these keep a late signal (while the summary is
+    # printed, after the children are gone) from turning a finished run into a traceback
+    StopSignals().install()
     args = _parser(serve=False).parse_args(list(argv))
     opts = RunOptions(
         mission=args.mission,
@@ -478,6 +565,7 @@ def main_run(argv: Sequence[str]) -> int:
         wall_timeout_s=args.timeout,
         disturbances=args.disturbances,
         state_rate_hz=args.state_rate,
+        domain=args.domain,
     )
     try:
         result = execute(opts, log=(lambda *_, **__: None) if args.json else print)
@@ -495,6 +583,7 @@ def main_run(argv: Sequence[str]) -> int:
 
 
 def main_serve(argv: Sequence[str]) -> int:
+    StopSignals().install()  # as in main_run
     args = _parser(serve=True).parse_args(list(argv))
     opts = RunOptions(
         mission="",
@@ -504,11 +593,14 @@ def main_serve(argv: Sequence[str]) -> int:
         bag=args.bag,
         serve=True,
         wall_timeout_s=math.inf,
+        state_rate_hz=args.state_rate,
+        domain=args.domain,
     )
     try:
         result = execute(opts)
     except QuadError as exc:
         print(f"quad serve: {exc}", file=sys.stderr)
         return 2
-    print(f"quad serve: stopped ({result.outcome}); bag {result.bag}")
+    codes = json.dumps(result.children)
+    print(f"quad serve: stopped ({result.outcome}); exit codes {codes}; bag {result.bag}")
     return 0 if result.success else 1

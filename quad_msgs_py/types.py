@@ -31,6 +31,7 @@ STATUS_EVENTS = (
     "info",
     "error",  # a callback failed on a message (the node kept running): see quad_msgs_py.guard
     "warning",  # something a user should know that is not an error (e.g. two publishers)
+    "respawned",
 )
 
 

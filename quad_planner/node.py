@@ -19,17 +19,15 @@ the measured state itself).
 
 from __future__ import annotations
 
-import signal
 import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
@@ -38,6 +36,7 @@ from quad_msgs_py import convert, requests, topics
 from quad_msgs_py.admit import admit_state
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.mission import Cylinder, MissionSpec, Shaft, Sphere, load_catalog, parse_mission
+from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
@@ -45,6 +44,8 @@ from quad_planner.config import load_node_defaults, load_planner_config
 from quad_planner.planner import FlatPlan, Planner, PlanResult, StartFlat, predict_start
 
 STATE_WAIT_S = 10.0
+#: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
+WORKER_JOIN_S = 3.0
 NODE_DEFAULTS: dict[str, Any] = {
     "start_delay_s": 0.1,  # one control period: the sim holds time while we plan (lockstep)
     "backend": "ipopt",
@@ -117,6 +118,8 @@ class PlannerNode(GuardedNode):
 
     # --- callbacks ----------------------------------------------------------------------
     def _status(self, event: str, mission: str, reason: Any = None, **metrics: Any) -> None:
+        if self._stop:
+            return
         with self._lock:
             stamp = self._state.stamp_s if self._state is not None else 0.0
         status = StatusEvent(event, mission, stamp, "planner", reason, metrics)
@@ -267,6 +270,8 @@ class PlannerNode(GuardedNode):
         result: PlanResult = self.planner.plan(
             spec, state, start_stamp, self.backend, start_flat=start_flat
         )
+        if self._stop:  # stopped while solving: the node is going away
+            return
         if not result.ok or result.trajectory is None or result.plan is None:
             self._status("failed", spec.name, result.reason or "no plan", **result.metrics())
             return
@@ -344,26 +349,20 @@ class PlannerNode(GuardedNode):
         with self._wake:
             self._stop = True
             self._wake.notify()
+        # a plan under way finishes (it publishes nothing once stopped); an endless one is
+        # left to the process exit (quad_msgs_py.node.run_node)
+        self._worker.join(timeout=WORKER_JOIN_S)
         super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    # SIGTERM ends the spin like Ctrl-C does (rclpy's default handler covers SIGINT)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
-    node = None
-    try:
-        node = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=2)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # two threads: a mission or state callback never waits behind another one
+    return run_node(
+        PlannerNode,
+        name="quad_planner",
+        args=args,
+        make_executor=lambda: MultiThreadedExecutor(num_threads=2),
+    )
 
 
 if __name__ == "__main__":

@@ -21,7 +21,10 @@ each mission message it stays paused until a new trajectory arrives or the plann
 ``/clock(t)`` then ``state(t)`` and the wind after each chunk.
 
 **Realtime**: a steady wall timer paces sim time at ``rate_factor`` x wall time and holds
-the newest command (ZOH); if commands stop, the last one keeps being integrated. Until the
+the newest command (ZOH); if commands stop for more than ``COMMAND_TIMEOUT_PERIODS`` control
+periods of sim time (the LQR died or hangs), sim time holds (``failsafe`` event, state
+re-published) until a command arrives (``recovered``), instead of flying the last rotor
+speeds open loop. Until the
 first command arrives the vehicle waits on the pad at t = 0 (state and ``/clock`` re-published
 every ``paused_republish_period_s``), so the LQR's first command, which it sends on the first
 state, starts the clock; flying open loop while the controller starts would tumble it.
@@ -39,12 +42,10 @@ import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -56,6 +57,7 @@ from quad_msgs_py.cdr import leading_stamp_ns
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.guard import InputError
 from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
+from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import StatusEvent
 from quad_msgs_py.vehicle import load_vehicle
@@ -70,6 +72,9 @@ MAX_TICKS_PER_CALLBACK = 10
 STAMP_TOLERANCE_S = 1e-6
 #: A plan counts for a mission if it starts no earlier than this before the mission arrived.
 PLAN_START_SLACK_TICKS = 1.5
+#: Realtime: with no command newer than this many control periods of sim time (the LQR
+#: process died or hangs), sim time holds instead of flying the last command open loop.
+COMMAND_TIMEOUT_PERIODS = 5
 
 
 class SimNode(GuardedNode):
@@ -108,6 +113,7 @@ class SimNode(GuardedNode):
         self._wait_since: float | None = None
         self._last_wait_log = -math.inf
         self._last_wait_reason = ""
+        self._holding = False  # realtime: sim time held for want of commands
 
         qos = convert.TOPIC_QOS
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos[topics.CLOCK])
@@ -393,6 +399,8 @@ class SimNode(GuardedNode):
         elif self.latest_command is None:
             self._note_wait("waiting on the pad for the first command on /quad/actuator_cmd")
             self._publish_now()
+        elif self._holding:  # a restarted controller needs a state to answer
+            self._publish_now()
 
     # --- realtime ---------------------------------------------------------------------------
 
@@ -405,6 +413,9 @@ class SimNode(GuardedNode):
         if self._rt_wall0 is None:
             self._rt_wall0 = now
             self._rt_sim0 = self.sim.time_s
+        if self._command_stale():
+            self._rt_wall0 = None  # resume paced from where it held, without catching up
+            return
         target = self._rt_sim0 + (now - self._rt_wall0) * self.cfg.rate_factor
         cmd = self.latest_command
         for _ in range(MAX_TICKS_PER_CALLBACK):
@@ -413,26 +424,36 @@ class SimNode(GuardedNode):
             self.sim.advance(cmd, self.chunk_s)
             self._publish_now()
 
-    # --- helpers ----------------------------------------------------------------------------
+    def _command_stale(self) -> bool:
+        """Realtime command watchdog: hold sim time while the controller is silent.
+
+        The vehicle must not fly its last rotor speeds open loop for ever when the LQR
+        process dies (``quad serve`` restarts it). Holding the sim time is the sim's stand-in
+        for the vehicle hovering in place: the state is re-published while held, so a
+        restarted controller gets one, answers, and the flight goes on from the same state.
+        A ``failsafe`` event marks the hold and ``recovered`` its end.
+        """
+        age_s = self.sim.time_s - self.latest_command_stamp_s
+        stale = age_s > COMMAND_TIMEOUT_PERIODS * self.cfg.control_period_s + STAMP_TOLERANCE_S
+        if stale != self._holding:
+            self._holding = stale
+            name = self.mission.name if self.mission is not None else ""
+            if stale:
+                reason = f"no actuator command for {age_s:.2f} s of sim time"
+                self.get_logger().warning(f"{reason}: holding sim time at {self.sim.time_s:.3f} s")
+                metrics: dict[str, Any] = {"action": "sim time held until a command arrives"}
+                status = StatusEvent("failsafe", name, self.sim.time_s, SOURCE, reason, metrics)
+            else:
+                self.get_logger().info(
+                    f"actuator commands again: resuming at {self.sim.time_s:.3f} s"
+                )
+                status = StatusEvent("recovered", name, self.sim.time_s, SOURCE, None, {})
+            self.publish_status(status)
+        return stale
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node: SimNode | None = None
-    code = 0
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except QuadError as exc:
-        print(f"quad_sim: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(SimNode, name="quad_sim", args=args)
 
 
 if __name__ == "__main__":
