@@ -133,6 +133,15 @@ class TrackingController:
 
     # --- trajectories -------------------------------------------------------------------
 
+    def _waits_at_start(self, traj: ReferenceTrajectory, now_s: float) -> bool:
+        """Whether the vehicle is nearer the plan's start than the plan's point at ``now_s``."""
+        if self._last_x is None:
+            return True
+        pos = np.asarray(self._last_x[0:3], dtype=float)
+        t_rel = now_s - traj.start_stamp_s
+        there = np.array([np.interp(t_rel, traj.t_s, traj.pos_w_m[:, i]) for i in range(3)])
+        return bool(np.linalg.norm(pos - traj.pos_w_m[0]) <= np.linalg.norm(pos - there))
+
     def set_trajectory(self, traj: ReferenceTrajectory) -> float:
         """Fly ``traj`` from its ``start_stamp_s`` on, replacing the current one then.
 
@@ -144,13 +153,16 @@ class TrackingController:
         vehicle waits, and joining it part-way would make the vehicle cut across to catch
         up with a reference that has already moved on (next to an obstacle, into it). A
         late trajectory that replaces one being flown keeps its times (it continues that
-        flight). Returns the shift applied [s] (0 when on time).
+        flight), and so does one the vehicle is already part-way along (a restarted LQR
+        receiving the latched plan mid-flight: shifting it would fly the mission again from
+        its start). Returns the shift applied [s] (0 when on time).
         """
         shift = 0.0
         if (
             self._last_stamp is not None
             and self._mode in ("idle", "hold")
             and traj.start_stamp_s <= self._last_stamp + STAMP_EPS_S
+            and self._waits_at_start(traj, self._last_stamp)
         ):
             shift = self._last_stamp + self.dt_s - traj.start_stamp_s
             traj = replace(traj, start_stamp_s=self._last_stamp + self.dt_s)

@@ -282,3 +282,17 @@ def test_failsafe_after_a_clock_jump_answers_at_once() -> None:
     cmd = ctrl.failsafe_step(1e9)
     assert time.perf_counter() - started < 1.0  # unbounded, this took hours
     assert np.all(np.isfinite(cmd.rotor_speed_cmd_rad_s)) and ctrl.mode == "failsafe"
+
+
+def test_a_restarted_controller_joins_the_latched_plan_part_way() -> None:
+    """A plan received late while holding is shifted only if the vehicle waits at its start.
+    A restarted LQR gets the latched plan mid-flight, with the vehicle already part-way
+    along it: it joins at the current time instead of flying the mission again."""
+    traj = rest_to_rest_reference(np.zeros(3), np.array([0.0, 0.0, 5.0]), 7.0)
+    waiting = TrackingController(VEHICLE, TUNED)
+    waiting.step(_state(2.0))  # at the start, 2 s after the plan began: shifted
+    assert waiting.set_trajectory(traj) == pytest.approx(2.1)
+    restarted = TrackingController(VEHICLE, TUNED)
+    mid = traj.pos_w_m[np.searchsorted(traj.t_s, 2.0)]
+    restarted.step(_state(2.0, pos=tuple(mid)))  # where the plan is at t = 2 s: joined
+    assert restarted.set_trajectory(traj) == 0.0
