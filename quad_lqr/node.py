@@ -52,7 +52,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_lqr.controller import TrackingController
 from quad_lqr.gains import load_profile, read_controller_config
 from quad_msgs_py import convert, topics
-from quad_msgs_py.admit import admit_state, admit_trajectory_bytes, admitted_trajectory
+from quad_msgs_py.admit import StateStream, admit_trajectory_bytes, admitted_trajectory
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode
@@ -97,6 +97,7 @@ class LqrNode(GuardedNode):
         self.mission = ""
         self.commands_sent = 0
         self.trajectories_accepted = 0
+        self.state_stream = StateStream()
         #: Wall-clock lateness of each timer callback behind its tick (for `quad bench`).
         self.tick_lateness_s: list[float] = []
         self.command_log: list[ActuatorCommand] = []
@@ -180,7 +181,9 @@ class LqrNode(GuardedNode):
         previous = self.latest_state
         # Refuse states from the past or the future (quad_msgs_py.admit): they come from a
         # replaying or fighting publisher, never from the sim.
-        admit_state(state, None if previous is None else previous.stamp_s, self._now_ns() * 1e-9)
+        self.state_stream.admit(state, self._now_ns() * 1e-9)
+        if self.state_stream.resynced is not None:
+            self._report_resync(self.state_stream.resynced)
         self._rearm_if_clock_went_back()
         first = previous is None
         repeat = (
@@ -250,6 +253,15 @@ class LqrNode(GuardedNode):
             self._failsafe(k, reason, age)
             return
         self._try_fulfil()
+
+    def _report_resync(self, stamps: tuple[float, float]) -> None:
+        self._event(
+            "warning",
+            stamps[1],
+            f"{topics.STATE}: following a new state stream at {stamps[1]:.3f} s (the newest "
+            f"state before was stamped {stamps[0]:.3f} s: forged, or the sim restarted)",
+            {"topic": topics.STATE, "from_s": stamps[0], "to_s": stamps[1]},
+        )
 
     def _rearm_if_clock_went_back(self) -> None:
         """Re-arm the tick grid after ``/clock`` jumped back behind the last commanded tick.

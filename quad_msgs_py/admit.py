@@ -8,7 +8,10 @@ and the node keeps its previous state. Decisions (README, "Hostile input"):
 
 * **states** (LQR, planner): a stamp older than the newest accepted state is refused (a
   replayed or fighting publisher cannot pull the controller back in time); so is a stamp
-  more than :data:`STATE_FUTURE_TOLERANCE_S` ahead of the node's clock. A non-finite state is
+  more than :data:`STATE_MAX_GAP_S` after it or :data:`STATE_FUTURE_TOLERANCE_S` ahead of
+  the node's clock. Refused states that form a stream of their own for
+  :data:`RESYNC_SPAN_S` are followed instead (:class:`StateStream`), so a forged first state
+  cannot lock the genuine stream out. A non-finite state is
   *not* refused: it means the estimate is broken, and the LQR answers it with its failsafe.
 * **trajectories** (LQR): at most :data:`MAX_TRAJECTORY_POINTS` points (checked before
   decoding), finite numbers, strictly increasing times, at most
@@ -24,6 +27,7 @@ and the node keeps its previous state. Decisions (README, "Hostile input"):
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from typing import Any, Final
 
 import numpy as np
@@ -37,7 +41,10 @@ __all__ = [
     "MAX_TRAJECTORY_BYTES",
     "MAX_TRAJECTORY_DURATION_S",
     "MAX_TRAJECTORY_POINTS",
+    "RESYNC_SPAN_S",
     "STATE_FUTURE_TOLERANCE_S",
+    "STATE_MAX_GAP_S",
+    "StateStream",
     "admit_command",
     "admit_state",
     "admit_trajectory",
@@ -58,6 +65,15 @@ MAX_TRAJECTORY_BYTES: Final = 184 * MAX_TRAJECTORY_POINTS + 65_536
 #: A state may be stamped this far ahead of the receiving node's clock [s] (in lockstep the
 #: sim publishes ``/clock(t)`` just before ``state(t)``; one tick is 0.1 s).
 STATE_FUTURE_TOLERANCE_S: Final = 1.0
+#: A state may be stamped at most this long after the newest accepted one [s].
+STATE_MAX_GAP_S: Final = 1.0
+#: Refused states that keep coming as a stream for this long [s of their stamps] replace the
+#: stream being followed (see :class:`StateStream`).
+RESYNC_SPAN_S: Final = 0.5
+#: ... and counts at least this many states (the sim sends 25 in that time at 50 Hz).
+RESYNC_SAMPLES: Final = 10
+#: Candidate streams tracked at once (see :class:`StateStream`).
+MAX_CANDIDATE_STREAMS: Final = 4
 #: Lockstep commands may be this many ticks ahead of the sim's next tick.
 MAX_COMMAND_TICKS_AHEAD: Final = 50
 #: Two stamps this close are the same stamp [s].
@@ -70,12 +86,22 @@ def _finite_stamp(stamp_s: float, what: str) -> None:
 
 
 def admit_state(state: VehicleState, newest_stamp_s: float | None, now_s: float) -> None:
-    """Refuse a state that goes back in time or comes from the future (see module doc)."""
+    """Refuse a state that goes back in time or jumps ahead (see the module docstring).
+
+    Ahead is measured against the node's clock and against the newest accepted state: a
+    ``/clock`` message is as easy to forge as a state, and one forged clock value must not
+    let one forged state in.
+    """
     _finite_stamp(state.stamp_s, "state")
     if newest_stamp_s is not None and state.stamp_s < newest_stamp_s - STAMP_EPS_S:
         raise InputError(
             f"state.stamp: expected >= {newest_stamp_s:.6f} s (the newest state), "
             f"got {state.stamp_s:.6f} s"
+        )
+    if newest_stamp_s is not None and state.stamp_s > newest_stamp_s + STATE_MAX_GAP_S:
+        raise InputError(
+            f"state.stamp: expected at most {STATE_MAX_GAP_S:g} s after the newest state "
+            f"({newest_stamp_s:.3f} s), got {state.stamp_s:.3f} s"
         )
     # A node (re)started mid-flight has no clock until its first /clock message (ROS time
     # reads 0, as it does at the start of a lockstep run): no "ahead" can be measured then.
@@ -84,6 +110,61 @@ def admit_state(state: VehicleState, newest_stamp_s: float | None, now_s: float)
             f"state.stamp: expected at most {STATE_FUTURE_TOLERANCE_S:g} s ahead of the clock "
             f"({now_s:.3f} s), got {state.stamp_s:.3f} s"
         )
+
+
+@dataclass
+class _Candidate:
+    first_s: float
+    last_s: float
+    count: int = 1
+
+
+@dataclass
+class StateStream:
+    """The state stream a node follows: :func:`admit_state` plus a way back from a bad start.
+
+    Refusing states older than the newest accepted one keeps a replaying or fighting
+    publisher out, but if the newest accepted state was itself forged (the very first state
+    a node saw, or a forged clock and state together) every genuine state would be refused
+    for ever. So the refused states are watched too: when some of them form a stream of
+    their own -- each within :data:`STATE_MAX_GAP_S` after the previous, at least
+    :data:`RESYNC_SAMPLES` of them over at least :data:`RESYNC_SPAN_S` of stamps -- the
+    node follows that stream instead and says so (``resynced`` holds the old and new
+    stamps, once). A few candidate streams are tracked
+    at a time, the least recently extended dropped first, so forged states sprinkled among
+    the genuine ones cannot keep the genuine stream from re-forming.
+    """
+
+    newest_s: float | None = None
+    resynced: tuple[float, float] | None = field(default=None, repr=False)
+    _candidates: list[_Candidate] = field(default_factory=list, repr=False)
+
+    def admit(self, state: VehicleState, now_s: float) -> None:
+        """Accept ``state`` (it becomes the newest) or raise :class:`InputError`."""
+        self.resynced = None
+        try:
+            admit_state(state, self.newest_s, now_s)
+        except InputError:
+            if not self._extends_a_candidate(state.stamp_s):
+                raise
+            old = self.newest_s if self.newest_s is not None else math.nan
+            self.resynced = (old, state.stamp_s)
+            self._candidates.clear()
+        self.newest_s = state.stamp_s
+
+    def _extends_a_candidate(self, stamp_s: float) -> bool:
+        """Track a refused stamp; True once its candidate stream spans RESYNC_SPAN_S."""
+        if not math.isfinite(stamp_s):
+            return False
+        for i, cand in enumerate(self._candidates):
+            if cand.last_s - STAMP_EPS_S <= stamp_s <= cand.last_s + STATE_MAX_GAP_S:
+                cand.last_s = stamp_s
+                cand.count += 1
+                self._candidates.append(self._candidates.pop(i))  # most recently extended last
+                return stamp_s - cand.first_s >= RESYNC_SPAN_S and cand.count >= RESYNC_SAMPLES
+        self._candidates.append(_Candidate(stamp_s, stamp_s))
+        del self._candidates[:-MAX_CANDIDATE_STREAMS]
+        return False
 
 
 def admit_trajectory_bytes(size: int) -> None:

@@ -33,7 +33,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from quad_msgs_py import convert, requests, topics
-from quad_msgs_py.admit import admit_state
+from quad_msgs_py.admit import StateStream
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.mission import Cylinder, MissionSpec, Shaft, Sphere, load_catalog, parse_mission
 from quad_msgs_py.node import run_node
@@ -91,6 +91,7 @@ class PlannerNode(GuardedNode):
         self._wake = threading.Condition(self._lock)
         self._queued: MissionSpec | None = None
         self._state: VehicleState | None = None
+        self._stream = StateStream()
         self._active: tuple[MissionSpec, FlatPlan, ReferenceTrajectory] | None = None
         self._outcome_sent = True
         self._stop = False
@@ -168,8 +169,13 @@ class PlannerNode(GuardedNode):
         if not state.is_finite():
             return
         with self._lock:
-            newest = None if self._state is None else self._state.stamp_s
-        admit_state(state, newest, self.get_clock().now().nanoseconds * 1e-9)
+            self._stream.admit(state, self.get_clock().now().nanoseconds * 1e-9)
+            resynced = self._stream.resynced
+        if resynced is not None:
+            self.get_logger().warning(
+                f"{topics.STATE}: following a new state stream at {resynced[1]:.3f} s "
+                f"(the newest state before was stamped {resynced[0]:.3f} s)"
+            )
         with self._wake:
             first = self._state is None
             self._state = state

@@ -9,6 +9,7 @@ it, but as an ``error``.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import Any
 
@@ -27,7 +28,9 @@ from quad_msgs_py import convert, topics
 from quad_msgs_py.admit import (
     MAX_COMMAND_TICKS_AHEAD,
     MAX_TRAJECTORY_POINTS,
+    RESYNC_SPAN_S,
     STATE_FUTURE_TOLERANCE_S,
+    StateStream,
     admit_state,
     admitted_command,
     admitted_trajectory,
@@ -227,3 +230,51 @@ def test_command_decisions() -> None:
     with pytest.raises(ValueError, match="with 4 velocities"):
         admitted_command(msg, w_max)
     assert MAX_COMMAND_TICKS_AHEAD >= 10
+
+
+def _at(stamp: float) -> VehicleState:
+    return VehicleState(stamp, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+
+
+def test_a_state_may_not_jump_far_after_the_newest() -> None:
+    with pytest.raises(InputError, match="at most 1 s after the newest state"):
+        admit_state(_at(50.0), 2.0, 60.0)  # a forged clock at 60 s does not let it in
+
+
+def test_a_forged_first_state_cannot_lock_the_genuine_stream_out() -> None:
+    stream = StateStream()
+    stream.admit(_at(1e9), 0.0)  # forged, and first: nothing to measure it against
+    refused = 0
+    t = 3.0
+    while stream.resynced is None:
+        try:
+            stream.admit(_at(t), 0.0)
+        except InputError:
+            refused += 1
+        t += 0.02  # the sim's 50 Hz stream
+    assert stream.resynced == (1e9, pytest.approx(t - 0.02))
+    assert refused == round(RESYNC_SPAN_S / 0.02)  # 0.5 s of the genuine stream
+    stream.admit(_at(t), 0.0)
+    assert stream.resynced is None and stream.newest_s == t
+
+
+@settings(max_examples=EXAMPLES, deadline=None)
+@given(st.lists(st.floats(0.0, 1e9), min_size=1, max_size=5), st.integers(0, 4))
+def test_lone_forged_states_never_take_over(forged: list[float], where: int) -> None:
+    """Forged states dropped into a genuine 50 Hz stream, one at a time (not a stream of
+    their own), may be accepted only where they are plausible, and the genuine stream is
+    followed again within RESYNC_SPAN_S."""
+    genuine = [10.0 + 0.02 * k for k in range(100)]
+    stream = StateStream()
+    followed = []
+    for k, t in enumerate(genuine):
+        if k % 20 == where and forged:
+            with contextlib.suppress(InputError):
+                stream.admit(_at(forged.pop()), 10.0 + 0.02 * k)
+        try:
+            stream.admit(_at(t), t)
+            followed.append(t)
+        except InputError:
+            pass
+    # The last RESYNC_SPAN_S of the genuine stream is followed whatever was forged.
+    assert followed and followed[-1] == genuine[-1]
