@@ -31,10 +31,13 @@ from dataclasses import dataclass, field
 from typing import Any, Final
 
 import numpy as np
+from numpy.typing import NDArray
 
 from quad_msgs_py.decode import command_from_msg, trajectory_from_msg
 from quad_msgs_py.guard import InputError
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
+
+FloatArray = NDArray[np.float64]
 
 __all__ = [
     "MAX_COMMAND_TICKS_AHEAD",
@@ -72,6 +75,10 @@ STATE_MAX_GAP_S: Final = 1.0
 RESYNC_SPAN_S: Final = 0.5
 #: ... and counts at least this many states (the sim sends 25 in that time at 50 Hz).
 RESYNC_SAMPLES: Final = 10
+#: Speeds no flight reaches [m/s] (a tumbling vehicle falling under full thrust gets to
+#: ~180 m/s in 7 s), and the slack of the position gate [m] (see :class:`StateStream`).
+STATE_MAX_SPEED_MPS: Final = 300.0
+STATE_JUMP_SLACK_M: Final = 1.0
 #: Candidate streams tracked at once (see :class:`StateStream`).
 MAX_CANDIDATE_STREAMS: Final = 4
 #: Lockstep commands may be this many ticks ahead of the sim's next tick.
@@ -136,6 +143,8 @@ class StateStream:
     """
 
     newest_s: float | None = None
+    #: Position and stamp of the newest accepted state with a finite position.
+    _last_pos: tuple[FloatArray, float] | None = field(default=None, repr=False)
     resynced: tuple[float, float] | None = field(default=None, repr=False)
     _candidates: list[_Candidate] = field(default_factory=list, repr=False)
 
@@ -144,6 +153,7 @@ class StateStream:
         self.resynced = None
         try:
             admit_state(state, self.newest_s, now_s)
+            self._admit_motion(state)
         except InputError:
             if not self._extends_a_candidate(state.stamp_s):
                 raise
@@ -151,6 +161,30 @@ class StateStream:
             self.resynced = (old, state.stamp_s)
             self._candidates.clear()
         self.newest_s = state.stamp_s
+        if np.all(np.isfinite(state.pos_w_m)):
+            self._last_pos = (np.array(state.pos_w_m, dtype=float), state.stamp_s)
+
+    def _admit_motion(self, state: VehicleState) -> None:
+        """Refuse a state that moved further than any vehicle can since the last one.
+
+        A sanity gate, not an estimator: far above what a tumbling vehicle reaches, it only
+        stops positions and speeds that no flight can have (a forged 1e3 m jump).
+        """
+        speed = float(np.linalg.norm(state.vel_w_mps))
+        if math.isfinite(speed) and speed > STATE_MAX_SPEED_MPS:
+            raise InputError(
+                f"state.velocity: expected at most {STATE_MAX_SPEED_MPS:g} m/s, got {speed:.3g}"
+            )
+        if self._last_pos is None or not np.all(np.isfinite(state.pos_w_m)):
+            return  # a non-finite pose is a broken estimate: the LQR's failsafe answers it
+        pos, stamp = self._last_pos
+        jump = float(np.linalg.norm(state.pos_w_m - pos))
+        allowed = STATE_MAX_SPEED_MPS * max(state.stamp_s - stamp, 0.0) + STATE_JUMP_SLACK_M
+        if jump > allowed:
+            raise InputError(
+                f"state.position: expected within {allowed:.3g} m of the previous state, "
+                f"got {jump:.3g} m away"
+            )
 
     def _extends_a_candidate(self, stamp_s: float) -> bool:
         """Track a refused stamp; True once its candidate stream spans RESYNC_SPAN_S."""

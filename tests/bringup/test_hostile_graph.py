@@ -178,11 +178,14 @@ def test_random_payloads_on_every_input_topic(ros_context: Any, tmp_path: Path) 
             fuzzer.publish_random(fuzzed)
             executor.spin_once(timeout_sec=0.005)
         assert _spin_until(executor, lambda: bool(ENDS & watcher.kinds()), 120), watcher.events
-        # Every node still answers: a new mission is accepted, planned and flown.
+        # Every node still answers: a new mission is accepted and planned, or fails with a
+        # reason (the fuzzed states may have flung the vehicle out of the geofence).
         before = len(watcher.events)
         watcher.mission_pub.publish(convert.mission_to_msg("{goal: [0, 0, 1], horizon: 4}"))
         assert _spin_until(
-            executor, lambda: "planned" in {e["event"] for e in watcher.events[before:]}, 60
+            executor,
+            lambda: {"planned", "failed"} & {e["event"] for e in watcher.events[before:]},
+            60,
         ), watcher.events[before:]
         summary = recorder.finalize("test")  # type: ignore[attr-defined]
     finally:
