@@ -119,8 +119,10 @@ def test_mission_in_plan_out_then_a_bad_request_leaves_the_plan_latched(ros_cont
         np.testing.assert_allclose(again.pos_w_m, traj.pos_w_m)
 
         # after the horizon, settled inside the tolerance: reached
-        at_goal = VehicleState(9.5, [0.0, 0.0, 4.9], [0.0, 0.0, 0.01], [0.0] * 3, [0.0] * 3)
-        harness.state_pub.publish(convert.state_to_msg(at_goal))
+        # (states come as a stream: the planner refuses one more than 1 s after the last)
+        for stamp in np.arange(2.5, 9.51, 0.5):
+            at_goal = VehicleState(stamp, [0.0, 0.0, 4.9], [0.0, 0.0, 0.01], [0.0] * 3, [0.0] * 3)
+            harness.state_pub.publish(convert.state_to_msg(at_goal))
         assert _spin_until(executor, lambda: "reached" in harness.kinds(), 10), harness.events
     finally:
         executor.shutdown()
