@@ -16,6 +16,7 @@ import argparse
 import hashlib
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -134,16 +135,20 @@ def start_serve(bag: Path, log: Any = None) -> tuple[subprocess.Popen[str], int]
     )
     assert serve.stdout is not None
     domain = None
-    for line in serve.stdout:
-        if log is not None:
-            log(line.rstrip())
-        if "domain" in line and domain is None:
-            domain = int(line.split("domain")[1].split(";")[0].strip())
-        if "serving" in line:
-            break
-    if domain is None:
+    try:
+        for line in serve.stdout:
+            if log is not None:
+                log(line.rstrip())
+            found = re.search(r"domain (\d+)", line)
+            if found and domain is None:
+                domain = int(found.group(1))
+            if "serving" in line:
+                break
+        if domain is None:
+            raise RuntimeError("quad serve did not say which domain it serves")
+    except BaseException:  # never leave a graph running behind a failed start
         serve.kill()
-        raise RuntimeError(f"quad serve did not start: {serve.communicate()[0][-2000:]}")
+        raise RuntimeError(f"quad serve did not start: {serve.communicate()[0][-2000:]}") from None
     # keep draining its output so it never blocks on a full pipe
     threading.Thread(target=serve.communicate, daemon=True).start()
     return serve, domain
