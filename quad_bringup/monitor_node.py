@@ -153,9 +153,6 @@ class MonitorNode(GuardedNode):
     def mission_subscribers(self) -> int:
         return self._mission_pub.get_subscription_count()
 
-    def publish_status(self, event: StatusEvent) -> None:
-        self.publish_status(event)
-
     def send_mission(self, yaml_text: str) -> None:
         self._mission_pub.publish(convert.mission_to_msg(yaml_text))
 

@@ -45,7 +45,7 @@ def ros_context() -> Iterator[Any]:
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     del config
     for item in items:
-        if "ros_context" in getattr(item, "fixturenames", ()):
+        if {"ros_context", "serve_context"} & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.ros)
 
 
@@ -73,3 +73,30 @@ def _fast_tier_guard(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyP
     except ImportError:
         return
     monkeypatch.setattr(rclpy, "init", refuse("starts DDS (rclpy.init)"))
+
+
+@pytest.fixture
+def serve_domain() -> Iterator[int]:
+    """A private ROS domain (locked like a run's) for a test's own `quad serve`.
+
+    `quad serve` joins the caller's domain; in the session's domain a node of an earlier
+    test that was killed stays visible in discovery until its DDS lease expires, and the
+    serve would refuse to start beside it (one graph per domain).
+    """
+    lock = acquire_domain()
+    try:
+        yield lock.domain_id
+    finally:
+        lock.release()
+
+
+@pytest.fixture
+def serve_context(serve_domain: int) -> Iterator[Any]:
+    """An initialised rclpy Context in :func:`serve_domain`."""
+    rclpy = pytest.importorskip("rclpy")
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=serve_domain)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)

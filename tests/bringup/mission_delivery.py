@@ -121,9 +121,14 @@ class StatusListener:
         self._rclpy.try_shutdown(context=self._context)
 
 
-def start_serve(bag: Path, log: Any = None) -> tuple[subprocess.Popen[str], int]:
-    """``quad serve`` (recording to ``bag``) as a subprocess once it serves; and its domain."""
+def start_serve(
+    bag: Path, log: Any = None, domain_id: int | None = None
+) -> tuple[subprocess.Popen[str], int]:
+    """``quad serve`` (recording to ``bag``) as a subprocess once it serves; and its domain
+    (``domain_id``, else the caller's ``ROS_DOMAIN_ID``)."""
     cmd = [sys.executable, "-m", "quad_bringup.cli", "serve", "--profile", "tuned"]
+    if domain_id is not None:
+        cmd += ["--domain", str(domain_id)]
     cmd += ["--bag", str(bag)]
     serve = subprocess.Popen(
         cmd,

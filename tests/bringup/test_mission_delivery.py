@@ -26,14 +26,16 @@ SENDER = "ros2" if shutil.which("ros2") else "mirror"
 
 @pytest.mark.ros
 @pytest.mark.slow
-def test_fifty_requests_from_new_processes_are_each_answered_once(tmp_path: Path) -> None:
+def test_fifty_requests_from_new_processes_are_each_answered_once(
+    tmp_path: Path, serve_domain: int
+) -> None:
     """50 requests (every third malformed), 5 sender processes at a time (the README's form;
     waves keep the wall time near a minute and add concurrent discovery): each request gets
     exactly one answer naming it by digest, of the right kind, and the bag has the accepted
     copies but no subscription to the raw request topic."""
     count = 50
     bag = tmp_path / "bag"
-    serve, domain = start_serve(bag)
+    serve, domain = start_serve(bag, domain_id=serve_domain)
     try:
         result = deliver(domain, count, sender=SENDER, parallel=5)
     finally:

@@ -169,9 +169,20 @@ def replay_iteration(rng: random.Random, workdir: Path, bag: Path) -> list[Stop]
 def serve_iteration(rng: random.Random, workdir: Path) -> list[Stop]:
     log = workdir / "serve.log"
     cmd = [sys.executable, "-m", "quad_bringup.cli", "serve", "--bag", str(workdir / "serve-bag")]
+    from quad_bringup.domain import acquire_domain
+
+    # its own domain: a node killed by an earlier iteration lingers in discovery for a while
+    # and the serve would refuse to start beside it
+    lock = acquire_domain()
+    cmd += ["--domain", str(lock.domain_id)]
     t0 = time.monotonic()
-    proc = _spawn(cmd, log)
-    stops = _stop_all({"serve": (proc, log)}, {"serve": rng.uniform(0, SERVE_WINDOW_S)}, rng, t0)
+    try:
+        proc = _spawn(cmd, log)
+        stops = _stop_all(
+            {"serve": (proc, log)}, {"serve": rng.uniform(0, SERVE_WINDOW_S)}, rng, t0
+        )
+    finally:
+        lock.release()
     # the orchestrator's own exit code, and each child's as it reports them
     for line in stops[0].log.splitlines():
         if line.startswith("quad serve: stopped"):

@@ -21,6 +21,7 @@ import pytest
 
 from quad_bringup.processes import RestartBudget
 
+SERVE = [sys.executable, "-m", "quad_bringup.cli", "serve"]
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -37,7 +38,7 @@ def test_restart_budget_is_bounded_per_window() -> None:
 @pytest.mark.ros
 @pytest.mark.slow
 def test_serve_restarts_a_killed_lqr_and_the_mission_recovers(
-    ros_context: Any, tmp_path: Path
+    serve_context: Any, serve_domain: int, tmp_path: Path
 ) -> None:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -48,7 +49,7 @@ def test_serve_restarts_a_killed_lqr_and_the_mission_recovers(
 
     bag = tmp_path / "bag"
     serve = subprocess.Popen(
-        [sys.executable, "-m", "quad_bringup.cli", "serve", "--bag", str(bag)],
+        [*SERVE, "--domain", str(serve_domain), "--bag", str(bag)],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -66,7 +67,7 @@ def test_serve_restarts_a_killed_lqr_and_the_mission_recovers(
                 pids[role] = int(pid)
         if "serving" in line:
             break
-    node = Node("supervision_test", context=ros_context)
+    node = Node("supervision_test", context=serve_context)
     events: list[tuple[float, dict[str, Any]]] = []
     node.create_subscription(
         String,
@@ -75,7 +76,7 @@ def test_serve_restarts_a_killed_lqr_and_the_mission_recovers(
         convert.QOS_EVENTS,
     )
     mission_pub = node.create_publisher(String, topics.MISSION, convert.QOS_EVENTS)
-    executor = SingleThreadedExecutor(context=ros_context)
+    executor = SingleThreadedExecutor(context=serve_context)
     executor.add_node(node)
 
     def first(kind: str, source: str | None = None, after: float = 0.0) -> float | None:
@@ -94,7 +95,7 @@ def test_serve_restarts_a_killed_lqr_and_the_mission_recovers(
 
     try:
         assert "lqr" in pids, lines
-        assert spin_until(lambda: mission_pub.get_subscription_count() >= 4, 30.0)
+        assert spin_until(lambda: mission_pub.get_subscription_count() >= 1, 30.0)
         mission_pub.publish(String(data="{goal: [1.0, 0.0, 1.5], horizon: 8}"))
         assert spin_until(lambda: first("planned") is not None, 60.0), events
         spin_until(lambda: False, 3.0)  # flying

@@ -238,9 +238,18 @@ def test_a_killed_child_ends_the_run_cleanly(victim: str, tmp_path: Path) -> Non
 
 
 @pytest.mark.slow
-def test_serve_takes_missions_from_another_process(tmp_path: Path) -> None:
+def test_serve_takes_missions_from_another_process(tmp_path: Path, serve_domain: int) -> None:
     serve = subprocess.Popen(
-        [*QUAD, "serve", "--profile", "tuned", "--bag", str(tmp_path / "bag")],
+        [
+            *QUAD,
+            "serve",
+            "--domain",
+            str(serve_domain),
+            "--profile",
+            "tuned",
+            "--bag",
+            str(tmp_path / "bag"),
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -248,13 +257,10 @@ def test_serve_takes_missions_from_another_process(tmp_path: Path) -> None:
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     assert serve.stdout is not None
-    domain = None
     for line in serve.stdout:
-        if "domain" in line and domain is None:
-            domain = line.split("domain")[1].split(";")[0].strip()
         if "serving" in line:
             break
-    assert domain is not None
+    domain = str(serve_domain)
     env = {**os.environ, "ROS_DOMAIN_ID": domain, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     try:
         finals = []

@@ -284,10 +284,10 @@ def test_a_state_that_jumps_further_than_any_flight_is_refused() -> None:
     stream = StateStream()
     stream.admit(_at(1.0), 1.0)
     far = VehicleState(1.02, np.array([1e3, 0.0, 0.0]), np.zeros(3), np.zeros(3), np.zeros(3))
-    with pytest.raises(InputError, match="state.position: expected within 7 m"):
+    with pytest.raises(InputError, match=r"state\.position: expected within 7 m"):
         stream.admit(far, 1.02)
     fast = VehicleState(1.02, np.zeros(3), np.array([0.0, 0.0, -1e4]), np.zeros(3), np.zeros(3))
-    with pytest.raises(InputError, match="state.velocity: expected at most 300 m/s"):
+    with pytest.raises(InputError, match=r"state\.velocity: expected at most 300 m/s"):
         stream.admit(fast, 1.02)
     broken = VehicleState(1.02, np.full(3, np.nan), np.zeros(3), np.zeros(3), np.zeros(3))
     stream.admit(broken, 1.02)  # a broken estimate goes through: the failsafe answers it
