@@ -29,11 +29,23 @@ planner:
   guess_clearance_m: 0.05     # initial guess: geodesics round obstacles at radius + this
   guess_rim_offset_m: 0.6     # initial guess: over a shaft's rim this far in and up
   guess_fillet_m: 0.5         # initial guess: corners rounded with this radius
+  # Initial guess: end this fraction of the NLP's terminal ball short of the goal, on the
+  # side the path comes from (where the optimum ends). Ending at the goal left the terminal
+  # constraint inactive, the cost linear along the path's end with almost no curvature, and
+  # IPOPT's outcome to rounding: 1 in 10 hops failed away from the origin (issue 19).
+  guess_terminal_fraction: 0.8
   max_iterations: 300
   max_cpu_time_s: 5.0
   ipopt_tol: 1.0e-6
   slsqp_ftol: 1.0e-8
   max_refinements: 2          # re-solves with larger margins when the dense check fails
+  # When the first solve fails: a regularised solve (jerk weight times the factor) and the
+  # original warm-started from it, the same with a speed-energy weight, then the other
+  # backend; a fallback starts only while less than the budget has passed since the first
+  # solve began (each solve is bounded as above). A budget of 0 turns them off.
+  fallback_budget_s: 3.0
+  fallback_smoothness_factor: 10.0
+  fallback_energy_weight: 0.03
 
 node:
   start_delay_s: 0.1          # plan from the state predicted one control period ahead

@@ -47,6 +47,7 @@ class PlannerConfig:
     guess_clearance_m: float = 0.05
     guess_rim_offset_m: float = 0.6
     guess_fillet_m: float = 0.5
+    guess_terminal_fraction: float = 0.8
     shaft_rounding_m: float = 1.0
     terminal_tolerance_fraction: float = 0.5
     speed_smoothing_mps: float = 1e-3
@@ -58,6 +59,9 @@ class PlannerConfig:
     ipopt_tol: float = 1e-6
     slsqp_ftol: float = 1e-8
     max_refinements: int = 2
+    fallback_budget_s: float = 3.0
+    fallback_smoothness_factor: float = 10.0
+    fallback_energy_weight: float = 0.03
     coefficient_scaling: str = "diagonal"
     geofence: Geofence = field(default_factory=Geofence)
 
@@ -116,6 +120,7 @@ _NUMBER_KEYS = (
     "guess_clearance_m",
     "guess_rim_offset_m",
     "guess_fillet_m",
+    "guess_terminal_fraction",
     "shaft_rounding_m",
     "terminal_tolerance_fraction",
     "speed_smoothing_mps",
@@ -124,6 +129,9 @@ _NUMBER_KEYS = (
     "max_cpu_time_s",
     "ipopt_tol",
     "slsqp_ftol",
+    "fallback_budget_s",
+    "fallback_smoothness_factor",
+    "fallback_energy_weight",
 )
 _OTHER_KEYS = {"default_order", "cost_weights", "coefficient_scaling", "tilt_disc_radius_deg"}
 _INT_KEYS = (

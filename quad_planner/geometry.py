@@ -41,6 +41,25 @@ class InflatedObstacles:
     def signature(self) -> tuple[int, int, int]:
         return (len(self.index_spheres), len(self.index_cylinders), len(self.index_shafts))
 
+    def translated(self, offset_m: ArrayLike) -> InflatedObstacles:
+        """The same obstacles moved by ``offset_m`` (3,): centres, axes and shaft tops."""
+        off = np.asarray(offset_m, dtype=float).reshape(3)
+        spheres = self.spheres.copy()
+        spheres[:, :3] += off
+        cylinders = self.cylinders.copy()
+        cylinders[:, :2] += off[:2]
+        shafts = self.shafts.copy()
+        shafts[:, :2] += off[:2]
+        shafts[:, 3] += off[2]
+        return InflatedObstacles(
+            spheres,
+            cylinders,
+            shafts,
+            self.index_spheres,
+            self.index_cylinders,
+            self.index_shafts,
+        )
+
 
 def inflate(obstacles: tuple[Obstacle, ...], inflation_m: float) -> InflatedObstacles:
     """Group and inflate (spheres and columns grow, shafts shrink) by ``inflation_m``."""

@@ -24,13 +24,14 @@ tolerance (the bound of the problem solved) and ``cost_bound_mission`` with the 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from quad_msgs_py.errors import QuadError
-from quad_msgs_py.mission import BASES, ORDER_RANGE, MissionSpec
+from quad_msgs_py.mission import BASES, ORDER_RANGE, Geofence, MissionSpec
 from quad_msgs_py.types import ReferenceTrajectory, VehicleState
 from quad_msgs_py.vehicle import GRAVITY_MPS2, VehicleParams
 from quad_planner import bases
@@ -45,11 +46,19 @@ from quad_planner.geometry import (
     polyline_guess,
     smooth_path,
 )
-from quad_planner.nlp import NlpKey, NlpRequest, NlpSettings, TrajectoryNlp, ipopt_options
+from quad_planner.nlp import (
+    NlpKey,
+    NlpRequest,
+    NlpSettings,
+    NlpSolution,
+    TrajectoryNlp,
+    ipopt_options,
+)
 
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "Attempt",
     "FlatPlan",
     "PlanResult",
     "Planner",
@@ -132,6 +141,25 @@ class FlatPlan:
 
 
 @dataclass(frozen=True)
+class Attempt:
+    """One solve of the fallback chain (see :meth:`Planner.plan`), for the status event."""
+
+    name: str  # primary | regularised | energy | warm_start | other_backend
+    backend: str
+    status: str
+    iterations: int
+    solve_time_s: float
+    ok: bool  # the solver succeeded and the dense check passed
+
+    def describe(self) -> str:
+        verdict = "ok" if self.ok else "failed"
+        return (
+            f"{self.name} ({self.backend}): {verdict}, {self.status}, {self.iterations} "
+            f"iterations, {self.solve_time_s * 1e3:.0f} ms"
+        )
+
+
+@dataclass(frozen=True)
 class PlanResult:
     """What :meth:`Planner.plan` returns. ``trajectory`` is set only when ``ok``."""
 
@@ -154,6 +182,8 @@ class PlanResult:
     refinements: int = 0
     max_tilt_deg: float = math.nan
     max_thrust_mps2: float = math.nan
+    attempt: str = ""  # the attempt of the fallback chain whose plan this is ("" if none ran)
+    attempts: tuple[Attempt, ...] = ()
 
     @property
     def coefficients(self) -> FloatArray | None:
@@ -181,7 +211,29 @@ class PlanResult:
             "refinements": self.refinements,
             "max_tilt_deg": self.max_tilt_deg,
             "max_thrust_mps2": self.max_thrust_mps2,
+            "attempt": self.attempt,
+            "attempts": [a.describe() for a in self.attempts],
         }
+
+
+def _start_blend_polys() -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``h_1..h_3`` (degree 7, power series on tau): ``h_j^(k)(0) = delta_jk`` for k <= 3,
+    and value, velocity, acceleration and jerk zero at 1."""
+    rows = []
+    for at in (0.0, 1.0):
+        for k in range(4):  # derivative k at tau = at of sum c_i tau^i
+            rows.append([math.perm(i, k) * at ** (i - k) if i >= k else 0.0 for i in range(8)])
+    mat = np.array(rows)
+    polys = []
+    for j in (1, 2, 3):
+        rhs = np.zeros(8)
+        rhs[j] = 1.0
+        polys.append(np.asarray(np.linalg.solve(mat, rhs), dtype=float))
+    return polys[0], polys[1], polys[2]
+
+
+#: The start-blend polynomials of :func:`_start_blend_polys`.
+START_BLEND = _start_blend_polys()
 
 
 def _fit_guess(  # noqa: PLR0917
@@ -192,7 +244,8 @@ def _fit_guess(  # noqa: PLR0917
     horizon: float,
     fillet_m: float,
 ) -> FloatArray:
-    """Coefficients (M+1, 4) closest to the rounded polyline timed by a rest-to-rest profile.
+    """Coefficients (M+1, 4) closest to the rounded polyline timed by a rest-to-rest profile
+    plus the start's motion blended out (:data:`START_BLEND`).
 
     Least squares on a fine grid under the linear boundary conditions (start derivatives,
     end at rest, end at the goal), by the null-space method, per output.
@@ -205,6 +258,14 @@ def _fit_guess(  # noqa: PLR0917
     path = np.stack([np.interp(s, arc, dense[:, i]) for i in range(3)], axis=1)
     yaw0 = float(start.yaw_derivs[0])
     yaw = yaw0 + (goal_yaw - yaw0) * np.polynomial.polynomial.polyval(tau, _REST_TO_REST)
+    # The start's velocity, acceleration and jerk carried on and blended out by the end
+    # (START_BLEND): the target then meets every boundary condition itself, and a flying
+    # start does not pull the least-squares fit into wiggles.
+    for j, poly in enumerate(START_BLEND, start=1):
+        h = np.polynomial.polynomial.polyval(tau, poly)
+        path = path + h[:, None] * (horizon**j * start.pos_derivs[j])[None, :]
+    blend = np.polynomial.polynomial.polyval(tau, START_BLEND[0])
+    yaw = yaw + blend * horizon * float(start.yaw_derivs[1])
     mats = bases.basis_derivs(key.basis, key.order, tau, 1)[0]
     b0 = bases.basis_derivs(key.basis, key.order, [0.0], 4)[:, 0, :]
     b1 = bases.basis_derivs(key.basis, key.order, [1.0], 4)[:, 0, :]
@@ -246,8 +307,12 @@ def _fit_guess(  # noqa: PLR0917
 
 
 def _rest_to_rest_s(dist: float, acc: float, brake: float) -> float:
-    """Bang-bang time over ``dist`` from rest to rest (accelerate ``acc``, brake ``brake``)."""
-    return math.sqrt(2.0 * dist / acc) + math.sqrt(2.0 * dist / brake)
+    """Bang-bang time over ``dist`` from rest to rest (accelerate ``acc``, brake ``brake``).
+
+    Peak speed ``v`` with ``v^2 / 2 acc + v^2 / 2 brake = dist``, time ``v / acc + v / brake``:
+    ``sqrt(2 dist (acc + brake) / (acc brake))`` (``2 sqrt(dist / a)`` when both are ``a``).
+    """
+    return math.sqrt(2.0 * dist * (acc + brake) / (acc * brake))
 
 
 def _from_speed_s(dist: float, acc: float, speed: float) -> float:
@@ -267,20 +332,21 @@ def _min_horizon_s(  # noqa: PLR0917
 ) -> float:
     """A necessary horizon under the tilt and thrust limits [s] (each bound is exact physics).
 
-    The horizontal acceleration is at most ``u1_max sin r``, the vertical one lies in
-    ``[u1_min - g, u1_max - g]``, and the total ``|u1 n - g e_z|`` is at most
-    ``max(sqrt(u1_max^2 + g^2 - 2 u1_max g cos r), g - u1_min)``; a rest-to-rest move is at
-    best bang-bang. From a moving start (or without rest at the end) only
-    ``v0 T + a T^2 / 2 >= D`` is used.
+    The horizontal acceleration is at most ``u1_max sin r`` (the tilt angle is at most
+    ``sqrt(theta^2 + phi^2)`` since ``cos theta cos phi >= cos sqrt(theta^2 + phi^2)``), the
+    vertical one lies in ``[u1_min - g, u1_max - g]``, and the total ``|u1 n - g e_z|`` is at
+    most ``sqrt(u1^2 + g^2 - 2 u1 g cos r)`` at ``u1 = u1_min`` or ``u1_max``; a rest-to-rest
+    move is at best bang-bang (:func:`_rest_to_rest_s`). From a moving start (or without
+    rest at the end) only ``v0 T + a T^2 / 2 >= D`` is used.
     """
     a_h = thrust_max * math.sin(min(tilt_max_rad, math.pi / 2))
     a_up = max(thrust_max - gravity, 1e-9)
     a_down = max(gravity - thrust_min, 1e-9)
+    # |u1 n - g e_z|^2 = u1^2 + g^2 - 2 u1 g cos(tilt) is convex in u1 and largest at the
+    # widest tilt: its maximum is at u1_min or u1_max with the tilt at r
     a_tot = max(
-        math.sqrt(
-            max(thrust_max**2 + gravity**2 - 2 * thrust_max * gravity * math.cos(tilt_max_rad), 0.0)
-        ),
-        a_down,
+        math.sqrt(max(u1**2 + gravity**2 - 2 * u1 * gravity * math.cos(tilt_max_rad), 0.0))
+        for u1 in (thrust_min, thrust_max)
     )
     horiz = float(np.linalg.norm(displacement[:2]))
     vert = float(displacement[2])
@@ -296,6 +362,62 @@ def _min_horizon_s(  # noqa: PLR0917
         needs.append(_from_speed_s(abs(vert), max(a_up, a_down), v0))
         needs.append(_from_speed_s(max(path_length_m, 0.0), a_tot, v0))
     return max(needs)
+
+
+#: NLP-only shrink of the terminal ball: IPOPT meets constraints to ~1e-4, the check to 1e-6.
+_TERMINAL_MARGIN = 2e-3
+
+
+def _nlp_tolerance(tol_plan: float, margin: float) -> float:
+    """The terminal ball radius the NLP is given (the planning tolerance minus a margin)."""
+    return max(tol_plan - margin, 0.5 * tol_plan)
+
+
+def _short_of_goal(waypoints: FloatArray, reach_m: float) -> FloatArray:
+    """The polyline with its end moved ``reach_m`` back along its last segment (never past
+    the segment's start): a point inside the terminal ball on the side the path comes from."""
+    out = np.array(waypoints, dtype=float)
+    if len(out) < 2:
+        return out
+    back = out[-2] - out[-1]
+    length = float(np.linalg.norm(back))
+    if length > 1e-12:
+        out[-1] = out[-1] + back * (min(reach_m, length) / length)
+    return out
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """One request in start-relative coordinates, ready for :meth:`Planner._solve_refined`."""
+
+    nlp: TrajectoryNlp
+    key: NlpKey
+    horizon_s: float
+    start: StartFlat
+    goal: FloatArray
+    goal_yaw_rad: float
+    end_at_rest: bool
+    inflated: InflatedObstacles
+    fence: Geofence
+    tol_plan: float
+    limits: CheckLimits
+    l_ref: float
+    t_check: FloatArray
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    """A solve with its refinements: the last solution, its dense check, and the effort."""
+
+    solution: NlpSolution
+    report: CheckReport
+    refinements: int
+    solve_time_s: float
+    iterations: int
+
+    @property
+    def ok(self) -> bool:
+        return self.solution.success and self.report.ok
 
 
 class Planner:
@@ -376,71 +498,225 @@ class Planner:
             )
             start_flat = StartFlat(derivs, yaw)
         horizon = mission.horizon_s
-        inflated = inflate(
+        inflated_w = inflate(
             mission.obstacles, self.vehicle.collision_radius_m + mission.safety_margin_m
         )
         base = PlanResult(
             ok=False, reason=None, mission=mission.name, basis=basis, order=order, backend=backend
         )
-        goal = np.array(mission.goal_w_m, dtype=float)
+        goal_w = np.array(mission.goal_w_m, dtype=float)
         tol_plan = cfg.terminal_tolerance_fraction * mission.tolerance_m
-        start_pos = start_flat.pos_derivs[0]
-        lower = path_length_lower_bound(start_pos, goal, inflated)
+        lower = path_length_lower_bound(start_flat.pos_derivs[0], goal_w, inflated_w)
         base = replace(
             base,
             cost_bound=max(lower - tol_plan, 0.0) / horizon,
             cost_bound_mission=max(lower - mission.tolerance_m, 0.0) / horizon,
         )
-        reason = self._precheck(mission, start_flat, inflated, lower - tol_plan)
+        reason = self._precheck(mission, start_flat, inflated_w, lower - tol_plan)
         if reason is not None:
             return replace(base, reason=reason, solver_status="not attempted")
 
+        # From here on every position is relative to the start: the NLP, its initial guess
+        # and the dense check see the same numbers wherever the request is in the world
+        # (translation invariance by construction, to the last bit), and the plan is moved
+        # back at the end (every basis has Gamma_0 = 1, so that is its first coefficient).
+        origin = start_flat.pos_derivs[0].copy()
+        start_rel = StartFlat(
+            np.vstack([np.zeros(3), start_flat.pos_derivs[1:]]), start_flat.yaw_derivs
+        )
+        goal = goal_w - origin
+        inflated = inflated_w.translated(-origin)
+        lo, hi = np.array(cfg.geofence.min_w_m) - origin, np.array(cfg.geofence.max_w_m) - origin
+        fence = Geofence(
+            (float(lo[0]), float(lo[1]), float(lo[2])), (float(hi[0]), float(hi[1]), float(hi[2]))
+        )
         waypoints = polyline_guess(
-            start_pos, goal, inflated, cfg.guess_clearance_m, cfg.guess_rim_offset_m
+            start_rel.pos_derivs[0], goal, inflated, cfg.guess_clearance_m, cfg.guess_rim_offset_m
+        )
+        # The guess ends inside the terminal ball on its near side, where the optimum ends:
+        # ending at the goal itself leaves the terminal constraint inactive, and there the
+        # cost (path length over T) falls linearly as the end moves towards the start with
+        # almost no curvature (only the small jerk term's), so IPOPT's first Newton steps
+        # were hundreds of units long and its outcome hung on rounding (see the README).
+        waypoints = _short_of_goal(
+            waypoints, cfg.guess_terminal_fraction * _nlp_tolerance(tol_plan, _TERMINAL_MARGIN)
         )
         key = NlpKey(
             basis,
             order,
             *inflated.signature,
             mission.end_at_rest,
-            geofence=self._near_geofence(waypoints),
+            geofence=self._near_geofence(waypoints, fence),
         )
-        nlp = self.problem(key)
+        problem = _Problem(
+            nlp=self.problem(key),
+            key=key,
+            horizon_s=horizon,
+            start=start_rel,
+            goal=goal,
+            goal_yaw_rad=mission.goal_yaw_rad,
+            end_at_rest=mission.end_at_rest,
+            inflated=inflated,
+            fence=fence,
+            tol_plan=tol_plan,
+            limits=CheckLimits(
+                tilt_max_rad=self.tilt_max_rad,
+                thrust_min_mps2=cfg.thrust_min_mps2,
+                thrust_max_mps2=self.thrust_max_mps2,
+                tolerance_m=tol_plan,
+                geofence=fence,
+                gravity_mps2=self.vehicle.gravity_mps2,
+            ),
+            l_ref=max(float(np.linalg.norm(goal)), 1.0),
+            t_check=np.linspace(0.0, horizon, max(math.ceil(horizon / cfg.check_dt_s), 1) + 1),
+        )
         guess = _fit_guess(
-            key, waypoints, start_flat, mission.goal_yaw_rad, horizon, cfg.guess_fillet_m
+            key, waypoints, start_rel, mission.goal_yaw_rad, horizon, cfg.guess_fillet_m
         )
+        wall0 = time.perf_counter()
+        primary = self._solve_refined(problem, guess, backend, cfg.smoothness_weight)
+        outcomes = [("primary", backend, primary)]
+        chosen = outcomes[0]
+        if not primary.ok:
+            chosen = self._fallbacks(problem, guess, backend, outcomes, wall0)
+        name, used_backend, outcome = chosen
+        solution, report = outcome.solution, outcome.report
+        attempts = tuple(
+            Attempt(n, b, o.solution.status, o.iterations, o.solve_time_s, o.ok)
+            for n, b, o in outcomes
+        )
+        coefficients = solution.coefficients.copy()
+        coefficients[0, :3] += origin
+        plan = FlatPlan(basis, order, horizon, coefficients, start_stamp_s)
+        result = replace(
+            base,
+            backend=used_backend,
+            plan=plan,
+            solve_time_s=sum(o.solve_time_s for _, _, o in outcomes),
+            iterations=sum(o.iterations for _, _, o in outcomes),
+            solver_status=solution.status,
+            cost=report.cost_mps,
+            violations=report.violations,
+            margins=report.margins,
+            refinements=outcome.refinements,
+            max_tilt_deg=math.degrees(report.max_tilt_rad),
+            max_thrust_mps2=report.max_thrust_mps2,
+            attempt=name if outcome.ok else "",
+            attempts=attempts,
+        )
+        if outcome.ok:
+            return replace(result, ok=True, trajectory=self.sample(plan, mission.name))
+        tried = (
+            " (fallbacks: " + "; ".join(a.describe() for a in attempts[1:]) + ")"
+            if len(attempts) > 1
+            else ""
+        )
+        if not solution.success:
+            detail = (
+                f"; its last iterate violates {report.violations[0].describe()}"
+                if report.violations
+                else ""
+            )
+            return replace(
+                result,
+                reason=(
+                    f"no feasible plan: {used_backend} stopped with {solution.status} after "
+                    f"{outcome.iterations} iterations{detail}{tried}"
+                ),
+            )
+        return replace(result, reason="dense check: " + report.violations[0].describe() + tried)
 
+    def _fallbacks(
+        self,
+        problem: _Problem,
+        guess: FloatArray,
+        backend: str,
+        outcomes: list[tuple[str, str, _Outcome]],
+        wall0: float,
+    ) -> tuple[str, str, _Outcome]:
+        """The fallback chain after a failed first solve; appends to ``outcomes``.
+
+        1. ``regularised``: the same constraints with ``fallback_smoothness_factor`` times
+           the jerk weight (more curvature along the re-timings of the path, which the
+           path-length cost does not see), from the same guess; its plan meets every
+           constraint and is kept if nothing better comes. Then ``warm_start``: the
+           original cost from the regularised plan;
+        2. ``energy``: the same with the speed-energy weight ``fallback_energy_weight``
+           (a constant-speed preference, another curvature along the re-timings), then its
+           ``warm_start``;
+        3. ``other_backend``: the original problem with the other solver, from the guess.
+
+        A fallback starts only while less than ``fallback_budget_s`` has passed since the
+        first solve began (each solve is bounded by ``max_iterations`` and
+        ``max_cpu_time_s``). Returns the chosen (name, backend, outcome): the first that
+        passed, else the primary's failure.
+        """
+        cfg = self.config
+
+        def time_left() -> bool:
+            return time.perf_counter() - wall0 < cfg.fallback_budget_s
+
+        chosen = outcomes[0]
+        relaxations = (
+            ("regularised", cfg.smoothness_weight * cfg.fallback_smoothness_factor, None),
+            ("energy", cfg.smoothness_weight, cfg.fallback_energy_weight),
+        )
+        for name, smoothness, energy in relaxations:
+            if chosen[2].ok or not time_left():
+                break
+            relaxed = self._solve_refined(problem, guess, backend, smoothness, energy)
+            outcomes.append((name, backend, relaxed))
+            if relaxed.ok:
+                chosen = outcomes[-1]
+                if time_left():
+                    warm = self._solve_refined(
+                        problem, relaxed.solution.coefficients, backend, cfg.smoothness_weight
+                    )
+                    outcomes.append(("warm_start", backend, warm))
+                    if warm.ok:
+                        chosen = outcomes[-1]
+        if not chosen[2].ok and time_left():
+            other = BACKENDS[1 - BACKENDS.index(backend)]
+            alternative = self._solve_refined(problem, guess, other, cfg.smoothness_weight)
+            outcomes.append(("other_backend", other, alternative))
+            if alternative.ok:
+                chosen = outcomes[-1]
+        return chosen
+
+    def _solve_refined(
+        self,
+        problem: _Problem,
+        guess: FloatArray,
+        backend: str,
+        smoothness_weight: float,
+        energy_weight: float | None = None,
+    ) -> _Outcome:
+        """Solve from ``guess``, dense-check, and re-solve with larger margins (refinement)."""
+        cfg = self.config
+        energy = cfg.energy_weight if energy_weight is None else energy_weight
+        inflated = problem.inflated
+        horizon = problem.horizon_s
         tilt_margin = math.radians(cfg.tilt_margin_deg)
         thrust_margin = cfg.thrust_margin_mps2
         sphere_margin = np.full(len(inflated.spheres), cfg.obstacle_margin_m)
         cyl_margin = np.full(len(inflated.cylinders), cfg.obstacle_margin_m)
         shaft_margin = np.full(len(inflated.shafts), cfg.obstacle_margin_m)
         fence_margin = cfg.obstacle_margin_m
-        terminal_margin = 2e-3  # IPOPT meets constraints to ~1e-4, the check to 1e-6
-        limits = CheckLimits(
-            tilt_max_rad=self.tilt_max_rad,
-            thrust_min_mps2=cfg.thrust_min_mps2,
-            thrust_max_mps2=self.thrust_max_mps2,
-            tolerance_m=tol_plan,
-            geofence=cfg.geofence,
-            gravity_mps2=self.vehicle.gravity_mps2,
-        )
-        l_ref = max(float(np.linalg.norm(goal - start_pos)), 1.0)
+        terminal_margin = _TERMINAL_MARGIN
         total_time = 0.0
         total_iter = 0
         report: CheckReport | None = None
-        solution = None
-        t_check = np.linspace(0.0, horizon, max(math.ceil(horizon / cfg.check_dt_s), 1) + 1)
+        solution: NlpSolution | None = None
         refinements = 0
         for attempt in range(cfg.max_refinements + 1):
             refinements = attempt
             req = NlpRequest(
                 horizon_s=horizon,
-                start_pos_derivs=start_flat.pos_derivs,
-                start_yaw=start_flat.yaw_derivs,
-                goal_w_m=goal,
-                goal_yaw_rad=mission.goal_yaw_rad,
-                tolerance_m=max(tol_plan - terminal_margin, 0.5 * tol_plan),
+                start_pos_derivs=problem.start.pos_derivs,
+                start_yaw=problem.start.yaw_derivs,
+                goal_w_m=problem.goal,
+                goal_yaw_rad=problem.goal_yaw_rad,
+                tolerance_m=_nlp_tolerance(problem.tol_plan, terminal_margin),
                 spheres=inflated.spheres,
                 cylinders=inflated.cylinders,
                 shafts=inflated.shafts,
@@ -448,29 +724,36 @@ class Planner:
                 cylinder_margins_m=cyl_margin.copy(),
                 shaft_margins_m=shaft_margin.copy(),
                 margin_ramp_s=cfg.margin_ramp_s,
-                geofence_min=np.array(cfg.geofence.min_w_m) + fence_margin,
-                geofence_max=np.array(cfg.geofence.max_w_m) - fence_margin,
+                geofence_min=np.array(problem.fence.min_w_m) + fence_margin,
+                geofence_max=np.array(problem.fence.max_w_m) - fence_margin,
                 tilt_max_rad=max(self.tilt_max_rad - tilt_margin, 1e-3),
                 thrust_min_mps2=cfg.thrust_min_mps2 + thrust_margin,
                 thrust_max_mps2=self.thrust_max_mps2 - thrust_margin,
                 speed_smoothing_mps=cfg.speed_smoothing_mps,
-                smoothness_scale=cfg.smoothness_weight / (720.0 * horizon * l_ref),
-                energy_scale=cfg.energy_weight / (2.0 * horizon * l_ref),
+                smoothness_scale=smoothness_weight / (720.0 * horizon * problem.l_ref),
+                energy_scale=energy / (2.0 * horizon * problem.l_ref),
             )
-            solution = nlp.solve(req, guess, backend)
+            solution = problem.nlp.solve(req, guess, backend)
             total_time += solution.solve_time_s
             total_iter += solution.iterations
-            derivs = bases.evaluate(basis, order, solution.coefficients, t_check, horizon, 5)
+            derivs = bases.evaluate(
+                problem.key.basis,
+                problem.key.order,
+                solution.coefficients,
+                problem.t_check,
+                horizon,
+                5,
+            )
             report = check_plan(
-                t_check,
+                problem.t_check,
                 derivs,
-                start_pos_derivs=start_flat.pos_derivs,
-                start_yaw=start_flat.yaw_derivs,
-                goal_w_m=goal,
-                goal_yaw_rad=mission.goal_yaw_rad,
-                end_at_rest=mission.end_at_rest,
+                start_pos_derivs=problem.start.pos_derivs,
+                start_yaw=problem.start.yaw_derivs,
+                goal_w_m=problem.goal,
+                goal_yaw_rad=problem.goal_yaw_rad,
+                end_at_rest=problem.end_at_rest,
                 inflated=inflated,
-                limits=limits,
+                limits=problem.limits,
                 cost_weights=cfg.cost_weights,
             )
             if report.ok or not solution.success:
@@ -497,42 +780,12 @@ class Planner:
                     else:
                         shaft_margin[inflated.index_shafts.index(idx)] += grow + 0.005
         assert solution is not None and report is not None
-        plan = FlatPlan(basis, order, horizon, solution.coefficients, start_stamp_s)
-        result = replace(
-            base,
-            plan=plan,
-            solve_time_s=total_time,
-            iterations=total_iter,
-            solver_status=solution.status,
-            cost=report.cost_mps,
-            violations=report.violations,
-            margins=report.margins,
-            refinements=refinements,
-            max_tilt_deg=math.degrees(report.max_tilt_rad),
-            max_thrust_mps2=report.max_thrust_mps2,
-        )
-        if not solution.success:
-            detail = (
-                f"; its last iterate violates {report.violations[0].describe()}"
-                if report.violations
-                else ""
-            )
-            return replace(
-                result,
-                reason=(
-                    f"no feasible plan: {backend} stopped with {solution.status} after "
-                    f"{total_iter} iterations{detail}"
-                ),
-            )
-        if not report.ok:
-            return replace(result, reason="dense check: " + report.violations[0].describe())
-        return replace(result, ok=True, trajectory=self.sample(plan, mission.name))
+        return _Outcome(solution, report, refinements, total_time, total_iter)
 
-    def _near_geofence(self, waypoints: FloatArray) -> bool:
+    def _near_geofence(self, waypoints: FloatArray, fence: Geofence) -> bool:
         """Whether the geofence can matter: the guess' box, grown by half its size (>= 5 m)."""
         lo, hi = waypoints.min(axis=0), waypoints.max(axis=0)
         grow = max(5.0, 0.5 * float(np.max(hi - lo)))
-        fence = self.config.geofence
         return bool(
             np.any(lo - grow < np.array(fence.min_w_m))
             or np.any(hi + grow > np.array(fence.max_w_m))
@@ -575,11 +828,38 @@ class Planner:
                     f"goal: unreachable, inside obstacles[{index}] ({kind}) inflated by the "
                     f"vehicle radius and safety margin (clearance {clear[1]:.3f} m)"
                 )
+        need = self._horizon_needed_s(mission, start, shortest_m)
+        if mission.horizon_s < need:
+            return (
+                f"horizon: {mission.horizon_s:.3g} s is too short for {max(shortest_m, 0):.3g} m "
+                f"under the tilt limit r = {cfg.tilt_disc_radius_deg:.3g} deg and thrust "
+                f"{cfg.thrust_min_mps2:.3g}..{self.thrust_max_mps2:.3g} m/s^2: "
+                f"at least {need:.3g} s are needed"
+            )
+        return None
+
+    def minimum_horizon_s(self, mission: MissionSpec, start: StartFlat) -> float:
+        """The pre-check's necessary horizon [s]: no plan exists with a shorter ``T``.
+
+        From the tilt and thrust limits over the shortest admissible path into the planning
+        tolerance (:func:`_min_horizon_s`); a request below it is rejected before solving.
+        """
+        inflated = inflate(
+            mission.obstacles, self.vehicle.collision_radius_m + mission.safety_margin_m
+        )
+        goal = np.array(mission.goal_w_m, dtype=float)
+        tol = self.config.terminal_tolerance_fraction * mission.tolerance_m
+        shortest = path_length_lower_bound(start.pos_derivs[0], goal, inflated) - tol
+        return self._horizon_needed_s(mission, start, shortest)
+
+    def _horizon_needed_s(self, mission: MissionSpec, start: StartFlat, shortest_m: float) -> float:
+        cfg = self.config
+        pos = start.pos_derivs[0]
         tol = cfg.terminal_tolerance_fraction * mission.tolerance_m
-        disp = goal - pos
+        disp = np.array(mission.goal_w_m, dtype=float) - pos
         dist = float(np.linalg.norm(disp))
         disp = disp * max(dist - tol, 0.0) / max(dist, 1e-12)  # to the edge of the ball
-        need = _min_horizon_s(
+        return _min_horizon_s(
             disp,
             shortest_m,
             float(np.linalg.norm(start.pos_derivs[1])),
@@ -589,11 +869,3 @@ class Planner:
             self.thrust_max_mps2,
             self.vehicle.gravity_mps2,
         )
-        if mission.horizon_s < need:
-            return (
-                f"horizon: {mission.horizon_s:.3g} s is too short for {max(shortest_m, 0):.3g} m "
-                f"under the tilt limit r = {cfg.tilt_disc_radius_deg:.3g} deg and thrust "
-                f"{cfg.thrust_min_mps2:.3g}..{self.thrust_max_mps2:.3g} m/s^2: "
-                f"at least {need:.3g} s are needed"
-            )
-        return None

@@ -191,14 +191,16 @@ def test_horizon_too_short_for_the_tilt_limit_fails_before_solving(
 
 
 def test_horizon_the_prechecks_pass_but_no_smooth_plan_meets(
-    planner: Planner, catalog: MissionCatalog, vehicle: VehicleParams
+    vehicle: VehicleParams, catalog: MissionCatalog
 ) -> None:
-    """5 m up in 2 s is just above bang-bang's 1.97 s: no polynomial plan exists."""
-    spec = _mission("{name: vertical, horizon: 2.0}", catalog, vehicle)
-    result = planner.plan(spec, VehicleState.hover(), 0.0)
+    """5 m up in 1.5 s is just above bang-bang's 1.40 s, where the planner finds no
+    degree-12 plan (it does from 1.9 s). Without fallbacks: one bounded solve and a reason."""
+    single = Planner(vehicle, load_planner_config().with_changes(fallback_budget_s=0.0))
+    spec = _mission("{name: vertical, horizon: 1.5}", catalog, vehicle)
+    result = single.plan(spec, VehicleState.hover(), 0.0)
     assert not result.ok and result.trajectory is None
     assert result.reason is not None and result.reason.startswith("no feasible plan")
-    assert result.iterations <= planner.config.max_iterations
+    assert result.iterations <= single.config.max_iterations
 
 
 def test_unreachable_goal_and_blocked_start(planner: Planner) -> None:
