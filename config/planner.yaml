@@ -44,8 +44,8 @@ planner:
   # backend; a fallback starts only while less than the budget has passed since the first
   # solve began (each solve is bounded as above). A budget of 0 turns them off.
   fallback_budget_s: 3.0
-  fallback_smoothness_factor: 10.0
-  fallback_energy_weight: 0.03
+  fallback_smoothness_factor: 30.0
+  fallback_energy_weight: 0.1
 
 node:
   start_delay_s: 0.1          # plan from the state predicted one control period ahead

@@ -60,8 +60,8 @@ class PlannerConfig:
     slsqp_ftol: float = 1e-8
     max_refinements: int = 2
     fallback_budget_s: float = 3.0
-    fallback_smoothness_factor: float = 10.0
-    fallback_energy_weight: float = 0.03
+    fallback_smoothness_factor: float = 30.0
+    fallback_energy_weight: float = 0.1
     coefficient_scaling: str = "diagonal"
     geofence: Geofence = field(default_factory=Geofence)
 

@@ -200,7 +200,11 @@ class TrajectoryNlp:
     ) -> None:
         self.key = key
         self.settings = settings
-        self._slsqp_options = {"maxiter": 300, "ftol": 1e-8, **(slsqp_options or {})}
+        options = {"maxiter": 300, "ftol": 1e-8, **(slsqp_options or {})}
+        # SLSQP's wall-clock limit (IPOPT has max_cpu_time): scipy has none, so a callback
+        # stops it (``max_time_s``, default unlimited).
+        self._slsqp_max_time_s = float(options.pop("max_time_s", math.inf))
+        self._slsqp_options = options
         m1 = key.order + 1
         self.n_coef = m1
         n_c = settings.collocation_points
@@ -390,15 +394,28 @@ class TrajectoryNlp:
 
     # -- solvers -------------------------------------------------------------------------
 
-    def solve(self, req: NlpRequest, guess: FloatArray, backend: str) -> NlpSolution:
-        """Solve from ``guess`` (M+1, 4 coefficients) with ``ipopt`` or ``slsqp``."""
+    def solve(
+        self,
+        req: NlpRequest,
+        guess: FloatArray,
+        backend: str,
+        max_time_s: float | None = None,
+    ) -> NlpSolution:
+        """Solve from ``guess`` (M+1, 4 coefficients) with ``ipopt`` or ``slsqp``.
+
+        ``max_time_s`` tightens SLSQP's wall-clock limit for this solve (IPOPT's CPU-time
+        limit is fixed when the problem is built).
+        """
         p = self._params(req)
         x0 = self._to_x(guess, p)
         lbg, ubg = self._bounds(req)
         if backend == "ipopt":
             x, success, status, iterations, elapsed, fval = self._solve_ipopt(x0, p, lbg, ubg)
         elif backend == "slsqp":
-            x, success, status, iterations, elapsed, fval = self._solve_slsqp(x0, p, lbg, ubg)
+            limit = self._slsqp_max_time_s if max_time_s is None else max_time_s
+            x, success, status, iterations, elapsed, fval = self._solve_slsqp(
+                x0, p, lbg, ubg, min(limit, self._slsqp_max_time_s)
+            )
         else:
             raise ValueError(f"backend: expected 'ipopt' or 'slsqp', got {backend!r}")
         return NlpSolution(
@@ -427,7 +444,12 @@ class TrajectoryNlp:
         )
 
     def _solve_slsqp(
-        self, x0: FloatArray, p: FloatArray, lbg: FloatArray, ubg: FloatArray
+        self,
+        x0: FloatArray,
+        p: FloatArray,
+        lbg: FloatArray,
+        ubg: FloatArray,
+        max_time_s: float = math.inf,
     ) -> tuple[FloatArray, bool, str, int, float, float]:
         lo = np.isfinite(lbg)
         hi = np.isfinite(ubg)
@@ -454,6 +476,13 @@ class TrajectoryNlp:
             return np.vstack([jv[lo], -jv[hi]])
 
         started = time.perf_counter()
+        timed_out = {"flag": False}
+
+        def deadline(intermediate_result: Any) -> None:
+            if time.perf_counter() - started > max_time_s:
+                timed_out["flag"] = True
+                raise StopIteration
+
         res = optimize.minimize(
             fun,
             x0,
@@ -461,8 +490,18 @@ class TrajectoryNlp:
             method="SLSQP",
             constraints=[{"type": "ineq", "fun": c_in, "jac": c_in_jac}],
             options=dict(self._slsqp_options),
+            callback=deadline if math.isfinite(max_time_s) else None,
         )
         elapsed = time.perf_counter() - started
+        if timed_out["flag"]:
+            return (
+                np.asarray(res.x, dtype=float),
+                False,
+                f"Maximum_Time_Exceeded ({max_time_s:.3g} s)",
+                int(res.nit),
+                elapsed,
+                float(res.fun),
+            )
         return (
             np.asarray(res.x, dtype=float),
             bool(res.success),

@@ -460,7 +460,11 @@ class Planner:
                 key,
                 self._settings,
                 ipopt_options(cfg.max_iterations, cfg.max_cpu_time_s, cfg.ipopt_tol),
-                {"maxiter": cfg.max_iterations, "ftol": cfg.slsqp_ftol},
+                {
+                    "maxiter": cfg.max_iterations,
+                    "ftol": cfg.slsqp_ftol,
+                    "max_time_s": cfg.max_cpu_time_s,
+                },
             )
             self._cache[key] = nlp
         return nlp
@@ -647,9 +651,9 @@ class Planner:
         3. ``other_backend``: the original problem with the other solver, from the guess.
 
         A fallback starts only while less than ``fallback_budget_s`` has passed since the
-        first solve began (each solve is bounded by ``max_iterations`` and
-        ``max_cpu_time_s``). Returns the chosen (name, backend, outcome): the first that
-        passed, else the primary's failure.
+        first solve began; each solve is bounded by ``max_iterations`` and ``max_cpu_time_s``,
+        and the SLSQP fallback also by the end of the budget. Returns the chosen (name,
+        backend, outcome): the first that passed, else the primary's failure.
         """
         cfg = self.config
 
@@ -677,21 +681,28 @@ class Planner:
                         chosen = outcomes[-1]
         if not chosen[2].ok and time_left():
             other = BACKENDS[1 - BACKENDS.index(backend)]
-            alternative = self._solve_refined(problem, guess, other, cfg.smoothness_weight)
+            alternative = self._solve_refined(
+                problem, guess, other, cfg.smoothness_weight, deadline=wall0 + cfg.fallback_budget_s
+            )
             outcomes.append(("other_backend", other, alternative))
             if alternative.ok:
                 chosen = outcomes[-1]
         return chosen
 
-    def _solve_refined(
+    def _solve_refined(  # noqa: PLR0917
         self,
         problem: _Problem,
         guess: FloatArray,
         backend: str,
         smoothness_weight: float,
         energy_weight: float | None = None,
+        deadline: float | None = None,
     ) -> _Outcome:
-        """Solve from ``guess``, dense-check, and re-solve with larger margins (refinement)."""
+        """Solve from ``guess``, dense-check, and re-solve with larger margins (refinement).
+
+        ``deadline`` (a ``time.perf_counter`` value) bounds SLSQP solves and stops the
+        refinements once passed.
+        """
         cfg = self.config
         energy = cfg.energy_weight if energy_weight is None else energy_weight
         inflated = problem.inflated
@@ -733,7 +744,8 @@ class Planner:
                 smoothness_scale=smoothness_weight / (720.0 * horizon * problem.l_ref),
                 energy_scale=energy / (2.0 * horizon * problem.l_ref),
             )
-            solution = problem.nlp.solve(req, guess, backend)
+            left = None if deadline is None else max(deadline - time.perf_counter(), 0.0)
+            solution = problem.nlp.solve(req, guess, backend, left)
             total_time += solution.solve_time_s
             total_iter += solution.iterations
             derivs = bases.evaluate(
@@ -757,6 +769,8 @@ class Planner:
                 cost_weights=cfg.cost_weights,
             )
             if report.ok or not solution.success:
+                break
+            if deadline is not None and time.perf_counter() > deadline:
                 break
             # Tighten what the dense grid caught between collocation points and re-solve from
             # the same initial guess (a warm start on the boundary of the tightened
