@@ -4,11 +4,17 @@ Every basis x paper mission x backend is planned from hover at the origin: one w
 (it builds the CasADi structure), then ``--repeats`` timed solves. Printed per cell: the
 paper's fmincon iteration count, our iterations, the median solve time, the status, the
 cost of eq. 29 and cost / lower bound. Timings are wall-clock medians on this machine.
+
+``--robustness N``: instead, N seeded requests of :mod:`quad_planner.robustness` (feasible by
+construction, or proven infeasible by the pre-checks) from starts all over the world, hover
+and flying: the count of wrong outcomes (must be 0), the median and p99 solve time and which
+attempt of the fallback chain planned each.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import statistics
@@ -21,6 +27,8 @@ from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.nlp import SCALINGS
 from quad_planner.planner import BACKENDS, Planner, load_planner_config
+from quad_planner.robustness import Summary, generate, summarise
+from quad_planner.robustness import run as run_requests
 
 MISSIONS = ("well", "vertical", "obstacle")
 #: Table 1 of the paper: fmincon iterations per basis and mission.
@@ -124,6 +132,31 @@ def side_by_side(rows: list[dict[str, Any]], backend: str) -> str:
     return "\n".join(lines)
 
 
+def robustness(count: int, seed: int, backend: str) -> Summary:
+    """Generate and plan ``count`` requests of the robustness suite."""
+    planner = Planner(load_vehicle(), load_planner_config())
+    requests = generate(planner, count, seed)
+    outcomes = run_requests(planner, requests, backend)
+    return summarise(outcomes, sum(o.wall_time_s for o in outcomes))
+
+
+def robustness_text(summary: Summary, seed: int, backend: str) -> str:
+    s = summary
+    lines = [
+        f"robustness: {s.count} requests (seed {seed}, {backend}): {s.planned} feasible by "
+        f"construction, {s.rejected} proven infeasible by the pre-checks",
+        f"  wrong outcomes   {s.false_failures + s.false_plans} "
+        f"({s.false_failures} feasible not planned, {s.false_plans} infeasible not rejected)",
+        f"  solve time       median {s.median_solve_ms:.1f} ms, p99 {s.p99_solve_ms:.1f} ms, "
+        f"max {s.max_solve_ms:.1f} ms (feasible requests, all attempts)",
+        f"  iterations       median {s.median_iterations:.0f}, max {s.max_iterations}",
+        "  planned by       " + ", ".join(f"{name} {n}" for name, n in sorted(s.attempts.items())),
+        f"  wall time        {s.wall_time_s:.1f} s (planning, after generation)",
+    ]
+    lines += [f"  WRONG {f}" for f in s.failures]
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="quad bench plan", description=__doc__)
     parser.add_argument("--repeats", type=int, default=3, help="timed solves per cell (3)")
@@ -133,7 +166,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--order", type=int, help="override every basis' default order")
     parser.add_argument("--scaling", choices=SCALINGS, help="coefficient scaling override")
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
+    parser.add_argument(
+        "--robustness",
+        type=int,
+        metavar="N",
+        help="plan N seeded random requests of known outcome instead of Table 1",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of --robustness (0)")
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    if args.robustness is not None:
+        if args.robustness < 1:
+            parser.error(f"--robustness: expected at least 1 request, got {args.robustness}")
+        backend = args.backends.split(",")[0]
+        summary = robustness(args.robustness, args.seed, backend)
+        if args.json:
+            print(json.dumps({**dataclasses.asdict(summary), "seed": args.seed}, indent=2))
+        else:
+            print(robustness_text(summary, args.seed, backend))
+        return 0 if summary.false_failures + summary.false_plans == 0 else 1
     rows = run(
         [b for b in args.bases.split(",") if b],
         [m for m in args.missions.split(",") if m],

@@ -1,4 +1,8 @@
-"""``quad plan MISSION``: plan one mission offline from hover at the origin and print it."""
+"""``quad plan MISSION``: plan one mission offline and print it.
+
+From hover at the origin unless ``--start X,Y,Z[,YAW]`` (hover there, or flying with
+``--start-vel VX,VY,VZ``: level, at that world velocity).
+"""
 
 from __future__ import annotations
 
@@ -37,6 +41,31 @@ def _request_text(mission: str, basis: str | None, order: int | None) -> str:
     return yaml.safe_dump(body)
 
 
+def _numbers(text: str, option: str, sizes: tuple[int, ...]) -> list[float]:
+    """Comma-separated numbers of an option, e.g. ``2,0,1.5``."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in sizes or not all(math.isfinite(v) for v in values):
+        counts = " or ".join(str(n) for n in sizes)
+        raise argparse.ArgumentTypeError(
+            f"{option}: expected {counts} comma-separated numbers, got {text!r}"
+        )
+    return values
+
+
+def start_state(start: str | None, start_vel: str | None) -> VehicleState:
+    """The vehicle state of ``--start X,Y,Z[,YAW]`` and ``--start-vel VX,VY,VZ``."""
+    pos = [0.0, 0.0, 0.0]
+    yaw = 0.0
+    if start is not None:
+        values = _numbers(start, "--start", (3, 4))
+        pos, yaw = values[:3], (values[3] if len(values) == 4 else 0.0)
+    vel = [0.0, 0.0, 0.0] if start_vel is None else _numbers(start_vel, "--start-vel", (3,))
+    return VehicleState(0.0, np.array(pos), np.array(vel), np.array([0.0, 0.0, yaw]), np.zeros(3))
+
+
 def summary(result: PlanResult) -> dict[str, Any]:
     """JSON-ready description of a plan (no trajectory samples)."""
     out: dict[str, Any] = {
@@ -64,7 +93,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="quad plan",
         description="Plan a mission (name from config/missions.yaml, a YAML file, or inline "
-        "YAML) from hover at the origin and print the result.",
+        "YAML) from hover at the origin, or from --start/--start-vel, and print the result.",
     )
     parser.add_argument(
         "mission", help="e.g. well, missions/my.yaml or '{goal: [1,2,3], horizon: 8}'"
@@ -72,15 +101,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--basis", choices=BASES, help="override the mission's basis")
     parser.add_argument("--order", type=int, help="override the basis order M")
     parser.add_argument("--backend", choices=BACKENDS, default="ipopt")
+    parser.add_argument(
+        "--start", metavar="X,Y,Z[,YAW]", help="start position [m] and yaw [rad] (hover)"
+    )
+    parser.add_argument(
+        "--start-vel", metavar="VX,VY,VZ", help="start velocity [m/s, world], level attitude"
+    )
     parser.add_argument("--json", action="store_true", help="print JSON (with coefficients)")
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    try:
+        start = start_state(args.start, args.start_vel)
+    except argparse.ArgumentTypeError as exc:
+        parser.error(str(exc))  # exits with 2
 
     vehicle = load_vehicle()
     try:
         text = _request_text(args.mission, args.basis, args.order)
         spec = parse_mission(text, load_catalog(), clearance_m=vehicle.collision_radius_m)
         planner = Planner(vehicle, load_planner_config())
-        result = planner.plan(spec, VehicleState.hover(), 0.0, args.backend)
+        result = planner.plan(spec, start, 0.0, args.backend)
     except QuadError as exc:
         if args.json:
             print(json.dumps({"ok": False, "reason": str(exc)}))
@@ -95,7 +134,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{spec.name}: {status} ({result.basis}, M = {result.order}, {result.backend})")
     if result.reason:
         print(f"  reason      {result.reason}")
+    print(
+        f"  start       {np.round(start.pos_w_m, 3).tolist()}, yaw {start.euler_rad[2]:.3f} rad, "
+        f"velocity {np.round(start.vel_w_mps, 3).tolist()} m/s"
+    )
     print(f"  solve time  {result.solve_time_s * 1e3:.1f} ms, {result.iterations} iterations")
+    if len(result.attempts) > 1:
+        for a in result.attempts:
+            print(f"  attempt     {a.describe()}")
     print(
         f"  cost        {result.cost:.4f} m/s (eq. 29), lower bound {result.cost_bound:.4f} "
         f"m/s, ratio {result.cost_ratio:.4f}"

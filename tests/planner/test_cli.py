@@ -44,3 +44,30 @@ def test_quad_bench_plan_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert quad(argv) == 0
     text = capsys.readouterr().out
     assert "vertical paper/ipopt" in text and "33 /" in text
+
+
+def test_quad_plan_from_any_start(capsys: pytest.CaptureFixture[str]) -> None:
+    """The issue's hop from hover at (2, 0, 2), and from a flying start."""
+    assert quad(["plan", "{goal: [0, 0, 1], horizon: 6}", "--start", "2,0,2,0.3", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["ok"] and info["attempt"] == "primary" and info["iterations"] <= 12
+    assert info["end_w_m"] == pytest.approx([0.0, 0.0, 1.0], abs=0.125)
+    argv = ["plan", "{goal: [0, 0, 1], horizon: 6}", "--start", "2,0,2", "--start-vel", "0.5,0,0"]
+    assert quad(argv) == 0
+    out = capsys.readouterr().out
+    assert "planned" in out and "velocity [0.5, 0.0, 0.0] m/s" in out
+    with pytest.raises(SystemExit) as exc:
+        quad(["plan", "vertical", "--start", "1,2"])
+    assert exc.value.code == 2
+    assert "--start: expected 3 or 4 comma-separated numbers, got '1,2'" in capsys.readouterr().err
+
+
+def test_quad_bench_plan_robustness(capsys: pytest.CaptureFixture[str]) -> None:
+    assert quad(["bench", "plan", "--robustness", "4", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["count"] == 4 and summary["seed"] == 0
+    assert summary["false_failures"] == 0 and summary["false_plans"] == 0
+    assert summary["median_solve_ms"] > 0 and summary["p99_solve_ms"] >= summary["median_solve_ms"]
+    assert quad(["bench", "plan", "--robustness", "2"]) == 0
+    text = capsys.readouterr().out
+    assert "wrong outcomes   0" in text and "p99" in text and "planned by" in text
