@@ -41,8 +41,9 @@ planner:
   max_refinements: 2          # re-solves with larger margins when the dense check fails
   # When the first solve fails: a regularised solve (jerk weight times the factor) and the
   # original warm-started from it, the same with a speed-energy weight, then the other
-  # backend; a fallback starts only while less than the budget has passed since the first
-  # solve began (each solve is bounded as above). A budget of 0 turns them off.
+  # backend. The regularised solve always runs; every later fallback starts only while
+  # less than the budget has passed since the first solve began (each solve is bounded as
+  # above). A budget of 0 turns them off.
   fallback_budget_s: 3.0
   fallback_smoothness_factor: 30.0
   fallback_energy_weight: 0.1

@@ -650,7 +650,8 @@ class Planner:
            ``warm_start``;
         3. ``other_backend``: the original problem with the other solver, from the guess.
 
-        A fallback starts only while less than ``fallback_budget_s`` has passed since the
+        With a budget (``fallback_budget_s`` > 0) the regularised solve always runs, and
+        every later fallback starts only while less than the budget has passed since the
         first solve began; each solve is bounded by ``max_iterations`` and ``max_cpu_time_s``,
         and the SLSQP fallback also by the end of the budget. Returns the chosen (name,
         backend, outcome): the first that passed, else the primary's failure.
@@ -661,12 +662,17 @@ class Planner:
             return time.perf_counter() - wall0 < cfg.fallback_budget_s
 
         chosen = outcomes[0]
+        if cfg.fallback_budget_s <= 0.0:
+            return chosen
         relaxations = (
             ("regularised", cfg.smoothness_weight * cfg.fallback_smoothness_factor, None),
             ("energy", cfg.smoothness_weight, cfg.fallback_energy_weight),
         )
-        for name, smoothness, energy in relaxations:
-            if chosen[2].ok or not time_left():
+        for k, (name, smoothness, energy) in enumerate(relaxations):
+            # the first relaxation always runs (it is cheap: 6-30 iterations where the first
+            # solve crawled for 300), so a first solve slowed by a loaded machine still has
+            # a fallback; the others only within the budget
+            if chosen[2].ok or (k > 0 and not time_left()):
                 break
             relaxed = self._solve_refined(problem, guess, backend, smoothness, energy)
             outcomes.append((name, backend, relaxed))
