@@ -522,7 +522,8 @@ class Planner:
 
         # From here on every position is relative to the start: the NLP, its initial guess
         # and the dense check see the same numbers wherever the request is in the world
-        # (translation invariance by construction, to the last bit), and the plan is moved
+        # (translation invariance by construction, up to the rounding of the shifted
+        # coordinates), and the plan is moved
         # back at the end (every basis has Gamma_0 = 1, so that is its first coefficient).
         origin = start_flat.pos_derivs[0].copy()
         start_rel = StartFlat(
