@@ -39,6 +39,9 @@ planner:
   ipopt_tol: 1.0e-6
   slsqp_ftol: 1.0e-8
   max_refinements: 2          # re-solves with larger margins when the dense check fails
+  # NLP structures kept (least recently used evicted): one per basis, order, obstacle count
+  # and geofence flag, 50-100 MB each, so a long serve session must not keep them all.
+  max_cached_problems: 4
   # When the first solve fails: a regularised solve (jerk weight times the factor) and the
   # original warm-started from it, the same with a speed-energy weight, then the other
   # backend. The regularised solve always runs; every later fallback starts only while

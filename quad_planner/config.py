@@ -59,6 +59,7 @@ class PlannerConfig:
     ipopt_tol: float = 1e-6
     slsqp_ftol: float = 1e-8
     max_refinements: int = 2
+    max_cached_problems: int = 4
     fallback_budget_s: float = 3.0
     fallback_smoothness_factor: float = 30.0
     fallback_energy_weight: float = 0.1
@@ -140,6 +141,7 @@ _INT_KEYS = (
     "quadrature_points",
     "max_iterations",
     "max_refinements",
+    "max_cached_problems",
 )
 
 

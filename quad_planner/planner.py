@@ -23,6 +23,8 @@ tolerance (the bound of the problem solved) and ``cost_bound_mission`` with the 
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -364,6 +366,13 @@ def _min_horizon_s(  # noqa: PLR0917
     return max(needs)
 
 
+def _release_freed_memory() -> None:
+    """Hand freed heap back to the OS (glibc's ``malloc_trim``; a no-op elsewhere): an evicted
+    structure's many small blocks otherwise stay in the process' RSS."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+
+
 #: NLP-only shrink of the terminal ball: IPOPT meets constraints to ~1e-4, the check to 1e-6.
 _TERMINAL_MARGIN = 2e-3
 
@@ -452,9 +461,17 @@ class Planner:
         return len(self._cache)
 
     def problem(self, key: NlpKey) -> TrajectoryNlp:
-        """The cached NLP structure for ``key`` (built on first use)."""
-        nlp = self._cache.get(key)
-        if nlp is None:
+        """The cached NLP structure for ``key`` (built on first use).
+
+        A structure costs 50-100 MB (more with more obstacles: CasADi's expression graphs
+        and IPOPT), so the cache keeps the ``max_cached_problems`` most recently used and a
+        long-running node that sees missions of many shapes does not grow without bound
+        (12 shapes took 1 GB before).
+        """
+        nlp = self._cache.pop(key, None)
+        if nlp is not None:
+            self._cache[key] = nlp  # most recently used last
+        else:
             cfg = self.config
             nlp = TrajectoryNlp(
                 key,
@@ -466,6 +483,9 @@ class Planner:
                     "max_time_s": cfg.max_cpu_time_s,
                 },
             )
+            while self._cache and len(self._cache) >= max(self.config.max_cached_problems, 1):
+                del self._cache[next(iter(self._cache))]  # the least recently used
+                _release_freed_memory()
             self._cache[key] = nlp
         return nlp
 

@@ -190,3 +190,20 @@ def test_robustness_suite_subset_has_no_wrong_outcome(planner: Planner) -> None:
     assert summary.count == SUITE_SUBSET
     assert summary.planned > 100 and summary.rejected > 15
     assert summary.false_failures == 0 and summary.false_plans == 0, summary.failures
+
+
+def test_the_structure_cache_keeps_the_most_recently_used(vehicle: VehicleParams) -> None:
+    """One NLP structure per mission shape, 50-100 MB each: a long-running planner keeps
+    only ``max_cached_problems`` of them, evicting the least recently used."""
+    small = Planner(vehicle, load_planner_config().with_changes(max_cached_problems=2))
+    shapes = [
+        MissionSpec("a", (3.0, 0.0, 1.0), 0.0, 8.0, order=8),
+        MissionSpec("b", (3.0, 0.0, 1.0), 0.0, 8.0, order=8, basis="chebyshev"),
+        MissionSpec("c", (3.0, 0.0, 1.0), 0.0, 8.0, order=9),
+    ]
+    for spec in [*shapes, shapes[0]]:
+        result = small.plan(spec, VehicleState.hover(), 0.0)
+        assert result.ok, (spec.name, result.reason)
+        assert small.cache_size <= 2
+    keys = list(small._cache)
+    assert [k.order for k in keys] == [9, 8] and keys[1].basis == "laguerre"
