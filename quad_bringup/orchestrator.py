@@ -333,6 +333,11 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
             for event in monitor.events:
                 if event.event == "reached":
                     outcome.append("reached")
+                elif event.event == "rejected" and event.metrics.get("topic") not in (
+                    None,
+                    topics.MISSION,
+                ):
+                    continue  # a node refused a message on a stream (quad_msgs_py.guard)
                 elif event.event in ("rejected", "failed", "collision"):
                     outcome.append(f"{event.event}: {event.reason or ''}".strip())
                 if outcome:

@@ -8,10 +8,10 @@ and the node keeps its previous state. Decisions (README, "Hostile input"):
 
 * **states** (LQR, planner): a stamp older than the newest accepted state is refused (a
   replayed or fighting publisher cannot pull the controller back in time); so is a stamp
-  more than :data:`STATE_MAX_GAP_S` after it or :data:`STATE_FUTURE_TOLERANCE_S` ahead of
-  the node's clock. Refused states that form a stream of their own for
-  :data:`RESYNC_SPAN_S` are followed instead (:class:`StateStream`), so a forged first state
-  cannot lock the genuine stream out. A non-finite state is
+  more than :data:`STATE_FUTURE_TOLERANCE_S` ahead of the node's clock, and one that moved
+  faster than any flight can since the previous one. Refused states that form a stream of
+  their own for :data:`RESYNC_SPAN_S` are followed instead (:class:`StateStream`), so a
+  forged first state cannot lock the genuine stream out. A non-finite state is
   *not* refused: it means the estimate is broken, and the LQR answers it with its failsafe.
 * **trajectories** (LQR): at most :data:`MAX_TRAJECTORY_POINTS` points (checked before
   decoding), finite numbers, strictly increasing times, at most
@@ -68,7 +68,7 @@ MAX_TRAJECTORY_BYTES: Final = 184 * MAX_TRAJECTORY_POINTS + 65_536
 #: A state may be stamped this far ahead of the receiving node's clock [s] (in lockstep the
 #: sim publishes ``/clock(t)`` just before ``state(t)``; one tick is 0.1 s).
 STATE_FUTURE_TOLERANCE_S: Final = 1.0
-#: A state may be stamped at most this long after the newest accepted one [s].
+#: States of one stream follow each other within this [s] (see :class:`StateStream`).
 STATE_MAX_GAP_S: Final = 1.0
 #: Refused states that keep coming as a stream for this long [s of their stamps] replace the
 #: stream being followed (see :class:`StateStream`).
@@ -93,22 +93,17 @@ def _finite_stamp(stamp_s: float, what: str) -> None:
 
 
 def admit_state(state: VehicleState, newest_stamp_s: float | None, now_s: float) -> None:
-    """Refuse a state that goes back in time or jumps ahead (see the module docstring).
+    """Refuse a state that goes back in time or comes from the future (module docstring).
 
-    Ahead is measured against the node's clock and against the newest accepted state: a
-    ``/clock`` message is as easy to forge as a state, and one forged clock value must not
-    let one forged state in.
+    A gap after the newest state is not refused: a reader that falls behind a burst loses
+    samples (reliable KEEP_LAST), and the next one is legitimately seconds later. A forged
+    clock and a forged state together are undone by :class:`StateStream`.
     """
     _finite_stamp(state.stamp_s, "state")
     if newest_stamp_s is not None and state.stamp_s < newest_stamp_s - STAMP_EPS_S:
         raise InputError(
             f"state.stamp: expected >= {newest_stamp_s:.6f} s (the newest state), "
             f"got {state.stamp_s:.6f} s"
-        )
-    if newest_stamp_s is not None and state.stamp_s > newest_stamp_s + STATE_MAX_GAP_S:
-        raise InputError(
-            f"state.stamp: expected at most {STATE_MAX_GAP_S:g} s after the newest state "
-            f"({newest_stamp_s:.3f} s), got {state.stamp_s:.3f} s"
         )
     # A node (re)started mid-flight has no clock until its first /clock message (ROS time
     # reads 0, as it does at the start of a lockstep run): no "ahead" can be measured then.

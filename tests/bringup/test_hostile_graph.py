@@ -112,9 +112,19 @@ def test_every_hostile_case_is_refused_and_the_mission_still_flies(ros_context: 
         assert _spin_until(executor, lambda: "planned" in watcher.kinds(), 60), watcher.events
         assert _spin_until(executor, lambda: watcher.clock_s >= 1.0, 60)
         cases = catalogue(watcher.clock_s, 0.1, hover)
+        sim, lqr, _planner = nodes
+        # One case at a time, until the node that must refuse it has (the trajectory topic
+        # keeps one sample, latched depth 1: a burst would replace unread cases by the next).
+        judge = {topics.TRAJECTORY: lqr, topics.ACTUATOR_CMD: sim}
         for name, msg, _what in cases:
+            node = judge.get(name)
+            before = node.guard.total(name) if node is not None else 0  # type: ignore[attr-defined]
             pubs[name].publish(msg)
-            _spin_until(executor, lambda: False, 0.05)
+            _spin_until(
+                executor,
+                lambda n=node, t=name, b=before: n is not None and n.guard.total(t) > b,
+                10.0 if node is not None else 0.05,
+            )
         assert _spin_until(executor, lambda: bool(ENDS & watcher.kinds()), 120), watcher.events
         _spin_until(executor, lambda: False, 1.0)  # the last refusals' status events
     finally:
@@ -142,10 +152,8 @@ def test_every_hostile_case_is_refused_and_the_mission_still_flies(ros_context: 
     sim, lqr, planner = nodes
     per_topic = Counter(name for name, _m, _w in cases)
     assert sim.guard.total(topics.ACTUATOR_CMD) == per_topic[topics.ACTUATOR_CMD]  # type: ignore[attr-defined]
-    # The trajectory topic keeps one sample (latched, depth 1): in a burst DDS may replace an
-    # unread hostile one by the next, so not every case reaches the callback; none is flown.
-    assert lqr.trajectories_accepted == 1  # type: ignore[attr-defined]  # the planner's plan
-    assert lqr.guard.total(topics.TRAJECTORY) >= per_topic[topics.TRAJECTORY] - 2  # type: ignore[attr-defined]
+    assert lqr.guard.total(topics.TRAJECTORY) == per_topic[topics.TRAJECTORY]  # type: ignore[attr-defined]
+    assert lqr.trajectories_accepted == 1  # type: ignore[attr-defined]  # the planner's plan only
     # States: past and far-future stamps always; NaN poses are refused when stamped before
     # the newest state, otherwise they are a broken estimate and go to the failsafe.
     assert lqr.guard.total(topics.STATE) >= 2  # type: ignore[attr-defined]

@@ -236,9 +236,9 @@ def _at(stamp: float) -> VehicleState:
     return VehicleState(stamp, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
 
 
-def test_a_state_may_not_jump_far_after_the_newest() -> None:
-    with pytest.raises(InputError, match="at most 1 s after the newest state"):
-        admit_state(_at(50.0), 2.0, 60.0)  # a forged clock at 60 s does not let it in
+def test_a_gap_in_the_stream_is_not_refused() -> None:
+    # a reader that fell behind a burst lost samples: the next state is seconds later
+    admit_state(_at(7.6), 1.96, 7.6)
 
 
 def test_a_forged_first_state_cannot_lock_the_genuine_stream_out() -> None:
