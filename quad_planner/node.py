@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.executors import MultiThreadedExecutor
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
@@ -362,13 +361,10 @@ class PlannerNode(GuardedNode):
 
 
 def main(args: list[str] | None = None) -> int:
-    # two threads: a mission or state callback never waits behind another one
-    return run_node(
-        PlannerNode,
-        name="quad_planner",
-        args=args,
-        make_executor=lambda: MultiThreadedExecutor(num_threads=2),
-    )
+    # One thread: the callbacks are short (planning runs in the node's own worker thread),
+    # and rclpy's MultiThreadedExecutor cost 0.84 CPU-s/s (this one 0.10) in an idle quad
+    # serve, for the 50 Hz state stream alone.
+    return run_node(PlannerNode, name="quad_planner", args=args)
 
 
 if __name__ == "__main__":
