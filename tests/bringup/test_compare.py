@@ -29,6 +29,7 @@ def two_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[Path], list
     return bags, flights
 
 
+@pytest.mark.slow
 def test_compare_table_json_and_figures(
     two_runs: tuple[list[Path], list[Flight]], tmp_path: Path, capsys: Any
 ) -> None:

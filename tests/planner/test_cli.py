@@ -30,6 +30,7 @@ def test_quad_plan_text_overrides_and_failures(capsys: pytest.CaptureFixture[str
     assert "goal: expected a list of 3 or 4 numbers" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_quad_bench_plan_json(capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["bench", "plan", "--repeats", "1", "--bases", "laguerre", "--missions", "vertical"]
     assert quad([*argv, "--json"]) == 0
@@ -62,6 +63,7 @@ def test_quad_plan_from_any_start(capsys: pytest.CaptureFixture[str]) -> None:
     assert "--start: expected 3 or 4 comma-separated numbers, got '1,2'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_quad_bench_plan_robustness(capsys: pytest.CaptureFixture[str]) -> None:
     assert quad(["bench", "plan", "--robustness", "4", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)

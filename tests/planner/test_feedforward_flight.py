@@ -80,6 +80,7 @@ def test_obstacle_plan_flown_open_loop(dragless: VehicleParams) -> None:
     assert fine < 0.4 * coarse
 
 
+@pytest.mark.slow
 def test_yawing_plan_flown_open_loop(dragless: VehicleParams) -> None:
     spec = parse_mission("{goal: [3, 2, 1, 1.2], horizon: 8}", load_catalog())
     result = Planner(dragless).plan(spec, VehicleState.hover(), 0.0)

@@ -276,6 +276,7 @@ def test_dense_check_names_every_kind_of_violation(planner: Planner) -> None:
     assert "terminal" not in names and "initial_state" not in names
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PAPER_MISSIONS)
 def test_slsqp_backend_with_chebyshev(
     planner: Planner, catalog: MissionCatalog, vehicle: VehicleParams, name: str
