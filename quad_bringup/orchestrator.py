@@ -53,6 +53,8 @@ READY_TIMEOUT_S = 60.0
 GRAPH_PROBE_S = 2.0
 GRAPH_SETTLE_S = 0.2
 END_GRACE_S = 0.3
+#: wall seconds the witness gets to catch up with the event that ended the run
+WITNESS_CATCH_UP_S = 5.0
 #: sim seconds after the horizon before a run that has not reached its goal is failed
 SETTLE_MARGIN_S = 15.0
 NODES = {  # role -> (module, node name forced by remapping)
@@ -354,6 +356,10 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
         # let in-flight reliable messages (the ending event itself) reach every subscriber
         # before their publishers are torn down
         spin_until(lambda: False, END_GRACE_S)
+        # The witness may lag the stream it watches (a burst of states is still queued when
+        # the ending event arrives): the flight metrics need its states up to that event.
+        if end_stamp:
+            spin_until(lambda: monitor.latest_sim_time_s() >= end_stamp[0], WITNESS_CATCH_UP_S)
         result.outcome = outcome[0]
         result.success = outcome[0] == "reached"
         result.end_stamp_s = end_stamp[0] if end_stamp else math.inf
