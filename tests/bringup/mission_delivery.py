@@ -121,11 +121,16 @@ class StatusListener:
         self._rclpy.try_shutdown(context=self._context)
 
 
+#: The output readers of the serves started here, by pid.
+_DRAINERS: dict[int, threading.Thread] = {}
+
+
 def start_serve(
     bag: Path, log: Any = None, domain_id: int | None = None
 ) -> tuple[subprocess.Popen[str], int]:
     """``quad serve`` (recording to ``bag``) as a subprocess once it serves; and its domain
-    (``domain_id``, else the caller's ``ROS_DOMAIN_ID``)."""
+    (``domain_id``, else the caller's ``ROS_DOMAIN_ID``). ``log`` gets every output line, from
+    start-up to exit (:func:`stop_serve` waits for the last ones)."""
     cmd = [sys.executable, "-m", "quad_bringup.cli", "serve", "--profile", "tuned"]
     if domain_id is not None:
         cmd += ["--domain", str(domain_id)]
@@ -154,18 +159,31 @@ def start_serve(
     except BaseException:  # never leave a graph running behind a failed start
         serve.kill()
         raise RuntimeError(f"quad serve did not start: {serve.communicate()[0][-2000:]}") from None
+
     # keep draining its output so it never blocks on a full pipe
-    threading.Thread(target=serve.communicate, daemon=True).start()
+    def drain() -> None:
+        assert serve.stdout is not None
+        for line in serve.stdout:
+            if log is not None:
+                log(line.rstrip())
+
+    _DRAINERS[serve.pid] = threading.Thread(target=drain, daemon=True)
+    _DRAINERS[serve.pid].start()
     return serve, domain
 
 
 def stop_serve(serve: subprocess.Popen[str]) -> int:
+    """SIGINT (SIGKILL after 60 s); its exit code, once its output has been read to the end."""
     serve.send_signal(signal.SIGINT)
     try:
-        return serve.wait(timeout=60)
+        code = serve.wait(timeout=60)
     except subprocess.TimeoutExpired:
         serve.kill()
-        return serve.wait()
+        code = serve.wait()
+    drainer = _DRAINERS.pop(serve.pid, None)
+    if drainer is not None:
+        drainer.join(timeout=10)
+    return code
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -20,9 +18,6 @@ from typing import Any
 import pytest
 
 from quad_bringup.processes import RestartBudget
-
-SERVE = [sys.executable, "-m", "quad_bringup.cli", "serve"]
-REPO = Path(__file__).resolve().parents[2]
 
 
 def test_restart_budget_is_bounded_per_window() -> None:
@@ -46,27 +41,17 @@ def test_serve_restarts_a_killed_lqr_and_the_mission_recovers(
 
     from quad_bringup.bagio import read_bag
     from quad_msgs_py import convert, topics
+    from tests.bringup.mission_delivery import start_serve, stop_serve
 
     bag = tmp_path / "bag"
-    serve = subprocess.Popen(
-        [*SERVE, "--domain", str(serve_domain), "--bag", str(bag)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        cwd=REPO,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
-    assert serve.stdout is not None
     lines: list[str] = []
+    serve, _ = start_serve(bag, lines.append, domain_id=serve_domain)
     pids: dict[str, int] = {}
-    for line in serve.stdout:
-        lines.append(line)
+    for line in list(lines):
         if line.startswith("[quad] started: "):
             for item in line.removeprefix("[quad] started: ").split(","):
                 role, pid = item.split()
                 pids[role] = int(pid)
-        if "serving" in line:
-            break
     node = Node("supervision_test", context=serve_context)
     events: list[tuple[float, dict[str, Any]]] = []
     node.create_subscription(
@@ -122,10 +107,9 @@ def test_serve_restarts_a_killed_lqr_and_the_mission_recovers(
     finally:
         executor.shutdown()
         node.destroy_node()
-        serve.send_signal(signal.SIGINT)
-        out, _ = serve.communicate(timeout=60)
-    assert serve.returncode == 0, "".join(lines) + out
-    stop_line = next(ln for ln in out.splitlines() if ln.startswith("quad serve: stopped"))
+        code = stop_serve(serve)
+    assert code == 0, "\n".join(lines)
+    stop_line = next(ln for ln in lines if ln.startswith("quad serve: stopped"))
     codes = json.loads(stop_line.split("exit codes ", 1)[1].split("; bag ", 1)[0])
     assert codes == {"planner": 0, "lqr": 0, "sim": 0, "recorder": 0}, stop_line
     recorded = [json.loads(m.msg.data)["event"] for m in read_bag(bag, [topics.STATUS])]

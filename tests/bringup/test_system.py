@@ -239,27 +239,10 @@ def test_a_killed_child_ends_the_run_cleanly(victim: str, tmp_path: Path) -> Non
 
 @pytest.mark.slow
 def test_serve_takes_missions_from_another_process(tmp_path: Path, serve_domain: int) -> None:
-    serve = subprocess.Popen(
-        [
-            *QUAD,
-            "serve",
-            "--domain",
-            str(serve_domain),
-            "--profile",
-            "tuned",
-            "--bag",
-            str(tmp_path / "bag"),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        cwd=REPO,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
-    assert serve.stdout is not None
-    for line in serve.stdout:
-        if "serving" in line:
-            break
+    from tests.bringup.mission_delivery import start_serve, stop_serve
+
+    out: list[str] = []
+    serve, _ = start_serve(tmp_path / "bag", out.append, domain_id=serve_domain)
     domain = str(serve_domain)
     env = {**os.environ, "ROS_DOMAIN_ID": domain, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     try:
@@ -287,9 +270,8 @@ def test_serve_takes_missions_from_another_process(tmp_path: Path, serve_domain:
         # the second mission started where the first one ended
         assert abs(finals[0][0] - 1.0) < 0.25 and abs(finals[1][1] - 1.5) < 0.25
     finally:
-        serve.send_signal(signal.SIGINT)
-        out, _ = serve.communicate(timeout=60)
-    assert serve.returncode == 0, out
+        code = stop_serve(serve)
+    assert code == 0, "\n".join(out)
     from quad_bringup.bagio import bag_info
 
     info = bag_info(tmp_path / "bag")
