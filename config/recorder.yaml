@@ -1,6 +1,6 @@
 # quad_recorder: records every /quad/* topic and /clock into a rosbag2 bag with MCAP storage
-# (quad_bringup/recorder_node.py reads this file; every key is also a ROS parameter of
-# `python -m quad_bringup.recorder_node`). Units in the key names.
+# (quad_bag/recorder_node.py reads this file; every key is also a ROS parameter of
+# `python -m quad_bag.recorder_node`). Units in the key names.
 
 bag_dir: ""                    # "" -> bags/quad_<YYYYmmdd-HHMMSS> under the working directory
 topics_regex: "^/quad/|^/clock$"   # topics to record (Python re.search on the full name)

@@ -31,9 +31,9 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "main",
         "stability region of eq. 21 and the tilt disc r",
     ),
-    "report": ("quad_bringup.report", "main", "metrics and figures of a recorded bag"),
-    "replay": ("quad_bringup.replay", "main", "republish a recorded bag with its timing"),
-    "compare": ("quad_bringup.compare", "main", "compare several recorded runs"),
+    "report": ("quad_analysis.report", "main", "metrics and figures of a recorded bag"),
+    "replay": ("quad_bag.replay_cli", "main", "republish a recorded bag with its timing"),
+    "compare": ("quad_analysis.compare", "main", "compare several recorded runs"),
     "bench": ("quad_bringup.bench", "main", "benchmarks: sim, control, plan, run"),
 }
 DEFAULT_ARGV = ("run", "well", "--report")

@@ -8,7 +8,6 @@ was published with what the recorder wrote.
 
 from __future__ import annotations
 
-import importlib
 import threading
 from collections import Counter
 from dataclasses import dataclass
@@ -26,7 +25,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_msgs_py import convert, topics
 from quad_msgs_py.admit import admit_trajectory_bytes
-from quad_msgs_py.shell import GuardedNode
+from quad_msgs_py.shell import GuardedNode, message_class
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 
 #: A witness must not drop what a lockstep flight publishes in bursts faster than Python
@@ -43,12 +42,6 @@ def deep(topic: str) -> QoSProfile:
         reliability=base.reliability,
         durability=base.durability,
     )
-
-
-def message_class(type_name: str) -> Any:
-    """The generated class of ``pkg/msg/Type`` (what rosidl_runtime_py.get_message does)."""
-    package, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
 @dataclass(frozen=True)

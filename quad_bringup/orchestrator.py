@@ -25,7 +25,8 @@ from typing import Any
 
 import yaml
 
-from quad_bringup.bagio import read_recorder_summary, recover_bag
+from quad_analysis.metrics import flight_metrics
+from quad_bag import read_recorder_summary, recover_bag
 from quad_bringup.domain import (
     DomainLock,
     acquire_domain,
@@ -34,7 +35,6 @@ from quad_bringup.domain import (
     graph_env,
     try_lock_domain,
 )
-from quad_bringup.metrics import flight_metrics
 from quad_bringup.processes import Child, ChildDiedError, RestartBudget
 from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError, QuadError
@@ -58,7 +58,7 @@ WITNESS_CATCH_UP_S = 5.0
 #: sim seconds after the horizon before a run that has not reached its goal is failed
 SETTLE_MARGIN_S = 15.0
 NODES = {  # role -> (module, node name forced by remapping)
-    "recorder": ("quad_bringup.recorder_node", "quad_recorder"),
+    "recorder": ("quad_bag.recorder_node", "quad_recorder"),
     "sim": ("quad_sim.node", "quad_sim"),
     "lqr": ("quad_lqr.node", "quad_lqr"),
     "planner": ("quad_planner.node", "quad_planner"),
@@ -428,7 +428,7 @@ def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
     (sequence numbers checked), and ``quad report`` computes from the same bag, so the run
     summary and the report agree.
     """
-    from quad_bringup.analysis import analyse
+    from quad_analysis.analysis import analyse
 
     try:
         _, _, m = analyse(bag_dir)
@@ -584,7 +584,7 @@ def main_run(argv: Sequence[str]) -> int:
         print(f"quad run: {exc}", file=sys.stderr)
         return 2
     if args.report and result.bag:
-        report = importlib.import_module("quad_bringup.report")
+        report = importlib.import_module("quad_analysis.report")
         report.main([result.bag, *(["--quiet"] if args.json else [])])
     if args.json:
         print(json.dumps(result.as_json(), sort_keys=True))

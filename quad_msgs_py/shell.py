@@ -9,10 +9,15 @@ mean to), with the topic and the reason; the node keeps spinning.
 It also owns the node's ``/quad/status`` publisher (``status_pub``) and can watch topics that
 must have a single publisher (``/quad/actuator_cmd``, ``/quad/state``): a second one is
 reported as a ``warning`` naming the publishing nodes, once per change.
+
+The rclpy bits every shell needs are here too, once: :func:`message_class` (a generated
+message class from its ``pkg/msg/Type`` name; the wheels carry no ``rosidl_runtime_py``)
+and :func:`qos_policies` (rosbag2's lower-case policy names to rclpy's enums).
 """
 
 from __future__ import annotations
 
+import importlib
 import time
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -21,13 +26,40 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from std_msgs.msg import String
 
 from quad_msgs_py import convert, topics
+from quad_msgs_py.errors import QuadError
 from quad_msgs_py.guard import CallbackGuard, Incident, incident_event
 from quad_msgs_py.types import StatusEvent
 
-__all__ = ["GuardedNode"]
+__all__ = ["GuardedNode", "message_class", "qos_policies"]
+
+
+def message_class(msgtype: str) -> Any:
+    """The generated Python class of ``pkg/msg/Type`` (rclpy needs it even for raw
+    subscriptions); a malformed or unknown name raises :class:`QuadError` saying which."""
+    pkg, kind, name = [*msgtype.split("/"), "", "", ""][:3]
+    if not pkg or kind != "msg" or not name or msgtype.count("/") != 2:
+        raise QuadError(f"message type: expected 'pkg/msg/Type', got {msgtype!r}")
+    try:
+        return getattr(importlib.import_module(f"{pkg}.msg"), name)
+    except (ImportError, AttributeError) as exc:
+        raise QuadError(f"message type {msgtype!r}: not importable here ({exc})") from exc
+
+
+def qos_policies(reliability: str, durability: str) -> tuple[ReliabilityPolicy, DurabilityPolicy]:
+    """rosbag2's policy names (``reliable``, ``best_effort``; ``transient_local``,
+    ``volatile``) as rclpy's enums; another name raises :class:`QuadError`."""
+    try:
+        return ReliabilityPolicy[reliability.upper()], DurabilityPolicy[durability.upper()]
+    except KeyError as exc:
+        raise QuadError(
+            f"QoS: expected reliability reliable|best_effort and durability "
+            f"transient_local|volatile, got {reliability!r}, {durability!r}"
+        ) from exc
+
 
 #: How often single-publisher topics are checked [s of wall time].
 PUBLISHER_WATCH_PERIOD_S = 1.0

@@ -26,12 +26,12 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from quad_bringup import bagio
+import quad_bag
 from quad_msgs_py import topics
 from quad_msgs_py.cdr import leading_stamp_ns
 
-LATCHED = bagio.OfferedQos(history="unknown", depth=0, durability="transient_local")
-STREAM = bagio.OfferedQos(history="unknown", depth=0)
+LATCHED = quad_bag.OfferedQos(history="unknown", depth=0, durability="transient_local")
+STREAM = quad_bag.OfferedQos(history="unknown", depth=0)
 
 
 def _odom(i: int) -> bytes:
@@ -62,7 +62,7 @@ def _write_sample(bag_dir: Path, n: int = 20) -> dict[str, list[bytes]]:
     """A bag with a stream, a clock, an event topic and a latched topic; returns payloads."""
     written: dict[str, list[bytes]] = {topics.STATE: [], topics.CLOCK: [], topics.STATUS: []}
     written[topics.MARKERS] = [_markers()]
-    with bagio.BagWriter(bag_dir, chunk_size_bytes=2048) as bag:
+    with quad_bag.BagWriter(bag_dir, chunk_size_bytes=2048) as bag:
         bag.add_topic(topics.MARKERS, "visualization_msgs/msg/MarkerArray", offered_qos=[LATCHED])
         bag.add_topic(topics.STATE, "nav_msgs/msg/Odometry", offered_qos=[STREAM])
         bag.add_topic(topics.CLOCK, "rosgraph_msgs/msg/Clock", offered_qos=[STREAM])
@@ -85,7 +85,7 @@ def test_write_then_read_with_bagio_rosbags_and_mcap(tmp_path: Path) -> None:
     written = _write_sample(bag_dir)
     counts = {name: len(payloads) for name, payloads in written.items()}
 
-    info = bagio.bag_info(bag_dir)
+    info = quad_bag.bag_info(bag_dir)
     assert not info.partial and info.has_metadata_yaml
     assert info.counts == counts
     assert info.types[topics.STATE] == "nav_msgs/msg/Odometry"
@@ -95,7 +95,7 @@ def test_write_then_read_with_bagio_rosbags_and_mcap(tmp_path: Path) -> None:
     assert info.topic(topics.STATE).type_hash.startswith("RIHS01_")
 
     # bagio raw: identical bytes, log-time order, header stamps as publish time.
-    raw = list(bagio.read_bag_raw(bag_dir))
+    raw = list(quad_bag.read_bag_raw(bag_dir))
     assert [m.log_time_ns for m in raw] == sorted(m.log_time_ns for m in raw)
     for name, payloads in written.items():
         assert [m.data for m in raw if m.topic == name] == payloads
@@ -103,7 +103,7 @@ def test_write_then_read_with_bagio_rosbags_and_mcap(tmp_path: Path) -> None:
     assert state_pub == [i * 100_000_000 for i in range(20)]
 
     # bagio decoded (mcap-ros2-support): field values.
-    decoded = [m for m in bagio.read_bag(bag_dir, [topics.STATE])]
+    decoded = [m for m in quad_bag.read_bag(bag_dir, [topics.STATE])]
     assert [m.msg.pose.pose.position.x for m in decoded] == [0.5 * i for i in range(20)]
     assert decoded[7].msg.header.stamp.nanosec == 700_000_000
     assert decoded[7].msgtype == "nav_msgs/msg/Odometry"
@@ -134,7 +134,7 @@ def test_write_then_read_with_bagio_rosbags_and_mcap(tmp_path: Path) -> None:
         assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
         assert {c.message_encoding for c in summary.channels.values()} == {"cdr"}
         status = next(c for c in summary.channels.values() if c.topic == topics.STATUS)
-        assert len(bagio.parse_qos_profiles(status.metadata["offered_qos_profiles"])) == 2
+        assert len(quad_bag.parse_qos_profiles(status.metadata["offered_qos_profiles"])) == 2
         records = {m.name: m.metadata for m in reader.iter_metadata()}
     embedded = yaml.safe_load(records["rosbag2"]["serialized_metadata"])
     assert embedded["version"] == 9 and embedded["message_count"] == info.message_count
@@ -171,7 +171,7 @@ def test_metadata_yaml_is_rosbag2_v9_as_jazzy_writes_it(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("msgtype", sorted(set(topics.TOPIC_TYPES.values())))
 def test_definitions_are_complete_and_match_rosbags_typestore(msgtype: str) -> None:
-    text = bagio.message_definition(msgtype)
+    text = quad_bag.message_definition(msgtype)
     ours = get_types_from_msg(text, msgtype)
     store = get_typestore(Stores.ROS2_JAZZY)
     assert msgtype in ours
@@ -184,11 +184,17 @@ def test_definitions_are_complete_and_match_rosbags_typestore(msgtype: str) -> N
 
 
 def test_header_stamp_detection() -> None:
-    assert bagio.definition_has_leading_stamp(bagio.message_definition("nav_msgs/msg/Odometry"))
-    assert bagio.definition_has_leading_stamp(bagio.message_definition("rosgraph_msgs/msg/Clock"))
-    assert not bagio.definition_has_leading_stamp(bagio.message_definition("std_msgs/msg/String"))
-    marker_array = bagio.message_definition("visualization_msgs/msg/MarkerArray")
-    assert not bagio.definition_has_leading_stamp(marker_array)
+    assert quad_bag.definition_has_leading_stamp(
+        quad_bag.message_definition("nav_msgs/msg/Odometry")
+    )
+    assert quad_bag.definition_has_leading_stamp(
+        quad_bag.message_definition("rosgraph_msgs/msg/Clock")
+    )
+    assert not quad_bag.definition_has_leading_stamp(
+        quad_bag.message_definition("std_msgs/msg/String")
+    )
+    marker_array = quad_bag.message_definition("visualization_msgs/msg/MarkerArray")
+    assert not quad_bag.definition_has_leading_stamp(marker_array)
     point = PointStamped()
     point.header.stamp.sec, point.header.stamp.nanosec = 12, 345
     assert leading_stamp_ns(serialize_message(point)) == 12_000_000_345
@@ -197,9 +203,9 @@ def test_header_stamp_detection() -> None:
 
 
 def test_qos_profiles_round_trip_and_adaptation() -> None:
-    profiles = (LATCHED, bagio.OfferedQos(depth=5, reliability="best_effort"))
-    assert bagio.parse_qos_profiles(bagio.qos_profiles_to_yaml(profiles)) == profiles
-    assert bagio.parse_qos_profiles([p.to_dict() for p in profiles]) == profiles
+    profiles = (LATCHED, quad_bag.OfferedQos(depth=5, reliability="best_effort"))
+    assert quad_bag.parse_qos_profiles(quad_bag.qos_profiles_to_yaml(profiles)) == profiles
+    assert quad_bag.parse_qos_profiles([p.to_dict() for p in profiles]) == profiles
     # Metadata v4-v8 wrote rmw enum integers.
     v8 = (
         "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n  deadline:\n    sec: 0\n"
@@ -207,31 +213,31 @@ def test_qos_profiles_round_trip_and_adaptation() -> None:
         "  liveliness_lease_duration:\n    sec: 0\n    nsec: 0\n"
         "  avoid_ros_namespace_conventions: false"
     )
-    (old,) = bagio.parse_qos_profiles(v8)
+    (old,) = quad_bag.parse_qos_profiles(v8)
     assert (old.history, old.reliability, old.durability) == (
         "unknown",
         "reliable",
         "transient_local",
     )
-    assert bagio.adapt_request([LATCHED]) == ("reliable", "transient_local")
-    assert bagio.adapt_request([LATCHED, STREAM]) == ("reliable", "volatile")
-    assert bagio.adapt_request(profiles) == ("best_effort", "volatile")
-    assert bagio.replay_qos([LATCHED]) == ("reliable", "transient_local", 1)
-    assert bagio.replay_qos([STREAM]) == ("reliable", "volatile", 10)
-    assert bagio.replay_qos([bagio.OfferedQos(depth=50)]) == ("reliable", "volatile", 50)
-    with pytest.raises(bagio.BagError, match="offered_qos_profiles"):
-        bagio.parse_qos_profiles([{"history": "keep_last"}])
+    assert quad_bag.adapt_request([LATCHED]) == ("reliable", "transient_local")
+    assert quad_bag.adapt_request([LATCHED, STREAM]) == ("reliable", "volatile")
+    assert quad_bag.adapt_request(profiles) == ("best_effort", "volatile")
+    assert quad_bag.replay_qos([LATCHED]) == ("reliable", "transient_local", 1)
+    assert quad_bag.replay_qos([STREAM]) == ("reliable", "volatile", 10)
+    assert quad_bag.replay_qos([quad_bag.OfferedQos(depth=50)]) == ("reliable", "volatile", 50)
+    with pytest.raises(quad_bag.BagError, match="offered_qos_profiles"):
+        quad_bag.parse_qos_profiles([{"history": "keep_last"}])
 
 
 def test_sequence_tally_counts_gaps_of_one_publisher() -> None:
-    tally = bagio.TopicTally("std_msgs/msg/String", publishers=1)
+    tally = quad_bag.TopicTally("std_msgs/msg/String", publishers=1)
     for seq in (4, 5, 6, 9, 10):
         tally.on_sequence(seq)
     counts = tally.counts()
     assert (counts.seq_first, counts.seq_last, counts.seq_gaps) == (4, 10, 2)
     tally.on_sequence(3)  # a second publisher's numbers: the gap count means nothing now
     assert tally.counts().seq_gaps is None
-    assert bagio.count_mismatches({"/a": 3, "/b": 2}, {"/a": 3, "/b": 1, "/c": 1}) == {
+    assert quad_bag.count_mismatches({"/a": 3, "/b": 2}, {"/a": 3, "/b": 1, "/c": 1}) == {
         "/b": (2, 1),
         "/c": (0, 1),
     }
@@ -240,7 +246,7 @@ def test_sequence_tally_counts_gaps_of_one_publisher() -> None:
 def test_torn_bag_is_partial_readable_and_recoverable(tmp_path: Path) -> None:
     """A writer killed after 12 flushed messages plus half a chunk: what a SIGKILL leaves."""
     bag_dir = tmp_path / "killed"
-    bag = bagio.BagWriter(bag_dir, chunk_size_bytes=1 << 20)
+    bag = quad_bag.BagWriter(bag_dir, chunk_size_bytes=1 << 20)
     bag.add_topic(topics.STATE, "nav_msgs/msg/Odometry", offered_qos=[STREAM])
     bag.add_topic(topics.PLANNED_PATH, "nav_msgs/msg/Path", offered_qos=[LATCHED])
     bag.write(topics.PLANNED_PATH, serialize_message(PathMsg()), 0)
@@ -259,13 +265,13 @@ def test_torn_bag_is_partial_readable_and_recoverable(tmp_path: Path) -> None:
     bag.mcap_path.write_bytes(torn[: len(flushed) + (len(torn) - len(flushed)) // 2])
     (bag_dir / "metadata.yaml").unlink()
 
-    info = bagio.bag_info(bag_dir)
+    info = quad_bag.bag_info(bag_dir)
     assert info.partial and "ends inside a record" in info.partial_reason
     assert info.counts == {topics.PLANNED_PATH: 1, topics.STATE: 11}
-    states = [m for m in bagio.read_bag(bag_dir, [topics.STATE])]
+    states = [m for m in quad_bag.read_bag(bag_dir, [topics.STATE])]
     assert [m.msg.pose.pose.position.x for m in states] == [0.5 * i for i in range(11)]
 
-    recovered = bagio.recover_bag(bag_dir)
+    recovered = quad_bag.recover_bag(bag_dir)
     assert recovered.partial and recovered.has_metadata_yaml
     assert recovered.counts == info.counts
     assert (bag_dir / "killed_0.mcap.partial").is_file()
@@ -274,20 +280,20 @@ def test_torn_bag_is_partial_readable_and_recoverable(tmp_path: Path) -> None:
         payloads = [bytes(d) for c, _, d in reader.messages() if c.topic == topics.STATE]
     assert payloads == written[:11]
     assert recovered.topic(topics.PLANNED_PATH).offered_qos == (LATCHED,)
-    assert bagio.recover_bag(bag_dir) == recovered  # idempotent
+    assert quad_bag.recover_bag(bag_dir) == recovered  # idempotent
 
 
 def test_writer_refuses_to_overwrite_and_unknown_topics(tmp_path: Path) -> None:
     bag_dir = tmp_path / "run"
     _write_sample(bag_dir, n=1)
-    with pytest.raises(bagio.BagError, match="new or empty directory"):
-        bagio.BagWriter(bag_dir)
-    other = bagio.BagWriter(tmp_path / "other")
-    with pytest.raises(bagio.BagError, match="registered topics"):
+    with pytest.raises(quad_bag.BagError, match="new or empty directory"):
+        quad_bag.BagWriter(bag_dir)
+    other = quad_bag.BagWriter(tmp_path / "other")
+    with pytest.raises(quad_bag.BagError, match="registered topics"):
         other.write("/nope", b"", 0)
     other.close()
-    with pytest.raises(bagio.BagError, match="pkg/msg/Type"):
-        bagio.message_definition("not_a_type")
+    with pytest.raises(quad_bag.BagError, match="pkg/msg/Type"):
+        quad_bag.message_definition("not_a_type")
     shutil.rmtree(bag_dir)
-    with pytest.raises(bagio.BagError, match=r"bag directory or an \.mcap file"):
-        bagio.bag_info(bag_dir)
+    with pytest.raises(quad_bag.BagError, match=r"bag directory or an \.mcap file"):
+        quad_bag.bag_info(bag_dir)

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from quad_bringup import analysis, compare, figures
+from quad_analysis import analysis, compare, figures
 from tests.bringup.test_report import (
     VEHICLE,
     Flight,

@@ -22,7 +22,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from quad_bringup.recorder_node import RecorderNode
+from quad_bag.recorder_node import RecorderNode
 from quad_lqr.node import LqrNode
 from quad_msgs_py import convert, load_vehicle, topics
 from quad_planner.node import PlannerNode

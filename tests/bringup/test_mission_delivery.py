@@ -59,7 +59,7 @@ def test_fifty_requests_from_new_processes_are_each_answered_once(
         if answer["event"] == "rejected":
             assert "horizon" in answer["reason"], answer
 
-    from quad_bringup.bagio import bag_info, read_bag
+    from quad_bag import bag_info, read_bag
 
     info = bag_info(bag)
     assert topics.MISSION not in info.counts

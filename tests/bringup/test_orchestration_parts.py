@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from quad_analysis.metrics import clearance_m, flight_metrics, tracking_errors_m
 from quad_bringup.domain import acquire_domain, graph_env
-from quad_bringup.metrics import clearance_m, flight_metrics, tracking_errors_m
 from quad_bringup.processes import Child, ChildDiedError
 from quad_msgs_py import Shaft, Sphere, load_catalog, parse_mission
 from quad_msgs_py.types import ReferenceTrajectory

@@ -32,8 +32,8 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from quad_bringup import bagio
-from quad_bringup.recorder_node import RecorderNode
+import quad_bag
+from quad_bag.recorder_node import RecorderNode
 from quad_msgs_py import convert, topics
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent, VehicleState
 
@@ -137,7 +137,7 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
     streams = [name for name in samples if name not in LATCHED]
     expected = {name: 1 if name in LATCHED else STREAM_COUNT for name in samples}
     try:
-        assert (bag_dir / bagio.SUMMARY_FILE).is_file()  # the "ready" signal
+        assert (bag_dir / quad_bag.SUMMARY_FILE).is_file()  # the "ready" signal
         _spin_until(
             executor,
             lambda: all(pubs[n].get_subscription_count() == 2 for n in streams),
@@ -167,9 +167,9 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
     assert summary.finalized and summary.stop_reason == "test" and summary.write_errors == 0
     assert summary.written == expected
     assert all(t.seq_gaps == 0 for t in summary.topics.values())
-    assert bagio.read_recorder_summary(bag_dir) == summary
+    assert quad_bag.read_recorder_summary(bag_dir) == summary
 
-    info = bagio.bag_info(bag_dir)
+    info = quad_bag.bag_info(bag_dir)
     assert not info.partial and info.counts == expected
     assert info.types == RECORDED_TYPES
     for name in samples:
@@ -222,7 +222,7 @@ def _start_recorder(bag_dir: Path, log: Path) -> subprocess.Popen[bytes]:
         [
             sys.executable,
             "-m",
-            "quad_bringup.recorder_node",
+            "quad_bag.recorder_node",
             "--ros-args",
             "-p",
             f"bag_dir:={bag_dir}",
@@ -261,7 +261,7 @@ def test_sigint_sigterm_finalise_and_sigkill_leaves_a_readable_partial_bag(
             for sig, proc in procs.items():
                 assert proc.poll() is None, (tmp_path / f"{sig.name}.log").read_text()
             summaries = [
-                bagio.read_recorder_summary(b) if b.is_dir() else None for b in bags.values()
+                quad_bag.read_recorder_summary(b) if b.is_dir() else None for b in bags.values()
             ]
             return all(s is not None and s.received.get(topics.STATE, 0) > 20 for s in summaries)
 
@@ -286,7 +286,7 @@ def test_sigint_sigterm_finalise_and_sigkill_leaves_a_readable_partial_bag(
         log = (tmp_path / f"{sig.name}.log").read_text()
         assert procs[sig].returncode == 0, log
         assert (bags[sig] / "metadata.yaml").is_file()
-        info = bagio.bag_info(bags[sig])
+        info = quad_bag.bag_info(bags[sig])
         assert not info.partial, info.partial_reason
         summary = info.recorder
         assert summary is not None and summary.finalized and summary.stop_reason == sig.name
@@ -300,15 +300,15 @@ def test_sigint_sigterm_finalise_and_sigkill_leaves_a_readable_partial_bag(
     killed = bags[signal.SIGKILL]
     assert procs[signal.SIGKILL].returncode == -signal.SIGKILL
     assert not (killed / "metadata.yaml").exists()
-    info = bagio.bag_info(killed)
+    info = quad_bag.bag_info(killed)
     assert info.partial and info.recorder is not None and not info.recorder.finalized
-    states = list(bagio.read_bag(killed, [topics.STATE]))
+    states = list(quad_bag.read_bag(killed, [topics.STATE]))
     assert len(states) == info.counts[topics.STATE] > 20
     # Chunks are closed every flush_period_s (0.5 s): at most about that much is lost. The
     # margin covers scheduling delays on a loaded 2-core machine.
     lost_s = (kill_ns - states[-1].log_time_ns) * 1e-9
     assert lost_s < 1.5, f"the killed recorder's bag ends {lost_s:.2f} s before the kill"
-    recovered = bagio.recover_bag(killed)
+    recovered = quad_bag.recover_bag(killed)
     with Reader(killed) as reader:
         assert {c.topic: c.msgcount for c in reader.connections} == recovered.counts
     assert recovered.partial and recovered.counts == info.counts
@@ -338,5 +338,5 @@ def test_messages_queued_at_the_stop_are_recorded(ros_context: Any, tmp_path: Pa
         talker.destroy_node()
     assert summary.topics[topics.STATE].received == 300
     assert summary.topics[topics.STATE].seq_gaps == 0
-    stamps = [m.publish_time_ns for m in bagio.read_bag_raw(tmp_path / "b")]
+    stamps = [m.publish_time_ns for m in quad_bag.read_bag_raw(tmp_path / "b")]
     assert stamps == list(range(300))

@@ -27,9 +27,11 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from quad_bringup import bagio, replay
-from quad_bringup.recorder_node import RecorderNode, message_class
+import quad_bag
+from quad_bag import replay, replay_cli
+from quad_bag.recorder_node import RecorderNode
 from quad_msgs_py import convert, topics
+from quad_msgs_py.shell import message_class
 
 REPO = Path(__file__).resolve().parents[2]
 STEPS = 40
@@ -106,8 +108,8 @@ def _record_bag(context: Any, bag_dir: Path) -> None:
 def test_replay_into_a_running_subscriber_matches_the_bag(ros_context: Any, tmp_path: Path) -> None:
     bag_dir = tmp_path / "run"
     _record_bag(ros_context, bag_dir)
-    info = bagio.bag_info(bag_dir)
-    recorded = list(bagio.read_bag_raw(bag_dir))
+    info = quad_bag.bag_info(bag_dir)
+    recorded = list(quad_bag.read_bag_raw(bag_dir))
     assert not info.partial and len(recorded) == 2 * STEPS + 4 + 1
     # Sim-time log times: a state published right after /clock(t) is logged at t.
     states = [m for m in recorded if m.topic == topics.STATE]
@@ -192,7 +194,7 @@ def _wire_padded(data: bytes) -> bytes:
 
 
 def _synthetic_bag(bag_dir: Path, n: int = 10, spacing_ns: int = 30_000_000) -> None:
-    with bagio.BagWriter(bag_dir) as bag:
+    with quad_bag.BagWriter(bag_dir) as bag:
         bag.add_topic(topics.STATE, "nav_msgs/msg/Odometry")
         for i in range(n):
             msg = Odometry()
@@ -202,11 +204,11 @@ def _synthetic_bag(bag_dir: Path, n: int = 10, spacing_ns: int = 30_000_000) -> 
 
 def test_generated_clock_and_loop_in_process(ros_context: Any, tmp_path: Path) -> None:
     """A bag without /clock gets one generated from its log times; --loop repeats it."""
-    from quad_bringup.replay_node import ReplayNode
+    from quad_bag.replay_node import ReplayNode
 
     bag_dir = tmp_path / "noclock"
     _synthetic_bag(bag_dir)
-    info = bagio.bag_info(bag_dir)
+    info = quad_bag.bag_info(bag_dir)
     options = replay.ReplayOptions(bag=bag_dir, loop=True, clock_hz=200.0)
     node = ReplayNode(options, info, replay.selected_topics(info, options), context=ros_context)
     listener = Node("clock_listener", context=ros_context)
@@ -241,13 +243,13 @@ def test_generated_clock_and_loop_in_process(ros_context: Any, tmp_path: Path) -
 
 def test_options_schedule_and_topic_selection(tmp_path: Path) -> None:
     bag_dir = tmp_path / "bag"
-    with bagio.BagWriter(bag_dir) as bag:
+    with quad_bag.BagWriter(bag_dir) as bag:
         bag.add_topic(topics.CLOCK, "rosgraph_msgs/msg/Clock")
         bag.add_topic(topics.STATUS, "std_msgs/msg/String")
         for i in range(3):
             bag.write(topics.CLOCK, serialize_message(convert.clock_to_msg(i)), i * 10**9)
             bag.write(topics.STATUS, serialize_message(String(data="x")), i * 10**9 + 1)
-    info = bagio.bag_info(bag_dir)
+    info = quad_bag.bag_info(bag_dir)
     names = lambda opts: [t.name for t in replay.selected_topics(info, opts)]  # noqa: E731
     assert names(replay.ReplayOptions(bag_dir)) == [topics.CLOCK, topics.STATUS]
     # /clock rides along with --topics so that use_sim_time nodes follow; --no-clock drops it.
@@ -256,14 +258,14 @@ def test_options_schedule_and_topic_selection(tmp_path: Path) -> None:
         topics.STATUS,
     ]
     assert names(replay.ReplayOptions(bag_dir, clock=False)) == [topics.STATUS]
-    with pytest.raises(bagio.BagError, match="expected topics of the bag"):
+    with pytest.raises(quad_bag.BagError, match="expected topics of the bag"):
         replay.selected_topics(info, replay.ReplayOptions(bag_dir, topics=("/nope",)))
-    msgs = list(bagio.read_bag_raw(bag_dir))
+    msgs = list(quad_bag.read_bag_raw(bag_dir))
     items = replay.schedule(msgs, rate=4.0)
     assert [round(i.offset_s, 9) for i in items] == [0.0, 0.0, 0.25, 0.25, 0.5, 0.5]
     assert replay.clock_at(items, 0.3, rate=4.0) == 1_200_000_000
     assert replay.clock_at(items, 99.0, rate=4.0) == msgs[-1].log_time_ns
     options = replay.parse_options([str(bag_dir), "--rate", "0.5", "--loop", "--no-clock"])
     assert (options.rate, options.loop, options.clock) == (0.5, True, False)
-    assert replay.main([str(bag_dir), "--rate", "0"]) == 2
-    assert replay.main([str(tmp_path / "missing")]) == 2
+    assert replay_cli.main([str(bag_dir), "--rate", "0"]) == 2
+    assert replay_cli.main([str(tmp_path / "missing")]) == 2

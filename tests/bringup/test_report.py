@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 from numpy.polynomial import Polynomial
 
-from quad_bringup import analysis, bagio, figures, metrics, report
+import quad_bag
+from quad_analysis import analysis, figures, metrics, report
 from quad_msgs_py import attitude, load_catalog, load_vehicle, parse_mission, topics
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
 from quad_planner.flatness import attitude_from_flat, reference_from_flat
@@ -276,16 +277,16 @@ def write_bag(path: Path, flight: Flight) -> Path:
         writer.write(connections[topic], round(t * 1e9), serialize_message(msg))
         counts[topic] = counts.get(topic, 0) + 1
     writer.close()
-    (path / bagio.SUMMARY_FILE).write_text(recorder_summary(counts, finalized=True).to_json())
+    (path / quad_bag.SUMMARY_FILE).write_text(recorder_summary(counts, finalized=True).to_json())
     return path
 
 
-def recorder_summary(counts: dict[str, int], finalized: bool) -> bagio.RecorderSummary:
+def recorder_summary(counts: dict[str, int], finalized: bool) -> quad_bag.RecorderSummary:
     """The summary the quad recorder leaves beside the bag (every message received, written)."""
-    return bagio.RecorderSummary(
+    return quad_bag.RecorderSummary(
         finalized=finalized,
         stop_reason="SIGINT" if finalized else "",
-        topics={t: bagio.TopicCounts(topics.TOPIC_TYPES[t], n, n) for t, n in counts.items()},
+        topics={t: quad_bag.TopicCounts(topics.TOPIC_TYPES[t], n, n) for t, n in counts.items()},
     )
 
 
@@ -330,7 +331,7 @@ def test_decoded_messages_convert_exactly_as_quad_msgs_py_convert(
     from quad_msgs_py import convert
 
     originals = list(flight_messages(obstacle_flight))
-    decoded = list(bagio.read_bag(obstacle_bag))
+    decoded = list(quad_bag.read_bag(obstacle_bag))
     assert sorted(d.topic for d in decoded) == sorted(o[0] for o in originals)
     pairs = []
     for name in (topics.STATE, topics.TRAJECTORY, topics.ACTUATOR_CMD):
@@ -605,7 +606,7 @@ def write_killed_bag(path: Path, flight: Flight, kill_at_s: float, torn_bytes: i
     from rclpy.serialization import serialize_message
 
     staging = path.with_name(path.name + "-writing")
-    writer = bagio.BagWriter(staging, chunk_size_bytes=4 * 2**20)
+    writer = quad_bag.BagWriter(staging, chunk_size_bytes=4 * 2**20)
     next_flush, snapshot = 1.0, b""
     counts: dict[str, int] = {}
     written_at_kill: dict[str, int] = {}
@@ -624,7 +625,7 @@ def write_killed_bag(path: Path, flight: Flight, kill_at_s: float, torn_bytes: i
     path.mkdir()
     (path / writer.mcap_path.name).write_bytes(snapshot[:-torn_bytes])
     summary = recorder_summary(written_at_kill, finalized=False)
-    (path / bagio.SUMMARY_FILE).write_text(summary.to_json())
+    (path / quad_bag.SUMMARY_FILE).write_text(summary.to_json())
     return path
 
 
@@ -657,7 +658,7 @@ def test_partial_bag_reports_what_is_there(obstacle_flight: Flight, tmp_path: Pa
     # bagio's recovery rewrites a complete file but the run stays reported as partial
     recovered = tmp_path / "recovered"
     shutil.copytree(bag, recovered)
-    bagio.recover_bag(recovered)
+    quad_bag.recover_bag(recovered)
     again = analysis.load_run(recovered)
     assert again.partial and again.state_stamp_s.size == n
 

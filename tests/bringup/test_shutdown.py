@@ -36,7 +36,7 @@ from typing import Any
 
 import pytest
 
-from quad_bringup import bagio
+import quad_bag
 from quad_bringup.orchestrator import RunOptions, _children
 from quad_bringup.processes import Child
 from quad_msgs_py import topics
@@ -149,7 +149,7 @@ def replay_bag(bag_dir: Path, n: int = 3000) -> Path:
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
 
-    with bagio.BagWriter(bag_dir) as bag:
+    with quad_bag.BagWriter(bag_dir) as bag:
         bag.add_topic(topics.STATE, "nav_msgs/msg/Odometry")
         for i in range(n):
             msg = Odometry()

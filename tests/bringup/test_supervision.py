@@ -39,7 +39,7 @@ def test_serve_restarts_a_killed_lqr_and_the_mission_recovers(
     from rclpy.node import Node
     from std_msgs.msg import String
 
-    from quad_bringup.bagio import read_bag
+    from quad_bag import read_bag
     from quad_msgs_py import convert, topics
     from tests.bringup.mission_delivery import start_serve, stop_serve
 

@@ -173,7 +173,7 @@ def test_paper_gains_drift_downwind_on_the_well(runs: dict) -> None:  # type: ig
     code, s, bag = runs[("well", "paper")]
     assert code == 1 and not s["success"]
     assert s["terminal_error_m"] > s["tolerance_m"]
-    from quad_bringup.analysis import analyse
+    from quad_analysis.analysis import analyse
 
     _, _, metrics = analyse(bag)
     assert metrics.terminal_pos_w_m is not None
@@ -192,7 +192,7 @@ def test_paper_gains_do_not_survive_voltage_noise() -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("victim", ["recorder", "sim", "lqr", "planner"])
 def test_a_killed_child_ends_the_run_cleanly(victim: str, tmp_path: Path) -> None:
-    from quad_bringup.bagio import bag_info
+    from quad_bag import bag_info
 
     bag = tmp_path / "bag"
     proc = subprocess.Popen(
@@ -213,7 +213,7 @@ def test_a_killed_child_ends_the_run_cleanly(victim: str, tmp_path: Path) -> Non
     assert log_dir is not None
     # find the victim's pid: the child whose command line runs its module
     module = {
-        "recorder": "quad_bringup.recorder_node",
+        "recorder": "quad_bag.recorder_node",
         "sim": "quad_sim.node",
         "lqr": "quad_lqr.node",
         "planner": "quad_planner.node",
@@ -272,7 +272,7 @@ def test_serve_takes_missions_from_another_process(tmp_path: Path, serve_domain:
     finally:
         code = stop_serve(serve)
     assert code == 0, "\n".join(out)
-    from quad_bringup.bagio import bag_info
+    from quad_bag import bag_info
 
     info = bag_info(tmp_path / "bag")
     assert info.counts[topics.MISSION_ACCEPTED] == 2 and info.counts[topics.TRAJECTORY] == 2

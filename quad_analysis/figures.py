@@ -9,7 +9,7 @@
 * ``inputs``: the 4 inputs of eq. 12, reference dashed; solid, what the rotors deliver on
   average over each control period (the recorded rotor commands through first-order motors,
   the mixer of eqs. 6-9 and eq. 14 at the recorded state,
-  :func:`quad_bringup.metrics.hold_mean_squared_speeds`); light grey, the same map applied
+  :func:`quad_analysis.metrics.hold_mean_squared_speeds`); light grey, the same map applied
   to the raw commands (which include the LQR's motor-lag lead);
 * ``tracking_error``: position and attitude error to the reference, distance to the goal;
 * ``rotors``: the four rotor speed commands with the hover speed and the limits.
@@ -30,7 +30,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from quad_bringup.analysis import RunData, Series
+from quad_analysis.analysis import RunData, Series
 from quad_msgs_py.mission import Cylinder, Obstacle, Shaft, Sphere
 from quad_msgs_py.vehicle import VehicleParams
 

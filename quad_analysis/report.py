@@ -1,8 +1,8 @@
 """``quad report BAG [--out DIR] [--json] [--quiet]``: metrics and figures of a recorded run.
 
 Reads the bag (also one cut short by a killed run: what is there is reported and the page
-says it is partial), computes :class:`quad_bringup.analysis.RunMetrics`, writes the PNG
-figures of :mod:`quad_bringup.figures`, ``metrics.json`` and a markdown page ``report.md``
+says it is partial), computes :class:`quad_analysis.analysis.RunMetrics`, writes the PNG
+figures of :mod:`quad_analysis.figures`, ``metrics.json`` and a markdown page ``report.md``
 that shows them, into ``DIR`` (default ``BAG/report``).
 
 Exit status: 0 when the report was written (whatever the flight's verdict, which is in the
@@ -19,8 +19,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from quad_bringup.analysis import RunMetrics, analyse
-from quad_bringup.bagio import BagError
+from quad_analysis.analysis import RunMetrics, analyse
+from quad_bag import BagError
 from quad_msgs_py.vehicle import load_vehicle
 
 INPUT_UNITS = {"u1": "m/s^2", "phi_dd": "rad/s^2", "theta_dd": "rad/s^2", "psi_dd": "rad/s^2"}
@@ -200,7 +200,7 @@ def summary_text(mt: RunMetrics, out_dir: Path) -> str:
 
 def write_report(bag: Path, out_dir: Path | None = None) -> tuple[RunMetrics, Path]:
     """Analyse ``bag`` and write figures, ``metrics.json`` and ``report.md``."""
-    from quad_bringup import figures as fg
+    from quad_analysis import figures as fg
 
     vehicle = load_vehicle()
     run, series, mt = analyse(bag, vehicle)

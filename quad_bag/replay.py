@@ -3,26 +3,26 @@
 The same role as ``ros2 bag play`` for users without a rosbag2 install: every recorded
 message is published again, as the serialized bytes that were recorded, on its topic, with
 the recorded spacing of log times divided by ``--rate``. Publishers offer the QoS recorded
-in the bag (latched topics stay transient_local, see :func:`quad_bringup.bagio.replay_qos`).
+in the bag (latched topics stay transient_local, see :func:`quad_bag.replay_qos`).
 
 ``/clock``: nodes with ``use_sim_time`` follow the replay. When the bag has a ``/clock``
 topic (every quad run records the sim's), its messages are republished with the rest, so
 the clock is the sim's own; otherwise a ``/clock`` is generated from the log times at
 ``--clock-hz``. ``--no-clock`` publishes no ``/clock`` at all (the recorded one is dropped).
 
-This module is the pure part (arguments, the schedule); ``replay_node`` holds the rclpy
-shell and is imported only when playing.
+This module is the pure part (arguments, the schedule); :mod:`quad_bag.replay_node` holds
+the rclpy shell and :mod:`quad_bag.replay_cli` the command, which imports the shell only
+when playing.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from quad_bringup import bagio
+import quad_bag
 from quad_msgs_py import topics
 
 
@@ -39,11 +39,11 @@ class ReplayOptions:
 
     def __post_init__(self) -> None:
         if not self.rate > 0.0:
-            raise bagio.BagError(f"--rate: expected > 0, got {self.rate}")
+            raise quad_bag.BagError(f"--rate: expected > 0, got {self.rate}")
         if not self.clock_hz > 0.0:
-            raise bagio.BagError(f"--clock-hz: expected > 0, got {self.clock_hz}")
+            raise quad_bag.BagError(f"--clock-hz: expected > 0, got {self.clock_hz}")
         if self.delay_s < 0.0 or self.wait_for_subscribers_s < 0.0:
-            raise bagio.BagError("--delay, --wait-for-subscribers: expected >= 0 s")
+            raise quad_bag.BagError("--delay, --wait-for-subscribers: expected >= 0 s")
 
 
 @dataclass(frozen=True)
@@ -51,16 +51,16 @@ class ReplayItem:
     """One message to publish ``offset_s`` wall seconds after the start of a pass."""
 
     offset_s: float
-    message: bagio.RawMessage
+    message: quad_bag.RawMessage
 
 
-def selected_topics(info: bagio.BagInfo, options: ReplayOptions) -> list[bagio.TopicInfo]:
+def selected_topics(info: quad_bag.BagInfo, options: ReplayOptions) -> list[quad_bag.TopicInfo]:
     """The bag's topics to republish: ``--topics`` (or all), plus ``/clock`` unless --no-clock."""
     names = set(info.counts)
     wanted = set(options.topics) if options.topics else set(names)
     missing = wanted - names
     if missing:
-        raise bagio.BagError(
+        raise quad_bag.BagError(
             f"--topics: expected topics of the bag {sorted(names)}, got {sorted(missing)}"
         )
     if options.clock and topics.CLOCK in names:
@@ -70,7 +70,7 @@ def selected_topics(info: bagio.BagInfo, options: ReplayOptions) -> list[bagio.T
     return [t for t in info.topics if t.name in wanted]
 
 
-def schedule(messages: Sequence[bagio.RawMessage], rate: float) -> list[ReplayItem]:
+def schedule(messages: Sequence[quad_bag.RawMessage], rate: float) -> list[ReplayItem]:
     """Wall offsets of each message in one pass: the log-time spacing divided by ``rate``."""
     if not messages:
         return []
@@ -133,25 +133,3 @@ def parse_options(argv: Sequence[str]) -> ReplayOptions:
         delay_s=args.delay,
         wait_for_subscribers_s=args.wait_for_subscribers,
     )
-
-
-def main(argv: Sequence[str]) -> int:
-    try:
-        options = parse_options(argv)
-        info = bagio.bag_info(options.bag)
-        chosen = selected_topics(info, options)
-    except bagio.BagError as exc:
-        print(f"quad replay: {exc}", file=sys.stderr)
-        return 2
-    if info.partial:
-        print(
-            f"quad replay: {info.path} is partial ({info.partial_reason}); playing what is there",
-            file=sys.stderr,
-        )
-    from quad_bringup import replay_node
-
-    return replay_node.run(options, info, chosen)
-
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))

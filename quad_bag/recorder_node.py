@@ -1,6 +1,6 @@
 """quad_recorder: records every ``/quad/*`` topic and ``/clock`` into a rosbag2 MCAP bag.
 
-``python -m quad_bringup.recorder_node --ros-args -p bag_dir:=bags/run1 -p use_sim_time:=true``
+``python -m quad_bag.recorder_node --ros-args -p bag_dir:=bags/run1 -p use_sim_time:=true``
 
 What it does, and why:
 
@@ -39,14 +39,13 @@ What it does, and why:
   subscription exists: the orchestrator can take it as the "recorder ready" signal.
 * **Crash safety**: a chunk is closed at ``chunk_size_bytes`` or after ``flush_period_s`` of
   wall time, whichever first, and handed to the OS, so a killed recorder loses at most
-  about that much; ``quad_bringup.bagio`` reads such a torn bag and can recover it.
+  about that much; ``quad_bag`` reads such a torn bag and can recover it.
 * **SIGINT / SIGTERM** shut the context down; ``destroy_node`` then closes the bag (MCAP
   summary and footer, ``metadata.yaml``, final summary) and the process exits 0.
 """
 
 from __future__ import annotations
 
-import importlib
 import re
 import sys
 import time
@@ -59,15 +58,15 @@ from typing import Any
 import yaml
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile
 
-from quad_bringup import bagio
+import quad_bag
 from quad_msgs_py import topics
 from quad_msgs_py.cdr import leading_stamp_ns
 from quad_msgs_py.convert import TOPIC_QOS
 from quad_msgs_py.errors import ConfigError
 from quad_msgs_py.node import run_node
-from quad_msgs_py.shell import GuardedNode
+from quad_msgs_py.shell import GuardedNode, message_class, qos_policies
 from quad_msgs_py.vehicle import CONFIG_DIR
 
 CONFIG_FILE = CONFIG_DIR / "recorder.yaml"
@@ -80,7 +79,7 @@ class RecorderConfig:
     bag_dir: str = ""
     topics_regex: str = r"^/quad/|^/clock$"
     compression: str = "zstd"
-    chunk_size_bytes: int = bagio.DEFAULT_CHUNK_SIZE_BYTES
+    chunk_size_bytes: int = quad_bag.DEFAULT_CHUNK_SIZE_BYTES
     flush_period_s: float = 0.5
     summary_period_s: float = 1.0
     discovery_period_s: float = 0.25
@@ -88,9 +87,9 @@ class RecorderConfig:
     max_batch: int = 2000
 
     def __post_init__(self) -> None:
-        if self.compression not in bagio.COMPRESSIONS:
+        if self.compression not in quad_bag.COMPRESSIONS:
             raise ConfigError(
-                f"compression: expected one of {sorted(bagio.COMPRESSIONS)}, "
+                f"compression: expected one of {sorted(quad_bag.COMPRESSIONS)}, "
                 f"got {self.compression!r}"
             )
         for name in ("flush_period_s", "summary_period_s", "discovery_period_s"):
@@ -123,17 +122,9 @@ def default_bag_dir() -> Path:
     return Path("bags") / datetime.now().strftime("quad_%Y%m%d-%H%M%S")
 
 
-def message_class(msgtype: str) -> Any:
-    """The Python message class of ``pkg/msg/Type`` (rclpy needs it even for raw subscriptions)."""
-    pkg, _, name = msgtype.partition("/msg/")
-    if not pkg or not name:
-        raise bagio.BagError(f"message type: expected 'pkg/msg/Type', got {msgtype!r}")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
-
-
-def offered_qos_from_profile(profile: QoSProfile) -> bagio.OfferedQos:
+def offered_qos_from_profile(profile: QoSProfile) -> quad_bag.OfferedQos:
     """rclpy QoSProfile (as a publisher offers it) -> the rosbag2 metadata record."""
-    return bagio.OfferedQos(
+    return quad_bag.OfferedQos(
         history=profile.history.name.lower(),
         depth=int(profile.depth),
         reliability=profile.reliability.name.lower(),
@@ -144,16 +135,6 @@ def offered_qos_from_profile(profile: QoSProfile) -> bagio.OfferedQos:
         liveliness_lease_duration_ns=int(profile.liveliness_lease_duration.nanoseconds),
         avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
     )
-
-
-_RELIABILITY = {
-    "reliable": ReliabilityPolicy.RELIABLE,
-    "best_effort": ReliabilityPolicy.BEST_EFFORT,
-}
-_DURABILITY = {
-    "transient_local": DurabilityPolicy.TRANSIENT_LOCAL,
-    "volatile": DurabilityPolicy.VOLATILE,
-}
 
 
 class RecorderNode(GuardedNode):
@@ -173,18 +154,18 @@ class RecorderNode(GuardedNode):
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         log_time = "ros sim time (use_sim_time)" if self._sim_time else "ros system time"
         self.bag_dir = Path(cfg.bag_dir) if cfg.bag_dir else default_bag_dir()
-        self._bag = bagio.BagWriter(
+        self._bag = quad_bag.BagWriter(
             self.bag_dir,
             chunk_size_bytes=cfg.chunk_size_bytes,
             compression=cfg.compression,
-            custom_data={bagio.LOG_TIME_KEY: log_time},
+            custom_data={quad_bag.LOG_TIME_KEY: log_time},
             library="quad_recorder (mcap-python)",
         )
         self._log_time = log_time
-        self._tallies: dict[str, bagio.TopicTally] = {}
+        self._tallies: dict[str, quad_bag.TopicTally] = {}
         self._types: dict[str, str] = {}
         self._stamped: dict[str, bool] = {}
-        self._offers: dict[str, dict[str, bagio.OfferedQos]] = {}
+        self._offers: dict[str, dict[str, quad_bag.OfferedQos]] = {}
         self._subs: dict[str, Any] = {}
         self._clock_ns = 0
         self._clock_seen = False
@@ -219,7 +200,7 @@ class RecorderNode(GuardedNode):
     def _subscribe(self, name: str, msgtype: str, reliability: Any, durability: Any) -> None:
         try:
             cls = message_class(msgtype)
-        except (ImportError, AttributeError, bagio.BagError) as exc:
+        except (ImportError, AttributeError, quad_bag.BagError) as exc:
             self.get_logger().warning(
                 f"not recording {name}: type {msgtype} not importable ({exc})"
             )
@@ -232,7 +213,7 @@ class RecorderNode(GuardedNode):
             durability=durability,
         )
         self._types[name] = msgtype
-        self._tallies.setdefault(name, bagio.TopicTally(msgtype))
+        self._tallies.setdefault(name, quad_bag.TopicTally(msgtype))
         self._offers.setdefault(name, {})
 
         def on_message(data: bytes, info: dict[str, Any]) -> None:
@@ -264,12 +245,12 @@ class RecorderNode(GuardedNode):
             if len(types) != 1:
                 self.get_logger().warning(f"{name} has types {types}; recording {types[0]}")
             offers = self._refresh_offers(name)
-            reliability, durability = bagio.adapt_request(offers)
-            self._subscribe(name, types[0], _RELIABILITY[reliability], _DURABILITY[durability])
+            reliability, durability = quad_bag.adapt_request(offers)
+            self._subscribe(name, types[0], *qos_policies(reliability, durability))
         for name in list(self._offers):
             self._refresh_offers(name)
 
-    def _refresh_offers(self, name: str) -> list[bagio.OfferedQos]:
+    def _refresh_offers(self, name: str) -> list[quad_bag.OfferedQos]:
         known = self._offers.setdefault(name, {})
         for info in self.get_publishers_info_by_topic(name):
             gid = ".".join(f"{b:02x}" for b in info.endpoint_gid)
@@ -290,9 +271,9 @@ class RecorderNode(GuardedNode):
             # contract's profile, which is what our publishers offer.
             offers = [offered_qos_from_profile(TOPIC_QOS[name])]
         msgtype = self._types[name]
-        msgdef = bagio.message_definition(msgtype)
+        msgdef = quad_bag.message_definition(msgtype)
         self._bag.add_topic(name, msgtype, offered_qos=offers, msgdef=msgdef)
-        self._stamped[name] = bagio.definition_has_leading_stamp(msgdef)
+        self._stamped[name] = quad_bag.definition_has_leading_stamp(msgdef)
 
     def _on_message(self, name: str, data: bytes, info: dict[str, Any]) -> None:
         """Executor callback: record this message and every other one already queued.
@@ -366,8 +347,8 @@ class RecorderNode(GuardedNode):
 
     # -- summary and finalisation
 
-    def summary(self) -> bagio.RecorderSummary:
-        return bagio.RecorderSummary(
+    def summary(self) -> quad_bag.RecorderSummary:
+        return quad_bag.RecorderSummary(
             finalized=self._finalized,
             stop_reason=self.stop_reason if self._finalized else "",
             topics={name: t.counts() for name, t in self._tallies.items()},
@@ -383,9 +364,9 @@ class RecorderNode(GuardedNode):
         )
 
     def _write_summary(self) -> None:
-        bagio.write_text_atomic(self.bag_dir / bagio.SUMMARY_FILE, self.summary().to_json())
+        quad_bag.write_text_atomic(self.bag_dir / quad_bag.SUMMARY_FILE, self.summary().to_json())
 
-    def finalize(self, reason: str | None = None) -> bagio.RecorderSummary:
+    def finalize(self, reason: str | None = None) -> quad_bag.RecorderSummary:
         """Close the bag (footer, metadata.yaml), write the final summary. Idempotent."""
         if reason:
             self.stop_reason = reason
@@ -408,7 +389,7 @@ class RecorderNode(GuardedNode):
                         self._bag.add_topic(
                             name, self._types[name], offered_qos=list(offers.values())
                         )
-                    except bagio.BagError as exc:
+                    except quad_bag.BagError as exc:
                         print(f"[WARN] [quad_recorder]: {name} not listed: {exc}", file=sys.stderr)
             self._bag.close()
             self._finalized = True

@@ -13,24 +13,16 @@ from typing import Any
 import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
-from quad_bringup import bagio, replay
-from quad_bringup.recorder_node import message_class
+import quad_bag
+from quad_bag import replay
 from quad_msgs_py import topics
 from quad_msgs_py.convert import QOS_STREAM
 from quad_msgs_py.lifecycle import StopSignals, ignore_stop_signals
-
-_RELIABILITY = {
-    "reliable": ReliabilityPolicy.RELIABLE,
-    "best_effort": ReliabilityPolicy.BEST_EFFORT,
-}
-_DURABILITY = {
-    "transient_local": DurabilityPolicy.TRANSIENT_LOCAL,
-    "volatile": DurabilityPolicy.VOLATILE,
-}
+from quad_msgs_py.shell import message_class, qos_policies
 
 
 class ReplayNode(Node):
@@ -39,8 +31,8 @@ class ReplayNode(Node):
     def __init__(
         self,
         options: replay.ReplayOptions,
-        info: bagio.BagInfo,
-        chosen: list[bagio.TopicInfo],
+        info: quad_bag.BagInfo,
+        chosen: list[quad_bag.TopicInfo],
         **kwargs: Any,
     ) -> None:
         super().__init__("quad_replay", **kwargs)
@@ -48,12 +40,13 @@ class ReplayNode(Node):
         self.info = info
         self._pubs: dict[str, Any] = {}
         for topic in chosen:
-            reliability, durability, depth = bagio.replay_qos(topic.offered_qos)
+            reliability, durability, depth = quad_bag.replay_qos(topic.offered_qos)
+            reliability_policy, durability_policy = qos_policies(reliability, durability)
             qos = QoSProfile(
                 history=HistoryPolicy.KEEP_LAST,
                 depth=depth,
-                reliability=_RELIABILITY[reliability],
-                durability=_DURABILITY[durability],
+                reliability=reliability_policy,
+                durability=durability_policy,
             )
             self._pubs[topic.name] = self.create_publisher(
                 message_class(topic.msgtype), topic.name, qos
@@ -61,7 +54,7 @@ class ReplayNode(Node):
         self._clock_pub = None
         if options.clock and topics.CLOCK not in info.counts:
             self._clock_pub = self.create_publisher(Clock, topics.CLOCK, QOS_STREAM)
-        messages = list(bagio.read_bag_raw(info.path, list(self._pubs)))
+        messages = list(quad_bag.read_bag_raw(info.path, list(self._pubs)))
         self.items = replay.schedule(messages, options.rate)
         self.published: dict[str, int] = dict.fromkeys(self._pubs, 0)
         self.passes = 0
@@ -127,7 +120,9 @@ class ReplayNode(Node):
         return dict(self.published)
 
 
-def run(options: replay.ReplayOptions, info: bagio.BagInfo, chosen: list[bagio.TopicInfo]) -> int:
+def run(
+    options: replay.ReplayOptions, info: quad_bag.BagInfo, chosen: list[quad_bag.TopicInfo]
+) -> int:
     """``quad replay`` after argument checks: :meth:`play` until done or SIGINT/SIGTERM.
 
     As in :func:`quad_msgs_py.node.run_node`: the signals set a flag that the play loop

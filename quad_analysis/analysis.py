@@ -1,6 +1,6 @@
 """Recorded runs as arrays: read a rosbag2 MCAP bag, convert its messages, compute metrics.
 
-The bag is read through :mod:`quad_bringup.bagio` (the ``mcap`` reader and
+The bag is read through :mod:`quad_bag` (the ``mcap`` reader and
 mcap-ros2-support's CDR decoder, both runtime dependencies): a bag from a killed run (an
 ``.mcap`` without its summary and footer, possibly cut in the middle of a chunk, no
 ``metadata.yaml``) yields every message of its complete chunks; the run is then marked
@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from quad_bringup import bagio
-from quad_bringup import metrics as m
+import quad_bag
+from quad_analysis import metrics as m
 from quad_msgs_py import decode, topics
 from quad_msgs_py.errors import MissionError
 from quad_msgs_py.mission import (
@@ -53,7 +53,7 @@ trajectory_from_decoded = decode.trajectory_from_msg
 command_from_decoded = decode.command_from_msg
 
 
-# --- reading a bag (quad_bringup.bagio) -------------------------------------------------
+# --- reading a bag (quad_bag) -------------------------------------------------
 
 
 #: Status events that end a `quad run` (its orchestrator stops the graph on the first one).
@@ -122,11 +122,11 @@ def _unique_last(stamp: list[float], rows: list[FloatArray], width: int) -> tupl
 
 
 def _recorder_notes(
-    summary: bagio.RecorderSummary | None, read: dict[str, int]
+    summary: quad_bag.RecorderSummary | None, read: dict[str, int]
 ) -> tuple[list[str], list[str]]:
     """(reasons the run is partial, other data-quality notes) from the recorder's summary."""
     if summary is None:
-        return [], [f"no {bagio.SUMMARY_FILE} (not written by the quad recorder)"]
+        return [], [f"no {quad_bag.SUMMARY_FILE} (not written by the quad recorder)"]
     partial, notes = [], []
     if not summary.finalized:
         partial.append("the recorder did not finalise the bag (killed or crashed)")
@@ -156,11 +156,11 @@ def _recorder_notes(
 def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
     """Read a bag into :class:`RunData`; never fails on a truncated file (marks it partial).
 
-    Raises :class:`quad_bringup.bagio.BagError` when ``bag`` is not a bag at all.
+    Raises :class:`quad_bag.BagError` when ``bag`` is not a bag at all.
     """
     bag = Path(bag)
     vehicle = vehicle or load_vehicle()
-    info = bagio.bag_info(bag)
+    info = quad_bag.bag_info(bag)
     counts: dict[str, int] = {}
     st_stamp: list[float] = []
     st_rows: list[FloatArray] = []
@@ -174,7 +174,7 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
     events: list[StatusEvent] = []
     missions: list[str] = []
     bad: list[str] = []
-    for item in bagio.read_bag(bag):
+    for item in quad_bag.read_bag(bag):
         counts[item.topic] = counts.get(item.topic, 0) + 1
         msg = item.msg
         try:

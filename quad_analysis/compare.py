@@ -2,7 +2,7 @@
 
 One table and overlaid plots across recorded runs, so that "paper vs tuned gains",
 "Laguerre vs Chebyshev" or "seed 0 vs seed 1" is one command. Every run is analysed exactly
-as ``quad report`` does (:func:`quad_bringup.analysis.analyse`). Writes ``compare.md`` (the
+as ``quad report`` does (:func:`quad_analysis.analysis.analyse`). Writes ``compare.md`` (the
 table and the figures), ``compare.json`` and the PNG figures into ``DIR`` (default
 ``compare`` beside the first bag); prints the table (markdown) unless ``--json`` or
 ``--quiet``. ``--table-only`` skips the figures (fast, for many bags).
@@ -21,9 +21,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from quad_bringup.analysis import RunData, RunMetrics, Series, analyse
-from quad_bringup.bagio import BagError
-from quad_bringup.report import fmt
+from quad_analysis.analysis import RunData, RunMetrics, Series, analyse
+from quad_analysis.report import fmt
+from quad_bag import BagError
 from quad_msgs_py.vehicle import load_vehicle
 
 #: (column header, metrics key, format, unit)
@@ -113,7 +113,7 @@ def compare(
     bags: Sequence[Path], out_dir: Path, labels: Sequence[str], with_figures: bool = True
 ) -> tuple[list[RunMetrics], dict[str, Path]]:
     """Analyse every bag and write the overlaid figures, ``compare.md`` and ``compare.json``."""
-    from quad_bringup import figures as fg
+    from quad_analysis import figures as fg
 
     vehicle = load_vehicle()
     runs: list[RunData] = []

@@ -1,0 +1,33 @@
+"""The bag layout rosbag2 uses on Jazzy (names, versions) and the one error of quad_bag."""
+
+from __future__ import annotations
+
+from typing import Final
+
+from mcap.writer import CompressionType
+
+from quad_msgs_py.errors import QuadError
+
+ROSBAG2_VERSION: Final = 9
+ROS_DISTRO: Final = "jazzy"
+STORAGE_ID: Final = "mcap"
+METADATA_FILE: Final = "metadata.yaml"
+SUMMARY_FILE: Final = "recorder_summary.json"
+MSGDEF_SEPARATOR: Final = "=" * 80 + "\n"
+#: custom_data keys the quad tools set in metadata.yaml.
+PARTIAL_KEY: Final = "quad.partial"
+PARTIAL_REASON_KEY: Final = "quad.partial_reason"
+LOG_TIME_KEY: Final = "quad.log_time"
+
+DEFAULT_CHUNK_SIZE_BYTES: Final = 256 * 1024
+COMPRESSIONS: Final = {
+    "none": CompressionType.NONE,
+    "lz4": CompressionType.LZ4,
+    "zstd": CompressionType.ZSTD,
+}
+INFINITE_NS: Final = 2**63 - 1
+MCAP_MAGIC: Final = b"\x89MCAP0\r\n"
+
+
+class BagError(QuadError):
+    """A bag that cannot be written or read as asked (the message says what and where)."""

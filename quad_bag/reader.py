@@ -1,0 +1,111 @@
+"""Reading a bag's messages, raw or decoded (partial bags yield their complete chunks)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Message, Schema
+from mcap_ros2.decoder import DecoderFactory
+
+from quad_bag.info import find_mcap, mcap_is_complete, stream_records
+from quad_bag.layout import BagError
+
+# --- reading ---------------------------------------------------------------------------------
+
+
+class RawMessage(NamedTuple):
+    """One recorded message as stored: serialized CDR bytes and both timestamps."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    publish_time_ns: int
+    sequence: int
+    data: bytes
+
+
+class BagMessage(NamedTuple):
+    """One recorded message, decoded by mcap-ros2-support (attributes as in the ROS message)."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    msg: Any
+
+
+def _selected(topics: Iterable[str] | None) -> frozenset[str] | None:
+    if topics is None:
+        return None
+    if isinstance(topics, str):
+        return frozenset({topics})
+    return frozenset(topics)
+
+
+def _iter_records(
+    mcap: Path, wanted: frozenset[str] | None
+) -> Iterator[tuple[Schema | None, Channel, Message]]:
+    complete, _ = mcap_is_complete(mcap)
+    if complete:
+        with mcap.open("rb") as f:
+            reader = SeekingReader(f)
+            yield from reader.iter_messages(topics=wanted, log_time_order=True)
+        return
+    # Torn file: read linearly. The recorder writes in receive order with a monotonic log
+    # time, so file order is log-time order; sort anyway (stable) for other writers.
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    found: list[tuple[Schema | None, Channel, Message]] = []
+    for record in stream_records(mcap, []):
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Message):
+            channel = channels.get(record.channel_id)
+            if channel is None:
+                raise BagError(f"{mcap}: message on channel {record.channel_id} before its channel")
+            if wanted is None or channel.topic in wanted:
+                found.append((schemas.get(channel.schema_id), channel, record))
+    found.sort(key=lambda item: item[2].log_time)
+    yield from found
+
+
+def read_bag_raw(
+    path: str | os.PathLike[str], topics: Iterable[str] | None = None
+) -> Iterator[RawMessage]:
+    """Serialized messages in log-time order (of a partial bag: every complete chunk)."""
+    mcap = find_mcap(Path(path))
+    for schema, channel, message in _iter_records(mcap, _selected(topics)):
+        yield RawMessage(
+            channel.topic,
+            schema.name if schema else "",
+            message.log_time,
+            message.publish_time,
+            message.sequence,
+            bytes(message.data),
+        )
+
+
+def read_bag(
+    path: str | os.PathLike[str], topics: Iterable[str] | None = None
+) -> Iterator[BagMessage]:
+    """Decoded messages ``(topic, msgtype, log_time_ns, msg)`` in log-time order.
+
+    Decoding uses the definitions stored in the bag (mcap-ros2-support), so it needs no ROS
+    install; ``msg`` has the fields of the ROS message as attributes
+    (``msg.pose.pose.position.x``, ``msg.header.stamp.sec``).
+    """
+    mcap = find_mcap(Path(path))
+    factory = DecoderFactory()
+    for schema, channel, message in _iter_records(mcap, _selected(topics)):
+        decoder = factory.decoder_for(channel.message_encoding, schema)
+        if decoder is None or schema is None:
+            raise BagError(
+                f"{mcap}: topic {channel.topic}: expected a cdr channel with a ros2msg schema, "
+                f"got encoding {channel.message_encoding!r}"
+            )
+        yield BagMessage(channel.topic, schema.name, message.log_time, decoder(message.data))
