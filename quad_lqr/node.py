@@ -27,6 +27,9 @@ command (bumpless) and publishes ``recovered``.
 **Trajectories.** Each one received is scheduled: it replaces the current one at its
 ``start_stamp_s`` (no jump in command, see the controller). Before the first and after the
 last the vehicle holds its position.
+
+The rules above are :class:`quad_lqr.ticks.TickCore` (pure, clock-injected, unit-tested
+without DDS); this module converts messages, reads the clock and publishes what it returns.
 """
 
 from __future__ import annotations
@@ -51,8 +54,17 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_lqr.controller import TrackingController
 from quad_lqr.gains import load_profile, read_controller_config
+from quad_lqr.ticks import (
+    CommandKind,
+    Notice,
+    TickActions,
+    TickCommand,
+    TickCore,
+    first_timer_delay_ns,
+    unusable_state,
+)
 from quad_msgs_py import convert, topics
-from quad_msgs_py.admit import StateStream, admit_trajectory_bytes, admitted_trajectory
+from quad_msgs_py.admit import admit_trajectory_bytes, admitted_trajectory
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode
@@ -60,12 +72,12 @@ from quad_msgs_py.types import ActuatorCommand, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 
 SOURCE = "quad_lqr"
-#: A state this close before a tick counts as stamped at the tick [s].
-STAMP_EPS_S = 1e-6
 
 
 class LqrNode(GuardedNode):
-    """ROS 2 shell around :class:`quad_lqr.controller.TrackingController`."""
+    """ROS 2 shell around :class:`quad_lqr.ticks.TickCore` (the protocol) and its
+    :class:`~quad_lqr.controller.TrackingController`: each callback converts, calls the
+    core with the node's clock and publishes what it returns."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("quad_lqr", source=SOURCE, **kwargs)
@@ -73,7 +85,7 @@ class LqrNode(GuardedNode):
         raw = read_controller_config(config_path)
         profile_name = self.declare_parameter("profile", str(raw.get("profile", "tuned"))).value
         rate_hz = float(self.declare_parameter("rate_hz", float(raw.get("rate_hz", 10.0))).value)
-        self.watchdog_periods = float(
+        watchdog_periods = float(
             self.declare_parameter(
                 "watchdog_periods", float(raw.get("watchdog_periods", 3.0))
             ).value
@@ -84,20 +96,12 @@ class LqrNode(GuardedNode):
         self.vehicle = load_vehicle(vehicle_file)
         self.profile = load_profile(str(profile_name), config_path)
         self.controller = TrackingController(self.vehicle, self.profile, rate_hz)
+        self.ticks = TickCore(self.controller, watchdog_periods)
         self.rate_hz = rate_hz
-        self.period_ns = round(1e9 / rate_hz)
-        self.period_s = self.period_ns * 1e-9
-
-        self.latest_state: VehicleState | None = None
-        self.last_tick: int | None = None  # index of the last commanded tick
-        self.last_sent: ActuatorCommand | None = None  # the last command published
-        self.due_tick: int | None = None  # a tick whose command waits for its state
-        self.in_failsafe = False
-        self.failsafe_since_s = 0.0
+        self.period_ns = self.ticks.period_ns
+        self.period_s = self.ticks.period_s
         self.mission = ""
-        self.commands_sent = 0
         self.trajectories_accepted = 0
-        self.state_stream = StateStream()
         #: Wall-clock lateness of each timer callback behind its tick (for `quad bench`).
         self.tick_lateness_s: list[float] = []
         self.command_log: list[ActuatorCommand] = []
@@ -128,8 +132,16 @@ class LqrNode(GuardedNode):
         self.get_logger().info(
             f"LQR profile {self.profile.name!r} ({self.profile.gain} gain, "
             f"{self.profile.feedforward} feedforward) at {rate_hz:g} Hz; horizontal position "
-            f"gain {abs(d.K[2, 0]):.3g}, watchdog {self.watchdog_periods:g} periods"
+            f"gain {abs(d.K[2, 0]):.3g}, watchdog {watchdog_periods:g} periods"
         )
+
+    @property
+    def in_failsafe(self) -> bool:
+        return self.ticks.in_failsafe
+
+    @property
+    def commands_sent(self) -> int:
+        return self.ticks.commands_sent
 
     # --- time ---------------------------------------------------------------------------
 
@@ -140,8 +152,8 @@ class LqrNode(GuardedNode):
         (on the grid); otherwise (wall clock, or a late start in sim time) a one-shot first
         waits for the next grid point.
         """
-        delay_ns = (-self._now_ns()) % self.period_ns
-        if delay_ns == 0 or self.period_ns - delay_ns < 1_000_000:  # on or just past the grid
+        delay_ns = first_timer_delay_ns(self._now_ns(), self.period_ns)
+        if delay_ns == 0:
             self.timer = self.create_timer(self.period_s, self._on_timer)
             return
         self._align_timer = self.create_timer(delay_ns * 1e-9, self._on_align)
@@ -159,13 +171,6 @@ class LqrNode(GuardedNode):
     def _now_ns(self) -> int:
         return int(self.get_clock().now().nanoseconds)
 
-    def _tick_stamp_s(self, k: int) -> float:
-        return k * self.period_ns * 1e-9
-
-    def _tick_of(self, stamp_s: float) -> int:
-        """The tick at or just before ``stamp_s``."""
-        return math.floor(stamp_s / self.period_s + 1e-6)
-
     # --- callbacks ----------------------------------------------------------------------
 
     def mission_name(self) -> str:
@@ -175,39 +180,9 @@ class LqrNode(GuardedNode):
         try:
             state = convert.state_from_msg(msg)
         except ValueError:
-            # An unusable pose (e.g. a zero or NaN quaternion): a non-finite state.
-            nan3 = np.full(3, math.nan)
-            state = VehicleState(convert.time_from_msg(msg.header.stamp), nan3, nan3, nan3, nan3)
-        previous = self.latest_state
-        # Refuse states from the past or the future (quad_msgs_py.admit): they come from a
-        # replaying or fighting publisher, never from the sim.
-        self.state_stream.admit(state, self._now_ns() * 1e-9)
-        if self.state_stream.resynced is not None:
-            self._report_resync(self.state_stream.resynced)
-        self._rearm_if_clock_went_back()
-        first = previous is None
-        repeat = (
-            previous is not None
-            and self.last_sent is not None
-            and state.stamp_s == previous.stamp_s == self.last_sent.stamp_s
-        )
-        self.latest_state = state
-        if repeat and self.last_sent is not None:
-            # The lockstep sim re-sends the state of a tick while it waits (paused at t = 0
-            # until the mission is planned): answer with the same command again. Idempotent
-            # for the sim (newest per stamp), and a subscriber that matched late (the
-            # recorder) still gets the tick's command.
-            self.cmd_pub.publish(convert.command_to_msg(self.last_sent))
-            return
-        if first and self.last_tick is None:
-            # The first command comes with the first state (no timer fires at t = 0 in
-            # lockstep until the clock advances).
-            self._command(self._tick_of(state.stamp_s), state)
-            return
-        # The clock may have passed a tick the timer has not reported yet (a timer created
-        # off the tick phase, e.g. after a late start): the tick is due all the same.
-        self._mark_due(self._now_ns() // self.period_ns)
-        self._try_fulfil()
+            state = unusable_state(convert.time_from_msg(msg.header.stamp))
+        # A state the stream refuses raises InputError: the guard reports it as `rejected`.
+        self._perform(self.ticks.on_state(state, self._now_ns()))
 
     def _on_trajectory(self, data: bytes) -> None:
         # Checked before anything changes: a refused plan leaves the current one in force
@@ -215,7 +190,7 @@ class LqrNode(GuardedNode):
         admit_trajectory_bytes(len(data))
         msg = deserialize_message(data, MultiDOFJointTrajectory)
         traj = admitted_trajectory(msg, self._now_ns() * 1e-9, self.mission)
-        shift = self.controller.set_trajectory(traj)
+        shift = self.ticks.on_trajectory(traj)
         self.trajectories_accepted += 1
         if shift > 0.0:
             self.get_logger().warning(
@@ -236,129 +211,31 @@ class LqrNode(GuardedNode):
 
     def _on_timer(self) -> None:
         now_ns = self._now_ns()
-        k = now_ns // self.period_ns
         if self.keep_log:
+            k = now_ns // self.period_ns
             self.tick_lateness_s.append((now_ns - k * self.period_ns) * 1e-9)
-        if self.latest_state is None or not self._mark_due(k):
-            return
-        t_k = self._tick_stamp_s(k)
-        state = self.latest_state
-        age = t_k - state.stamp_s
-        if not state.is_finite() or age > self.watchdog_periods * self.period_s + STAMP_EPS_S:
-            reason = (
-                "non-finite state"
-                if not state.is_finite()
-                else f"state {age:.3f} s old (> {self.watchdog_periods:g} periods)"
+        self._perform(self.ticks.on_timer(now_ns))
+
+    # --- publishing ---------------------------------------------------------------------
+
+    def _perform(self, actions: TickActions) -> None:
+        for action in actions.actions:
+            if isinstance(action, TickCommand):
+                self.cmd_pub.publish(convert.command_to_msg(action.command))
+                if self.keep_log and action.kind is not CommandKind.REPEAT:
+                    self.command_log.append(action.command)
+                continue
+            if action.notice is Notice.FAILSAFE:
+                self.get_logger().warning(f"failsafe at t={action.stamp_s:.3f} s: {action.reason}")
+            status = StatusEvent(
+                event=action.status,
+                mission=self.mission,
+                stamp_s=action.stamp_s,
+                source=SOURCE,
+                reason=action.reason,
+                metrics=dict(action.metrics),
             )
-            self._failsafe(k, reason, age)
-            return
-        self._try_fulfil()
-
-    def _report_resync(self, stamps: tuple[float, float]) -> None:
-        self._event(
-            "warning",
-            stamps[1],
-            f"{topics.STATE}: following a new state stream at {stamps[1]:.3f} s (the newest "
-            f"state before was stamped {stamps[0]:.3f} s: forged, or the sim restarted)",
-            {"topic": topics.STATE, "from_s": stamps[0], "to_s": stamps[1]},
-        )
-
-    def _rearm_if_clock_went_back(self) -> None:
-        """Re-arm the tick grid after ``/clock`` jumped back behind the last commanded tick.
-
-        The clock only goes back when something else publishes ``/clock`` (or the sim
-        restarted). Without this the node would wait for ticks it believes it has commanded
-        and a lockstep sim would wait for it: a deadlock. With it, the next due tick is
-        commanded as usual and a ``warning`` says what happened.
-        """
-        now_tick = self._now_ns() // self.period_ns
-        if self.last_tick is None or now_tick >= self.last_tick:
-            return
-        self._event(
-            "warning",
-            self._tick_stamp_s(now_tick),
-            f"{topics.CLOCK} went back from tick {self.last_tick} to {now_tick} "
-            "(another /clock publisher?): ticks re-armed",
-            {"from_tick": self.last_tick, "to_tick": now_tick},
-        )
-        self.last_tick = now_tick - 1
-        self.due_tick = None
-
-    # --- commanding ---------------------------------------------------------------------
-
-    def _mark_due(self, k: int) -> bool:
-        """Tick ``k`` is due (the clock has reached it) unless it was commanded already."""
-        if self.last_tick is not None and k <= self.last_tick:
-            return False
-        self.due_tick = k if self.due_tick is None else max(self.due_tick, k)
-        return True
-
-    def _try_fulfil(self) -> None:
-        k, state = self.due_tick, self.latest_state
-        if k is None or state is None:
-            return
-        t_k = self._tick_stamp_s(k)
-        if state.stamp_s < t_k - STAMP_EPS_S:
-            return  # wait for the state of this tick
-        self._command(k, state)
-
-    def _command(self, k: int, state: VehicleState) -> None:
-        t_k = self._tick_stamp_s(k)
-        if not state.is_finite():
-            self._failsafe(k, "non-finite state", 0.0)
-            return
-        # Reference and feedback at the state's time; in lockstep that is t_k exactly.
-        cmd = self.controller.step(state)
-        if self.in_failsafe:
-            self.in_failsafe = False
-            self._event(
-                "recovered",
-                t_k,
-                None,
-                {"failsafe_duration_s": t_k - self.failsafe_since_s, "tick": k},
-            )
-        self._publish(ActuatorCommand(t_k, cmd.rotor_speed_cmd_rad_s), k)
-
-    def _failsafe(self, k: int, reason: str, age_s: float) -> None:
-        t_k = self._tick_stamp_s(k)
-        cmd = self.controller.failsafe_step(t_k)
-        if not self.in_failsafe:
-            self.in_failsafe = True
-            self.failsafe_since_s = t_k
-            self.get_logger().warning(f"failsafe at t={t_k:.3f} s: {reason}")
-            self._event(
-                "failsafe",
-                t_k,
-                reason,
-                {
-                    "state_age_s": age_s,
-                    "action": "level attitude, slow descent "
-                    f"({self.profile.failsafe_descent_mps:g} m/s), dead-reckoned",
-                },
-            )
-        self._publish(cmd, k)
-
-    def _publish(self, cmd: ActuatorCommand, k: int) -> None:
-        self.cmd_pub.publish(convert.command_to_msg(cmd))
-        self.last_sent = cmd
-        self.last_tick = k
-        self.due_tick = None
-        self.commands_sent += 1
-        if self.keep_log:
-            self.command_log.append(cmd)
-
-    def _event(
-        self, event: str, stamp_s: float, reason: str | None, metrics: dict[str, Any]
-    ) -> None:
-        status = StatusEvent(
-            event=event,
-            mission=self.mission,
-            stamp_s=stamp_s,
-            source=SOURCE,
-            reason=reason,
-            metrics=metrics,
-        )
-        self.publish_status(status)
+            self.publish_status(status)
 
 
 def measure_tick_jitter(profile_name: str, rate_hz: float, duration_s: float) -> dict[str, Any]:

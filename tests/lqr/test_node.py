@@ -1,14 +1,15 @@
-"""The LQR node over real DDS (in-process, private Context): ticks, switch, watchdog, rates.
+"""The LQR node over real DDS (in-process, private Context): its wiring to the tick core.
 
-A driver node plays the sim in lockstep: it publishes ``/clock(t_k)`` then ``state(t_k)``
-from the real sim core, waits for the command stamped ``t_k`` and advances the sim by one
-period with it. A twin :class:`TrackingController` fed the same states must produce the very
-same commands (the node is a thin shell).
+The protocol itself (ticks, waits, watchdog, repeats, re-arm, trajectory switch, rates) is
+tested without DDS in tests/lqr/test_ticks.py. Here a driver node plays the sim in lockstep:
+it publishes ``/clock(t_k)`` then ``state(t_k)`` from the real sim core, waits for the command
+stamped ``t_k`` and advances the sim by one period with it. A twin
+:class:`TrackingController` fed the same states must produce the very same commands (the
+node is a thin shell), and the core's events come out on ``/quad/status``.
 """
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import subprocess
@@ -52,6 +53,7 @@ class Driver(Node):
         self.traj_pub = self.create_publisher(
             MultiDOFJointTrajectory, topics.TRAJECTORY, qos[topics.TRAJECTORY]
         )
+        self.status_pub = self.create_publisher(String, topics.STATUS, qos[topics.STATUS])
         self.commands: list[ActuatorCommand] = []
         self.events: list[StatusEvent] = []
         self.create_subscription(
@@ -143,145 +145,63 @@ class Rig:
         self.driver.destroy_node()
 
 
-class PolyFlat:
-    """A 9th-order flat trajectory (per axis) with given position derivatives 0..4 at both
-    ends; exact derivatives, so a second one can start from a first one mid-flight."""
-
-    def __init__(self, start: np.ndarray, end: np.ndarray, duration_s: float) -> None:
-        rows = []
-        for tt in (0.0, duration_s):
-            for d in range(5):
-                row = np.zeros(10)
-                for p in range(d, 10):
-                    row[p] = math.factorial(p) / math.factorial(p - d) * tt ** (p - d)
-                rows.append(row)
-        rhs = np.concatenate([start, end])  # (10, 3)
-        self.coeffs = np.linalg.solve(np.array(rows), rhs)
-        self.duration_s = duration_s
-
-    def derivs(self, t_s: np.ndarray | float, count: int = 5) -> np.ndarray:
-        t = np.atleast_1d(np.asarray(t_s, dtype=float))
-        out = np.zeros((count, t.size, 3))
-        for axis in range(3):
-            c = self.coeffs[:, axis]
-            for d in range(count):
-                out[d, :, axis] = np.polynomial.polynomial.polyval(t, c)
-                c = np.polynomial.polynomial.polyder(c)
-        return out
-
-    def reference(self, start_stamp_s: float) -> ReferenceTrajectory:
-        t = np.linspace(0.0, self.duration_s, round(self.duration_s / 0.02) + 1)
-        yaw = np.zeros((3, t.size))
-        return reference_from_flat(t, self.derivs(t), yaw, start_stamp_s=start_stamp_s)
-
-
-def _rest(pos: tuple[float, float, float]) -> np.ndarray:
-    out = np.zeros((5, 3))
-    out[0] = pos
-    return out
+def _hop(start_stamp_s: float) -> ReferenceTrajectory:
+    """A 2 s rest-to-rest climb of 0.3 m (quintic), planner-style samples every 20 ms."""
+    t = np.linspace(0.0, 2.0, 101)
+    tau = t / 2.0
+    z = 0.3 * (10 * tau**3 - 15 * tau**4 + 6 * tau**5)
+    dz = 0.3 * (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / 2.0
+    ddz = 0.3 * (60 * tau - 180 * tau**2 + 120 * tau**3) / 4.0
+    derivs = np.zeros((5, t.size, 3))
+    derivs[0, :, 2], derivs[1, :, 2], derivs[2, :, 2] = z, dz, ddz
+    return reference_from_flat(t, derivs, np.zeros((3, t.size)), start_stamp_s=start_stamp_s)
 
 
 def _send(rig: Rig, traj: ReferenceTrajectory) -> None:
-    n = len(rig.node.controller._pending)
+    n = rig.node.trajectories_accepted
     rig.driver.traj_pub.publish(convert.trajectory_to_msg(traj))
-    assert rig.spin_until(lambda: len(rig.node.controller._pending) > n, 5.0)
+    assert rig.spin_until(lambda: rig.node.trajectories_accepted > n, 5.0)
     rig.twin.set_trajectory(convert.trajectory_from_msg(convert.trajectory_to_msg(traj)))
 
 
-@pytest.mark.parametrize("rate_hz", [10.0, 50.0, 100.0])
-def test_state_in_command_out_at_each_tick(ros_context: Any, rate_hz: float) -> None:
-    rig = Rig(ros_context, rate_hz)
+def test_topics_reach_the_tick_core_and_its_actions_are_published(ros_context: Any) -> None:
+    rig = Rig(ros_context, 10.0)
     try:
+        # The mission name comes from another node's "planned" status; events carry it.
+        planned = StatusEvent("planned", "wiring", source="planner")
+        rig.driver.status_pub.publish(convert.status_to_msg(planned))
+        assert rig.spin_until(lambda: rig.node.mission == "wiring", 5.0)
         first = rig.tick(0)  # the first state gives the first command at once (t = 0)
         np.testing.assert_allclose(first.rotor_speed_cmd_rad_s, VEHICLE.hover_rotor_speed_rad_s)
-        for k in range(1, round(1.0 * rate_hz)):
-            rig.tick(k, check_wait=k <= 3)
-        stamps = [c.stamp_s for c in rig.driver.commands]
-        np.testing.assert_allclose(np.diff(stamps), 1.0 / rate_hz, atol=1e-9)  # one per tick
-        assert rig.node.controller.mode == "hold"
-        np.testing.assert_allclose(rig.sim.state.pos_w_m, 0.0, atol=0.05)
-    finally:
-        rig.close()
-
-
-def test_trajectory_replaced_at_its_start_without_a_jump(ros_context: Any) -> None:
-    rig = Rig(ros_context, 10.0)
-    try:
-        flat_a = PolyFlat(_rest((0.0, 0.0, 0.0)), _rest((2.0, 0.0, 1.0)), 4.0)
-        _send(rig, flat_a.reference(start_stamp_s=0.5))
-        for k in range(20):
-            rig.tick(k)
-        assert rig.node.controller.mode == "track"
-        # B leaves A's exact flat state at 2.5 s (mid-flight, moving) for another goal; it
-        # arrives early and must wait for its start.
-        t_switch = 2.5
-        flat_b = PolyFlat(flat_a.derivs(t_switch - 0.5)[:, 0, :], _rest((1.0, 1.0, 0.5)), 3.0)
-        _send(rig, flat_b.reference(start_stamp_s=t_switch))
-        cmds = np.array([rig.tick(k).rotor_speed_cmd_rad_s for k in range(20, 60)])
-        steps = np.abs(np.diff(cmds, axis=0)).max(axis=1)  # steps[i]: cmds[i] -> cmds[i+1]
-        switch = round(t_switch * 10) - 20 - 1  # the step into the first tick of B
-        others = np.delete(steps, switch)
-        assert steps[switch] <= np.percentile(others, 90) + 5.0, (steps[switch], others)
-        assert rig.node.controller.mode == "hold"  # B ended at 5.5 s
-        np.testing.assert_allclose(rig.sim.state.pos_w_m, [1.0, 1.0, 0.5], atol=0.1)
-    finally:
-        rig.close()
-
-
-def test_watchdog_failsafe_and_recovery(ros_context: Any) -> None:
-    rig = Rig(ros_context, 10.0)
-    try:
-        for k in range(10):
-            rig.tick(k)
-        # The state stops (the clock goes on): within 3 periods the node waits, beyond it
-        # commands the failsafe at every tick and says so once.
-        last_state_k = 9
-        n = len(rig.driver.commands)
-        for k in range(10, 16):
+        _send(rig, _hop(start_stamp_s=0.3))
+        for k in range(1, 10):  # the timer on /clock, the state, the twin's commands
+            rig.tick(k, check_wait=k <= 2)
+        assert rig.node.controller.mode == "track" and rig.node.commands_sent == 10
+        # The state stops, the clock goes on: the failsafe at 1.3 s, said on /quad/status.
+        for k in range(10, 14):
             rig.driver.publish(k * rig.dt, None)
             rig.spin_until(lambda: False, 0.03)
-            age = (k - last_state_k) * rig.dt
-            if age <= 3 * rig.dt + 1e-9:
-                assert len(rig.driver.commands) == n, f"command without a fresh state at {k}"
-            else:
-                assert rig.spin_until(lambda n=n: len(rig.driver.commands) > n, 2.0)
-                n = len(rig.driver.commands)
-                assert rig.driver.commands[-1].stamp_s == pytest.approx(k * rig.dt)
-                rig.sim.advance(rig.driver.commands[-1].rotor_speed_cmd_rad_s, rig.dt)
-            if k < 13:
-                rig.sim.advance(rig.driver.commands[-1].rotor_speed_cmd_rad_s, rig.dt)
         assert rig.spin_until(lambda: any(e.event == "failsafe" for e in rig.driver.events), 2.0)
-        failsafe = [e for e in rig.driver.events if e.event == "failsafe"]
-        assert len(failsafe) == 1 and failsafe[0].source == "quad_lqr"
-        assert failsafe[0].stamp_s == pytest.approx(1.3) and "old" in (failsafe[0].reason or "")
-        assert rig.node.controller.mode == "failsafe"
-        # Fresh state returns: commands resume at the tick, "recovered" is published.
-        rig.twin = rig.node.controller  # the twin no longer shares the history; skip it
-        for k in range(16, 26):
-            n = len(rig.driver.commands)
-            rig.driver.publish(k * rig.dt, rig.state_at(k))
-            assert rig.spin_until(lambda n=n: len(rig.driver.commands) > n, 2.0)
-            rig.sim.advance(rig.driver.commands[-1].rotor_speed_cmd_rad_s, rig.dt)
+        failsafe = next(e for e in rig.driver.events if e.event == "failsafe")
+        assert (failsafe.source, failsafe.mission) == ("quad_lqr", "wiring")
+        assert failsafe.stamp_s == pytest.approx(1.3) and "old" in (failsafe.reason or "")
+        assert rig.driver.commands[-1].stamp_s == pytest.approx(1.3) and rig.node.in_failsafe
+        # A fresh state: tracking again, "recovered" published.
+        rig.driver.publish(1.4, rig.state_at(14))
         assert rig.spin_until(lambda: any(e.event == "recovered" for e in rig.driver.events), 2.0)
-        recovered = next(e for e in rig.driver.events if e.event == "recovered")
-        assert recovered.stamp_s == pytest.approx(1.6)
-        assert rig.node.controller.mode == "hold"
-        # A non-finite state goes straight to the failsafe at its tick.
-        bad = VehicleState(2.6, np.full(3, np.nan), np.zeros(3), np.zeros(3), np.zeros(3))
-        n = len(rig.driver.commands)
-        rig.driver.publish(2.6, bad)
-        assert rig.spin_until(lambda: len(rig.driver.commands) > n, 2.0)
-        assert rig.spin_until(
-            lambda: sum(e.event == "failsafe" for e in rig.driver.events) == 2, 2.0
-        )
-        assert "non-finite" in (rig.driver.events[-1].reason or "")
-        assert np.all(np.isfinite(rig.driver.commands[-1].rotor_speed_cmd_rad_s))
+        assert rig.driver.commands[-1].stamp_s == pytest.approx(1.4) and not rig.node.in_failsafe
+        # A state the stream refuses (older than the newest) is reported, not followed.
+        rig.driver.publish(1.4, rig.state_at(2))
+        assert rig.spin_until(lambda: any(e.event == "rejected" for e in rig.driver.events), 2.0)
+        assert rig.node.ticks.latest_state is not None
+        assert rig.node.ticks.latest_state.stamp_s == pytest.approx(1.4)
     finally:
         rig.close()
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_node_process_exits_cleanly_on_signals(sig: signal.Signals) -> None:
+def test_node_process_exits_cleanly_on_sigterm() -> None:
+    """SIGTERM here; SIGINT to the node process is in tests/lqr/test_graph.py and both, at
+    random moments, in tests/bringup/test_shutdown.py."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "quad_lqr.node", "--ros-args", "-p", "rate_hz:=50.0"],
         cwd=ROOT,
@@ -300,7 +220,7 @@ def test_node_process_exits_cleanly_on_signals(sig: signal.Signals) -> None:
             assert proc.poll() is None, seen.decode(errors="replace")
             time.sleep(0.05)
         assert b"LQR profile" in seen, seen.decode(errors="replace")
-        proc.send_signal(sig)
+        proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10.0) == 0
     finally:
         if proc.poll() is None:
