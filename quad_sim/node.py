@@ -32,16 +32,17 @@ state, starts the clock; flying open loop while the controller starts would tumb
 An accepted mission sets the wind and obstacles once its plan arrives (a failed one, like a
 rejected request, which never reaches the sim, leaves the previous one in force); the
 ``mission`` parameter sets them from t = 0.
+
+The rules of the pauses, the ticks and the realtime hold are :mod:`quad_sim.lockstep` (pure,
+unit-tested without DDS); this module converts, integrates and publishes.
 """
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from typing import Any
 
-import numpy as np
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -52,7 +53,7 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_msgs_py import convert, topics
-from quad_msgs_py.admit import MAX_COMMAND_TICKS_AHEAD, admitted_command
+from quad_msgs_py.admit import admitted_command
 from quad_msgs_py.cdr import leading_stamp_ns
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.guard import InputError
@@ -63,18 +64,22 @@ from quad_msgs_py.types import StatusEvent
 from quad_msgs_py.vehicle import load_vehicle
 from quad_sim.collision import CollisionEvent
 from quad_sim.config import SimConfig, config_from_mapping, load_sim_config
-from quad_sim.core import Simulation, hover_command
+from quad_sim.core import Simulation
+from quad_sim.lockstep import (
+    Blocked,
+    CommandUse,
+    CommandWatchdog,
+    HoldChange,
+    LockstepGate,
+    LockstepTick,
+    LogLevel,
+    WaitLog,
+    integrate_tick,
+)
 
 SOURCE = "quad_sim"
 #: Ticks integrated per callback at most, so one callback never holds the executor long.
 MAX_TICKS_PER_CALLBACK = 10
-#: Commands whose stamp is this far from the tick grid are rejected in lockstep [s].
-STAMP_TOLERANCE_S = 1e-6
-#: A plan counts for a mission if it starts no earlier than this before the mission arrived.
-PLAN_START_SLACK_TICKS = 1.5
-#: Realtime: with no command newer than this many control periods of sim time (the LQR
-#: process died or hangs), sim time holds instead of flying the last command open loop.
-COMMAND_TIMEOUT_PERIODS = 5
 
 
 class SimNode(GuardedNode):
@@ -93,27 +98,20 @@ class SimNode(GuardedNode):
             raise QuadError(f"parameter mission: not a valid mission: {self.cfg.mission[:80]!r}")
         self.sim = Simulation(self.vehicle, self.cfg, initial_mission, seed=self.cfg.seed)
         self.mission: MissionSpec | None = initial_mission
-        self.pending_mission: MissionSpec | None = None
         self.lockstep = self.cfg.clock_mode == "lockstep"
         period = self.cfg.control_period_s
         self.chunks = max(1, round(self.cfg.state_rate_hz / self.cfg.control_rate_hz))
         self.chunk_s = period / self.chunks
-
-        # Lockstep bookkeeping.
-        self.tick = round(self.sim.time_s * self.cfg.control_rate_hz)
-        self.commands: dict[int, Any] = {}
-        self.have_command = False
-        self.have_mission = not self.cfg.start_paused
-        self.awaiting_plan = False
-        self.mission_arrival_s = 0.0
-        self.latest_command: Any = None
-        self.latest_command_stamp_s = -math.inf
+        self.gate = LockstepGate(
+            self.cfg.control_rate_hz,
+            lockstep=self.lockstep,
+            start_paused=self.cfg.start_paused,
+            start_time_s=self.sim.time_s,
+            source=SOURCE,
+        )
+        self.waits = WaitLog(self.cfg.wait_log_period_s)
+        self.watchdog = CommandWatchdog(period)  # realtime: sim time held without commands
         self.published_collisions = 0
-        self._hover = hover_command(self.vehicle)
-        self._wait_since: float | None = None
-        self._last_wait_log = -math.inf
-        self._last_wait_reason = ""
-        self._holding = False  # realtime: sim time held for want of commands
 
         qos = convert.TOPIC_QOS
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos[topics.CLOCK])
@@ -226,45 +224,22 @@ class SimNode(GuardedNode):
     def status_stamp_s(self) -> float:
         return self.sim.time_s
 
+    @property
+    def awaiting_plan(self) -> bool:
+        return self.gate.awaiting_plan
+
     def _on_command(self, msg: JointState) -> None:
         # Every check comes before any change: a refused command leaves the held one in
-        # force (quad_msgs_py.admit; the guard reports it as `rejected`).
+        # force (quad_msgs_py.admit, the gate; the guard reports it as `rejected`).
         cmd = admitted_command(msg, self.vehicle.rotor_speed_max_rad_s)
-        if not self.lockstep:
-            self.have_command = True
-            if cmd.stamp_s >= self.latest_command_stamp_s:
-                self.latest_command = cmd.rotor_speed_cmd_rad_s
-                self.latest_command_stamp_s = cmd.stamp_s
-            return
-        k = round(cmd.stamp_s * self.cfg.control_rate_hz)
-        if abs(cmd.stamp_s - k * self.cfg.control_period_s) > STAMP_TOLERANCE_S:
-            raise InputError(
-                f"actuator command.stamp: expected a time on the {self.cfg.control_rate_hz:g} Hz "
-                f"tick grid, got {cmd.stamp_s:.9f} s"
+        use = self.gate.on_command(cmd)
+        if use is CommandUse.STALE:
+            self.get_logger().debug(
+                f"stale command for tick {round(cmd.stamp_s * self.cfg.control_rate_hz)} "
+                f"(now at tick {self.gate.tick})"
             )
-        if k > self.tick + MAX_COMMAND_TICKS_AHEAD:
-            raise InputError(
-                f"actuator command.stamp: expected at most {MAX_COMMAND_TICKS_AHEAD} ticks "
-                f"ahead of t={self.tick * self.cfg.control_period_s:.3f} s, got {cmd.stamp_s:.3f} s"
-            )
-        self.have_command = True
-        if cmd.stamp_s >= self.latest_command_stamp_s:
-            self.latest_command = cmd.rotor_speed_cmd_rad_s
-            self.latest_command_stamp_s = cmd.stamp_s
-        if k < self.tick:
-            self.get_logger().debug(f"stale command for tick {k} (now at tick {self.tick})")
-            return
-        held = self.commands.get(k)
-        if held is not None and not np.array_equal(held, cmd.rotor_speed_cmd_rad_s):
-            # The controller re-sends a tick's command unchanged; a different one for the same
-            # tick comes from a second publisher. The first stays: it was valid when it came.
-            raise InputError(
-                f"actuator command for t={cmd.stamp_s:.3f} s: expected one command per tick, got "
-                f"a second, different one (kept the first; is another node publishing on "
-                f"{topics.ACTUATOR_CMD}?)"
-            )
-        self.commands[k] = cmd.rotor_speed_cmd_rad_s
-        self._step_lockstep()
+        elif use is CommandUse.TICK:
+            self._step_lockstep()
 
     def _parse(self, text: str) -> MissionSpec | None:
         try:
@@ -277,11 +252,8 @@ class SimNode(GuardedNode):
         spec = self._parse(msg.data)
         if spec is None:
             return
-        self.have_mission = True
-        self.pending_mission = spec
-        self.mission_arrival_s = self.sim.time_s
+        self.gate.on_mission(spec, self.sim.time_s)
         if self.lockstep:
-            self.awaiting_plan = True
             self.get_logger().info(
                 f"mission {spec.name!r} at t={self.sim.time_s:.3f} s: paused for planning"
             )
@@ -291,11 +263,10 @@ class SimNode(GuardedNode):
         stamp_ns = leading_stamp_ns(data)
         if stamp_ns is None:
             raise InputError("trajectory.header.stamp: expected a CDR-encoded time, got none")
-        start_s = stamp_ns * 1e-9
-        slack = PLAN_START_SLACK_TICKS * self.cfg.control_period_s
-        if self.pending_mission is None or start_s < self.mission_arrival_s - slack:
+        spec = self.gate.on_trajectory(stamp_ns * 1e-9)
+        if spec is None:
             return  # an old (latched) plan, not the answer to the pending mission
-        self._apply_pending()
+        self._fly_mission(spec)
         self._step_lockstep()
 
     def _on_status(self, msg: String) -> None:
@@ -303,27 +274,14 @@ class SimNode(GuardedNode):
             event = convert.status_from_msg(msg)
         except ValueError:
             return
-        # "rejected" is never about a mission of ours: only accepted requests reach the sim
-        if event.source == SOURCE or event.event != "failed":
-            return
-        pending = self.pending_mission
-        if pending is not None and event.mission and event.mission != pending.name:
-            return  # about another request (e.g. an invalid one this node ignored)
-        if self.pending_mission is not None or self.awaiting_plan:
+        if self.gate.on_status(event):
             self.get_logger().info(
                 f"planner {event.event} the mission ({event.reason}): previous wind and "
                 "obstacles stay in force"
             )
-            self.pending_mission = None
-            self.awaiting_plan = False
             self._step_lockstep()
 
-    def _apply_pending(self) -> None:
-        spec = self.pending_mission
-        self.pending_mission = None
-        self.awaiting_plan = False
-        if spec is None:
-            return
+    def _fly_mission(self, spec: MissionSpec) -> None:
         self.mission = spec
         self.sim.set_mission(spec)
         self.published_collisions = 0
@@ -332,80 +290,48 @@ class SimNode(GuardedNode):
 
     # --- lockstep ---------------------------------------------------------------------------
 
-    def _blocked(self) -> str:
-        """Why the next tick cannot run yet ('' if it can)."""
-        if self.cfg.start_paused and not (self.have_command and self.have_mission):
-            missing = [
-                what
-                for what, ok in (("command", self.have_command), ("mission", self.have_mission))
-                if not ok
-            ]
-            waiting = " and the first ".join(missing)
-            return f"paused at t={self.sim.time_s:.3f} s until the first {waiting} arrive"
-        if self.awaiting_plan:
-            return (
-                f"paused at t={self.sim.time_s:.3f} s for planning: waiting for "
-                f"{topics.TRAJECTORY} or a failed status"
-            )
-        if self.tick not in self.commands:
-            t_k = self.tick * self.cfg.control_period_s
-            return f"waiting for the command stamped t={t_k:.3f} s on {topics.ACTUATOR_CMD}"
-        return ""
-
     def _step_lockstep(self) -> None:
         if not self.lockstep:
             return
         for _ in range(MAX_TICKS_PER_CALLBACK):
-            reason = self._blocked()
-            if reason:
-                self._note_wait(reason)
+            step = self.gate.take_tick()
+            if not isinstance(step, LockstepTick):
+                self._note_wait(step)
                 return
-            self._wait_since = None
-            cmd = self.commands.pop(self.tick)
-            for k in [k for k in self.commands if k < self.tick]:
-                del self.commands[k]
-            t_next = (self.tick + 1) * self.cfg.control_period_s
-            for i in range(self.chunks):
-                if i == self.chunks - 1:
-                    self.sim.advance(cmd, t_next - self.sim.time_s)  # land on the grid
-                else:
-                    self.sim.advance(cmd, self.chunk_s)
+            self.waits.clear()
+            for _chunk in integrate_tick(self.sim, step, self.chunks):
                 self._publish_now()
-            self.tick += 1
 
-    def _note_wait(self, reason: str) -> None:
-        now = time.monotonic()
-        if self._wait_since is None or reason != self._last_wait_reason:
-            self._wait_since = now
-            self._last_wait_reason = reason
-            if reason.startswith("paused"):
-                self.get_logger().info(reason)
-                self._last_wait_log = now
+    def _note_wait(self, blocked: Blocked) -> None:
+        note = self.waits.note(
+            blocked, self.gate.wait_text(blocked, self.sim.time_s), time.monotonic()
+        )
+        if note is None:
             return
-        waited = now - self._wait_since
-        period = self.cfg.wait_log_period_s
-        if waited >= period and now - self._last_wait_log >= period:
-            self.get_logger().warning(f"{reason} (for {waited:.1f} s of wall time)")
-            self._last_wait_log = now
+        if note.level is LogLevel.INFO:
+            self.get_logger().info(note.message)
+        else:
+            self.get_logger().warning(note.message)
 
     def _on_republish(self) -> None:
         if self.lockstep:
-            reason = self._blocked()
-            if reason:
-                self._note_wait(reason)
+            blocked = self.gate.blocked()
+            if blocked is not None:
+                self._note_wait(blocked)
                 self._publish_now()
             else:
                 self._step_lockstep()
-        elif self.latest_command is None:
-            self._note_wait("waiting on the pad for the first command on /quad/actuator_cmd")
+        elif self.gate.latest_command is None:
+            self._note_wait(Blocked.ON_THE_PAD)
             self._publish_now()
-        elif self._holding:  # a restarted controller needs a state to answer
+        elif self.watchdog.holding:  # a restarted controller needs a state to answer
             self._publish_now()
 
     # --- realtime ---------------------------------------------------------------------------
 
     def _on_realtime(self) -> None:
-        if self.latest_command is None:
+        cmd = self.gate.latest_command
+        if cmd is None:
             # on the pad until a controller speaks: flying the hover command open loop while
             # the LQR process is still starting would tumble the vehicle under motor noise
             return
@@ -417,7 +343,6 @@ class SimNode(GuardedNode):
             self._rt_wall0 = None  # resume paced from where it held, without catching up
             return
         target = self._rt_sim0 + (now - self._rt_wall0) * self.cfg.rate_factor
-        cmd = self.latest_command
         for _ in range(MAX_TICKS_PER_CALLBACK):
             if self.sim.time_s + 0.5 * self.chunk_s > target:
                 break
@@ -425,31 +350,24 @@ class SimNode(GuardedNode):
             self._publish_now()
 
     def _command_stale(self) -> bool:
-        """Realtime command watchdog: hold sim time while the controller is silent.
-
-        The vehicle must not fly its last rotor speeds open loop for ever when the LQR
-        process dies (``quad serve`` restarts it). Holding the sim time is the sim's stand-in
-        for the vehicle hovering in place: the state is re-published while held, so a
-        restarted controller gets one, answers, and the flight goes on from the same state.
-        A ``failsafe`` event marks the hold and ``recovered`` its end.
-        """
-        age_s = self.sim.time_s - self.latest_command_stamp_s
-        stale = age_s > COMMAND_TIMEOUT_PERIODS * self.cfg.control_period_s + STAMP_TOLERANCE_S
-        if stale != self._holding:
-            self._holding = stale
+        """Realtime command watchdog (:class:`quad_sim.lockstep.CommandWatchdog`): a
+        ``failsafe`` event marks the hold and ``recovered`` its end."""
+        age_s = self.sim.time_s - self.gate.latest_command_stamp_s
+        change = self.watchdog.check(self.sim.time_s, self.gate.latest_command_stamp_s)
+        if change is not None:
             name = self.mission.name if self.mission is not None else ""
-            if stale:
+            if change is HoldChange.HOLDING:
                 reason = f"no actuator command for {age_s:.2f} s of sim time"
                 self.get_logger().warning(f"{reason}: holding sim time at {self.sim.time_s:.3f} s")
                 metrics: dict[str, Any] = {"action": "sim time held until a command arrives"}
-                status = StatusEvent("failsafe", name, self.sim.time_s, SOURCE, reason, metrics)
+                status = StatusEvent(change.value, name, self.sim.time_s, SOURCE, reason, metrics)
             else:
                 self.get_logger().info(
                     f"actuator commands again: resuming at {self.sim.time_s:.3f} s"
                 )
-                status = StatusEvent("recovered", name, self.sim.time_s, SOURCE, None, {})
+                status = StatusEvent(change.value, name, self.sim.time_s, SOURCE, None, {})
             self.publish_status(status)
-        return stale
+        return self.watchdog.holding
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,4 +1,7 @@
-"""The sim node over real DDS: lockstep pauses and ticks, realtime pacing, collisions, CLI."""
+"""The sim node over real DDS: lockstep wiring, realtime pacing and hold, collisions, CLI.
+
+The gate's rules (pauses, tick commands, refusals, the realtime watchdog) are tested without
+DDS in tests/sim/test_lockstep.py."""
 
 from __future__ import annotations
 
@@ -120,7 +123,8 @@ def graph(ros_context: Any) -> Any:
         driver.destroy_node()
 
 
-def test_lockstep_pauses_ticks_and_matches_the_core(graph: Any) -> None:
+def test_lockstep_gate_wiring_pauses_ticks_and_matches_the_core(graph: Any) -> None:
+    """The gate's rules are tests/sim/test_lockstep.py; here its inputs and outputs on DDS."""
     _, driver, ex = graph(seed=4, paused_republish_period_s=0.05)
     vehicle = load_vehicle()
     # Paused at t = 0: state(0) and clock(0) are re-published while nothing has arrived.
@@ -130,25 +134,17 @@ def test_lockstep_pauses_ticks_and_matches_the_core(graph: Any) -> None:
     hover = hover_command(vehicle)
     cmd0 = hover * 1.001
     driver.command(0.0, cmd0)  # held over [0, 0.1) ...
-    driver.command(0.0, cmd0)  # ... re-sent unchanged (the LQR does that): fine ...
-    driver.command(0.0, hover)  # ... a different one for the same tick is refused
-    spin_for(ex, 0.3)
-    assert driver.latest_clock() == 0.0  # still waiting for the first mission
+    driver.command(0.0, hover)  # ... a different one for the same tick is refused, said so
+    driver.mission_pub.publish(String(data="vertical"))  # accepted: paused for planning
+    assert spin_until(ex, lambda: any(e.event == "rejected" for e in driver.events))
     refused = [e for e in driver.events if e.event == "rejected" and e.source == "quad_sim"]
     assert len(refused) == 1 and "second, different one" in (refused[0].reason or "")
-    # An accepted mission pauses for planning; a rejection (never about an accepted mission)
-    # does not end the pause, the planner's failure does.
-    driver.mission_pub.publish(String(data="vertical"))
-    spin_for(ex, 0.3)
-    assert driver.latest_clock() == 0.0
-    rejected = StatusEvent("rejected", "", source="quad_planner", reason="another request")
-    driver.status_pub.publish(convert.status_to_msg(rejected))
-    spin_for(ex, 0.3)
+    spin_for(ex, 0.1)
     assert driver.latest_clock() == 0.0
     failed = StatusEvent("failed", "vertical", source="quad_planner", reason="test")
     driver.status_pub.publish(convert.status_to_msg(failed))
     assert spin_until(ex, lambda: driver.latest_clock() >= 0.1 - 1e-9)
-    spin_for(ex, 0.3)
+    spin_for(ex, 0.1)
     # Exactly one tick: it waits for the command stamped 0.1 s.
     assert driver.latest_clock() == pytest.approx(0.1, abs=1e-9)
     stamps = sorted({round(s.stamp_s, 9) for s in driver.states})
@@ -156,7 +152,7 @@ def test_lockstep_pauses_ticks_and_matches_the_core(graph: Any) -> None:
     cmd1 = hover * 0.999
     driver.command(0.1, cmd1)
     assert spin_until(ex, lambda: driver.latest_clock() >= 0.2 - 1e-9)
-    spin_for(ex, 0.2)
+    spin_for(ex, 0.1)
     assert driver.latest_clock() == pytest.approx(0.2, abs=1e-9)
     # The published state is the core's with the same seed, commands and 50 Hz chunks.
     core = Simulation(vehicle, load_sim_config(), None, seed=4)
