@@ -14,7 +14,8 @@ active plan that the vehicle tracks within ``replan_from_reference_m``, the new 
 from that plan's reference at the start time (its full flat state, so the reference is
 continuous and the LQR switches without a jump); otherwise from the measured state
 predicted to the start time (:func:`quad_planner.planner.predict_start`; in hover that is
-the measured state itself).
+the measured state itself). These decisions, and the reached check, are
+:mod:`quad_planner.protocol` (pure, tested without DDS).
 """
 
 from __future__ import annotations
@@ -24,7 +25,6 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import String
@@ -40,7 +40,8 @@ from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.config import load_node_defaults, load_planner_config
-from quad_planner.planner import FlatPlan, Planner, PlanResult, StartFlat, predict_start
+from quad_planner.planner import FlatPlan, Planner, PlanResult
+from quad_planner.protocol import Outcome, choose_start, judge_arrival
 
 STATE_WAIT_S = 10.0
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
@@ -55,16 +56,6 @@ NODE_DEFAULTS: dict[str, Any] = {
     "vehicle_file": "",
     "planner_config": "",
 }
-
-
-#: "Holding": slower than this and tilted less than this (the LQR's position hold).
-HOLD_SPEED_MPS = 0.3
-HOLD_TILT_RAD = 0.2
-
-
-def _holding(state: VehicleState) -> bool:
-    tilt = float(np.hypot(state.euler_rad[0], state.euler_rad[1]))
-    return float(np.linalg.norm(state.vel_w_mps)) < HOLD_SPEED_MPS and tilt < HOLD_TILT_RAD
 
 
 class PlannerNode(GuardedNode):
@@ -184,28 +175,33 @@ class PlannerNode(GuardedNode):
         if active is None or sent:
             return
         spec, _, traj = active
-        elapsed = state.stamp_s - traj.end_stamp_s
-        if elapsed < 0.0:
+        arrival = judge_arrival(
+            state,
+            spec.goal_w_m,
+            spec.tolerance_m,
+            traj.end_stamp_s,
+            reached_speed_mps=self.reached_speed_mps,
+            not_reached_after_s=self.not_reached_after_s,
+        )
+        if arrival is None:
             return
-        error = float(np.linalg.norm(state.pos_w_m - np.array(spec.goal_w_m)))
-        speed = float(np.linalg.norm(state.vel_w_mps))
-        if error <= spec.tolerance_m and speed < self.reached_speed_mps:
-            self._outcome_sent = True
+        self._outcome_sent = True
+        if arrival.outcome is Outcome.REACHED:
             self._status(
                 "reached",
                 spec.name,
-                terminal_error_m=error,
-                speed_mps=speed,
-                late_s=elapsed,
+                terminal_error_m=arrival.error_m,
+                speed_mps=arrival.speed_mps,
+                late_s=arrival.late_s,
                 pos_w_m=state.pos_w_m.tolist(),
             )
-        elif elapsed > self.not_reached_after_s:
-            self._outcome_sent = True
+        else:
             self._status(
                 "failed",
                 spec.name,
-                f"not reached: {error:.3f} m from the goal {elapsed:.1f} s after the horizon",
-                terminal_error_m=error,
+                f"not reached: {arrival.error_m:.3f} m from the goal {arrival.late_s:.1f} s "
+                "after the horizon",
+                terminal_error_m=arrival.error_m,
             )
 
     # --- planning worker ------------------------------------------------------------------
@@ -243,34 +239,14 @@ class PlannerNode(GuardedNode):
                 "failed", spec.name, f"no vehicle state on /quad/state within {STATE_WAIT_S} s"
             )
             return
-        start_stamp = state.stamp_s + self.start_delay_s
-        start_flat = None
-        from_reference = False
-        thrust = None
-        if active is not None:
-            _, plan, traj = active
-            ref = plan.start_at(state.stamp_s)
-            if np.linalg.norm(ref.pos_derivs[0] - state.pos_w_m) < self.replan_from_reference_m:
-                start_flat = plan.start_at(start_stamp)
-                from_reference = True
-            else:
-                # the thrust is not in the 12-state: take the active reference's
-                thrust = float(
-                    np.linalg.norm(ref.pos_derivs[2] + [0.0, 0.0, self.vehicle.gravity_mps2])
-                )
-        if start_flat is None and active is None and _holding(state):
-            # No plan yet and the LQR holds the vehicle in place: it will still be holding at
-            # the start time, so plan from hover there. Predicting the noisy measured state
-            # (rates include motor noise) forward by the start delay invents accelerations
-            # the vehicle does not have and can make a simple hop infeasible.
-            start_flat = StartFlat(
-                np.vstack([state.pos_w_m, np.zeros((3, 3))]),
-                np.array([state.euler_rad[2], 0.0]),
-            )
-        if start_flat is None:
-            start_flat = predict_start(
-                state, self.start_delay_s, thrust, gravity_mps2=self.vehicle.gravity_mps2
-            )
+        start = choose_start(
+            state,
+            None if active is None else active[1],
+            start_delay_s=self.start_delay_s,
+            replan_from_reference_m=self.replan_from_reference_m,
+            gravity_mps2=self.vehicle.gravity_mps2,
+        )
+        start_stamp, start_flat, from_reference = start.stamp_s, start.flat, start.from_reference
         wall0 = time.perf_counter()
         result: PlanResult = self.planner.plan(
             spec, state, start_stamp, self.backend, start_flat=start_flat
