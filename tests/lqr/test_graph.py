@@ -2,7 +2,8 @@
 
 The test process plays the planner's part on the wire (the plan itself comes from the real
 planner core): it sends the mission, then the trajectory planned from the hover state at
-t = 0 with start 0.1 s, and watches /quad/state until the horizon has passed.
+t = 0 with start 0.1 s, and watches /quad/state until the horizon has passed. The states
+must equal, bit for bit, those of the same cores run in-process without DDS.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ from quad_msgs_py.mission import load_catalog, parse_mission
 from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.planner import Planner
+from quad_sim.config import load_sim_config
+from tests.lqr.flight import graph_states_in_process
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
@@ -109,6 +112,13 @@ def test_lockstep_flight_with_the_sim_node(ros_context: Any) -> None:
         # States keep coming on the 50 Hz grid (re-published while paused): no stall, no gap.
         stamps = np.array([s.stamp_s for s in states if s.stamp_s > 0.0])
         assert np.all(np.diff(stamps) >= 0) and np.diff(stamps).max() < 0.021
+        # The cores alone, in the graph's order and without DDS, give the very same states.
+        cores = graph_states_in_process(vehicle, load_sim_config(), mission, traj, end)
+        seen = {round(s.stamp_s * 1e9): s for s in states}
+        common = sorted(set(seen) & set(cores))
+        assert len(common) >= 0.9 * len(cores), (len(common), len(cores))
+        for ns in common:
+            np.testing.assert_array_equal(seen[ns].as_vector(), cores[ns].as_vector(), str(ns))
     finally:
         for proc in (lqr, sim):
             if proc.poll() is None:
