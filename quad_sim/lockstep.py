@@ -10,7 +10,7 @@ closed loop drives the same gate as the graph's sim node.
 **API**::
 
     gate = LockstepGate(control_rate_hz, lockstep=True, start_paused=True, start_time_s=0.0)
-    gate.on_command(cmd)              -> CommandUse     # InputError: refused, nothing changed
+    gate.on_command(cmd)              -> CommandUse     # InputError: refused
     gate.on_mission(spec, now_s)                        # an accepted mission arrived
     gate.on_trajectory(start_s)       -> MissionSpec | None  # the mission to fly from now on
     gate.on_status(event)             -> bool           # True: the planner failed it, go on
@@ -136,8 +136,10 @@ class LockstepGate:
     # --- inputs ----------------------------------------------------------------------------
 
     def on_command(self, cmd: ActuatorCommand) -> CommandUse:
-        """An admitted actuator command; :class:`InputError` (nothing changed) when lockstep
-        refuses it: off the tick grid, too far ahead, or a second, different one for a tick.
+        """An admitted actuator command; :class:`InputError` when lockstep refuses it: off
+        the tick grid or too far ahead (nothing changed), or a second, different one for a
+        tick (the first stays for the tick; the newest-command record, which only realtime
+        flies, has taken it, as the node always did).
         """
         if not self.lockstep:
             self._newest(cmd)
