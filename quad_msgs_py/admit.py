@@ -68,6 +68,11 @@ MAX_TRAJECTORY_BYTES: Final = 184 * MAX_TRAJECTORY_POINTS + 65_536
 #: A state may be stamped this far ahead of the receiving node's clock [s] (in lockstep the
 #: sim publishes ``/clock(t)`` just before ``state(t)``; one tick is 0.1 s).
 STATE_FUTURE_TOLERANCE_S: Final = 1.0
+#: How far a genuine state's stamp can lead the receiving node's clock [s]: ``/clock`` and
+#: the state travel on different topics, so one may overtake the other, by about a tick in
+#: lockstep (the sim waits for each tick's command). A newest state further ahead than this,
+#: while states at the clock keep coming, was forged (see :class:`StateStream`).
+STATE_CLOCK_LEAD_S: Final = 0.25
 #: States of one stream follow each other within this [s] (see :class:`StateStream`).
 STATE_MAX_GAP_S: Final = 1.0
 #: Refused states that keep coming as a stream for this long [s of their stamps] replace the
@@ -132,7 +137,10 @@ class StateStream:
     their own -- each within :data:`STATE_MAX_GAP_S` after the previous, at least
     :data:`RESYNC_SAMPLES` of them over at least :data:`RESYNC_SPAN_S` of stamps -- the
     node follows that stream instead and says so (``resynced`` holds the old and new
-    stamps, once). A few candidate streams are tracked
+    stamps, once). A stream at the clock also takes over at once from a newest state stamped
+    more than :data:`STATE_CLOCK_LEAD_S` ahead of the clock: no genuine state leads the clock
+    that far, and waiting for the stream to re-form would leave the controller without a
+    state (its watchdog fires after three periods). A few candidate streams are tracked
     at a time, the least recently extended dropped first, so forged states sprinkled among
     the genuine ones cannot keep the genuine stream from re-forming.
     """
@@ -150,7 +158,10 @@ class StateStream:
             admit_state(state, self.newest_s, now_s)
             self._admit_motion(state)
         except InputError:
-            if not self._extends_a_candidate(state.stamp_s):
+            if not (
+                self._newest_is_ahead_of_the_clock(state.stamp_s, now_s)
+                or self._extends_a_candidate(state.stamp_s)
+            ):
                 raise
             old = self.newest_s if self.newest_s is not None else math.nan
             self.resynced = (old, state.stamp_s)
@@ -180,6 +191,16 @@ class StateStream:
                 f"state.position: expected within {allowed:.3g} m of the previous state, "
                 f"got {jump:.3g} m away"
             )
+
+    def _newest_is_ahead_of_the_clock(self, stamp_s: float, now_s: float) -> bool:
+        """True if the newest state leads the clock beyond what delivery explains while
+        ``stamp_s`` is at the clock (within the same lead either side)."""
+        if self.newest_s is None or now_s <= 0.0 or not math.isfinite(stamp_s):
+            return False
+        return (
+            self.newest_s > now_s + STATE_CLOCK_LEAD_S
+            and abs(stamp_s - now_s) <= STATE_CLOCK_LEAD_S
+        )
 
     def _extends_a_candidate(self, stamp_s: float) -> bool:
         """Track a refused stamp; True once its candidate stream spans RESYNC_SPAN_S."""

@@ -292,3 +292,22 @@ def test_a_state_that_jumps_further_than_any_flight_is_refused() -> None:
     broken = VehicleState(1.02, np.full(3, np.nan), np.zeros(3), np.zeros(3), np.zeros(3))
     stream.admit(broken, 1.02)  # a broken estimate goes through: the failsafe answers it
     stream.admit(_at(1.04), 1.04)
+
+
+def test_a_lone_state_far_ahead_of_the_clock_gives_way_to_the_stream_at_the_clock() -> None:
+    """One forged state stamped 0.9 s ahead (within the future tolerance) is accepted, but
+    the genuine stream at the clock takes over again with its very next state: waiting half
+    a second for it to re-form would starve the controller into its failsafe."""
+    stream = StateStream()
+    for k in range(10):
+        stream.admit(_at(10.0 + 0.02 * k), 10.0 + 0.02 * k)
+    now = 10.18
+    stream.admit(_at(now + 0.9), now)  # forged: plausible position, stamp from the future
+    stream.admit(_at(now + 0.02), now + 0.02)
+    assert stream.resynced == (pytest.approx(now + 0.9), pytest.approx(now + 0.02))
+    assert stream.newest_s == pytest.approx(now + 0.02)
+    # A state only a little ahead (delivery skew between /clock and the state) is no reason:
+    # an older state than it is still refused.
+    stream.admit(_at(now + 0.2), now + 0.04)
+    with pytest.raises(InputError, match=r"state\.stamp: expected >="):
+        stream.admit(_at(now + 0.06), now + 0.06)
