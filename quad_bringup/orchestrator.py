@@ -35,6 +35,7 @@ from quad_bringup.domain import (
     graph_env,
     try_lock_domain,
 )
+from quad_bringup.parameters import DISTURBANCES, node_parameters
 from quad_bringup.processes import Child, ChildDiedError, RestartBudget
 from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError, QuadError
@@ -73,7 +74,6 @@ RESPAWNED = ("lqr", "planner")
 #: restarts of one child within a window before quad serve gives up and stops
 RESPAWN_LIMIT = 3
 RESPAWN_WINDOW_S = 60.0
-DISTURBANCES = ("all", "wind", "noise", "none")
 
 
 @dataclass(frozen=True)
@@ -141,27 +141,16 @@ def _params_file(path: Path, params: dict[str, Any]) -> Path:
 def _children(
     opts: RunOptions, mission_text: str, run_dir: Path, bag_dir: Path | None, env: dict[str, str]
 ) -> dict[str, Child]:
-    clock_mode = "realtime" if opts.realtime or opts.serve else "lockstep"
-    params: dict[str, dict[str, Any]] = {
-        "sim": {
-            "clock_mode": clock_mode,
-            "rate_factor": opts.rate_factor,
-            "seed": opts.seed,
-            "mission": "" if opts.serve else mission_text,
-            "wind_drift": opts.disturbances in ("all", "wind"),
-            "gusts": opts.disturbances in ("all", "wind"),
-            "voltage_noise": opts.disturbances in ("all", "noise"),
-            "state_rate_hz": opts.state_rate_hz,
-        },
-        "lqr": {"use_sim_time": True, "profile": opts.profile},
-        # realtime: the vehicle flies on while the planner solves, so a plan starts later
-        "planner": {
-            "use_sim_time": True,
-            "start_delay_s": 1.5 if clock_mode == "realtime" else 0.1,
-        },
-    }
-    if bag_dir is not None:
-        params["recorder"] = {"use_sim_time": True, "bag_dir": str(bag_dir)}
+    params = node_parameters(
+        profile=opts.profile,
+        seed=opts.seed,
+        disturbances=opts.disturbances,
+        state_rate_hz=opts.state_rate_hz,
+        clock_mode="realtime" if opts.realtime or opts.serve else "lockstep",
+        rate_factor=opts.rate_factor,
+        mission_text="" if opts.serve else mission_text,
+        bag_dir=bag_dir,
+    )
     out: dict[str, Child] = {}
     for role, values in params.items():
         module, node_name = NODES[role]
