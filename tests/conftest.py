@@ -45,7 +45,7 @@ def ros_context() -> Iterator[Any]:
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     del config
     for item in items:
-        if {"ros_context", "serve_context"} & set(getattr(item, "fixturenames", ())):
+        if {"ros_context", "serve_context", "quad_graph"} & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.ros)
 
 

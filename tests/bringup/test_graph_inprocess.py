@@ -1,104 +1,63 @@
-"""The whole graph in one process: every node in one executor and a private rclpy Context.
+"""The whole graph in one process, through the public testing API (quad_bringup.testing).
 
-These are the tests to copy when you write your own: build the nodes with
-``parameter_overrides``, spin them together, talk to them over real DDS like a user would
-(``/quad/mission`` in, ``/quad/status`` out), and check what the vehicle did.
+Every node in one executor and a private rclpy Context, talking over real DDS as a user
+would (``/quad/mission`` in, ``/quad/status`` out); the ``quad_graph`` fixture comes from the
+pytest plugin quad registers by entry point, as it does in any project that installs quad.
 """
 
 from __future__ import annotations
 
-import json
-import time
-from typing import Any
-
 import numpy as np
 import pytest
-from nav_msgs.msg import Odometry
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from std_msgs.msg import String
 
-from quad_lqr.node import LqrNode
-from quad_msgs_py import convert, load_catalog, load_vehicle, parse_mission, topics
-from quad_planner.node import PlannerNode
-from quad_sim.node import SimNode
+from quad_bringup.testing import GraphExpectationError, QuadGraph
+from quad_msgs_py.errors import QuadError
 
-
-class User(Node):
-    """Plays the user: sends a mission, collects status events and the flown states."""
-
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__("test_user", **kwargs)
-        self.events: list[dict[str, Any]] = []
-        self.positions: list[np.ndarray] = []
-        self.mission_pub = self.create_publisher(String, topics.MISSION, convert.QOS_EVENTS)
-        self.create_subscription(
-            String,
-            topics.STATUS,
-            lambda m: self.events.append(json.loads(m.data)),
-            convert.QOS_EVENTS,
-        )
-        self.create_subscription(
-            Odometry,
-            topics.STATE,
-            lambda m: self.positions.append(convert.state_from_msg(m).pos_w_m),
-            convert.QOS_STREAM,
-        )
-
-    def kinds(self) -> list[str]:
-        return [e["event"] for e in self.events]
-
-
-def fly(context: Any, mission: str, profile: str, seed: int = 0) -> User:
-    sim_time = [Parameter("use_sim_time", value=True)]
-    nodes = [
-        SimNode(
-            context=context,
-            parameter_overrides=[
-                Parameter("clock_mode", value="lockstep"),
-                Parameter("seed", value=seed),
-                Parameter("mission", value=mission),
-            ],
-        ),
-        LqrNode(
-            context=context, parameter_overrides=[*sim_time, Parameter("profile", value=profile)]
-        ),
-        PlannerNode(context=context, parameter_overrides=sim_time),
-    ]
-    user = User(context=context)
-    executor = MultiThreadedExecutor(num_threads=4, context=context)
-    for node in [*nodes, user]:
-        executor.add_node(node)
-    try:
-        deadline = time.monotonic() + 30.0
-        # the planner alone subscribes to requests (the sim gets its latched accepted copy)
-        while user.mission_pub.get_subscription_count() < 1 and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        user.mission_pub.publish(convert.mission_to_msg(mission))
-        deadline = time.monotonic() + 240.0
-        ends = {"reached", "failed", "rejected", "collision"}
-        while not ends & set(user.kinds()) and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        executor.shutdown()
-        for node in [*nodes, user]:
-            node.destroy_node()
-    return user
+pytestmark = pytest.mark.ros
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("mission", ["vertical", "obstacle", "well"])
-def test_graph_flies_the_papers_missions_in_one_process(ros_context: Any, mission: str) -> None:
-    user = fly(ros_context, f"name: {mission}", profile="tuned")
-    kinds = user.kinds()
-    assert "accepted" in kinds and "planned" in kinds, user.events
-    assert "reached" in kinds, user.events
-    assert "collision" not in kinds
-    spec = parse_mission(f"name: {mission}", load_catalog())
-    final = user.positions[-1]
-    assert np.linalg.norm(final - np.array(spec.goal_w_m)) <= spec.tolerance_m
-    radius = load_vehicle().collision_radius_m
-    for obstacle in spec.obstacles:
-        clearances = [obstacle.clearance_m(tuple(p)) for p in user.positions]
-        assert min(clearances) > radius - 0.08  # shaft rim skimming tolerance (config/sim.yaml)
+def test_graph_flies_the_papers_missions_in_one_process(
+    quad_graph: QuadGraph, mission: str
+) -> None:
+    flight = quad_graph.fly(f"name: {mission}")
+    assert flight.kinds()[:2] == ["accepted", "planned"] and flight.reached, flight.events
+    assert "collision" not in [e.event for e in quad_graph.events]
+    assert flight.terminal_error_m <= flight.mission.tolerance_m
+    # shaft rim skimming tolerance (config/sim.yaml) is in the clearance, as the sim counts it
+    assert flight.min_clearance_m > 0.0 or not flight.mission.obstacles
+    assert flight.states.shape == (flight.stamps_s.size, 12) and flight.stamps_s.size > 100
+    assert np.all(np.diff(flight.stamps_s) > 0)
+    tracking = np.linalg.norm(flight.positions - flight.reference_states[:, 0:3], axis=1)
+    assert np.nanmax(tracking) == pytest.approx(flight.metrics.max_tracking_error_m)
+
+
+@pytest.mark.quad_graph(seed=4, profile="paper", parameters={"sim": {"voltage_noise": False}})
+def test_fixture_options_and_failures_that_say_what_happened(quad_graph: QuadGraph) -> None:
+    sim, lqr = quad_graph.node("sim"), quad_graph.node("lqr")
+    assert (sim.cfg.seed, sim.cfg.voltage_noise, lqr.profile.name) == (4, False, "paper")
+    # A mission the planner refuses: the wait for `reached` ends at the refusal, with why.
+    with pytest.raises(GraphExpectationError) as refused:
+        quad_graph.fly("{goal: [0, 0, 500], horizon: 5}")
+    text = str(refused.value)
+    assert (
+        "expected 'reached'" in text
+        and "planner rejected '': goal: expected a point inside the geofence" in text
+    )
+    assert "sim time reached 0.00 s" in text and "last 1 of 1 status events" in text
+    # A sim-time timeout names the sim time reached and the events so far.
+    quad_graph.send_mission({"goal": [0.0, 0.0, 1.0], "horizon": 3.0})
+    with pytest.raises(GraphExpectationError, match=r"within 0.5 s of sim time") as late:
+        quad_graph.wait_for("reached", sim_timeout_s=0.5)
+    assert "planned 'inline'" in str(late.value)
+    assert 0.5 < quad_graph.sim_time_s < 1.5
+    # The graph flies on: the mission then ends as planned.
+    assert quad_graph.wait_for("reached", sim_timeout_s=20.0).mission == "inline"
+
+
+def test_a_parameter_no_node_declares_is_refused() -> None:
+    with pytest.raises(QuadError, match=r"lqr parameters \['gain'\]: expected parameters of"):
+        QuadGraph(parameters={"lqr": {"gain": 2.0}}).start()
+    with pytest.raises(ValueError, match="expected roles among sim, lqr, planner, recorder"):
+        QuadGraph(parameters={"controller": {}})
