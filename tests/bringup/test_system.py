@@ -16,6 +16,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from quad_msgs_py import topics
@@ -163,6 +164,58 @@ def test_same_seed_gives_identical_recorded_payloads(runs: dict, tmp_path: Path)
         assert n > 100
         cut = int(0.9 * n)  # the stop sequence ends the two runs at different sim times
         assert a[topic][:cut] == b[topic][:cut], topic
+
+
+def _distinct_messages(bag: Path) -> dict[str, list[Any]]:
+    """Each topic's distinct consecutive messages in log order (/quad/status left out).
+
+    /quad/status carries wall-clock solve times; the paused sim re-sends state(0) and
+    /clock(0) at a wall-clock period, and the flight continues while the run stops.
+    Decoded, not raw: a payload that crossed processes may end in alignment padding that
+    one delivered within a process lacks (seen: 3 bytes on /quad/markers).
+    """
+    from rclpy.serialization import deserialize_message
+
+    from quad_msgs_py.shell import message_class
+
+    out: dict[str, list[Any]] = {}
+    for topic, data in raw_messages(bag):
+        if topic == topics.STATUS:
+            continue
+        msg = deserialize_message(data, message_class(topics.TOPIC_TYPES[topic]))
+        seq = out.setdefault(topic, [])
+        if not seq or seq[-1] != msg:
+            seq.append(msg)
+    return out
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_in_process_graph_flies_the_same_flight_as_quad_run(runs: dict, tmp_path: Path) -> None:  # type: ignore[type-arg]
+    """Same seed, same states: the in-process graph (quad_bringup.testing) and `quad run`."""
+    from quad_analysis.analysis import load_run
+    from quad_bringup.testing import QuadGraph
+
+    _, summary, bag = runs[("well", "tuned")]
+    with QuadGraph(seed=3, profile="tuned", bag_dir=tmp_path / "inprocess") as graph:
+        flight = graph.fly("well")  # the text quad run sends for `quad run well`
+        here = graph.finish_recording()
+    recorded = load_run(bag)
+    assert flight.reached and summary["outcome"] == "reached"
+    assert recorded.end_stamp_s == flight.outcome.stamp_s
+    np.testing.assert_array_equal(flight.stamps_s, recorded.state_stamp_s)
+    np.testing.assert_array_equal(flight.states, recorded.states)  # bit for bit
+    a, b = _distinct_messages(bag), _distinct_messages(here)
+    for topic in (topics.TRAJECTORY, topics.PLANNED_PATH, topics.MARKERS, topics.MISSION_ACCEPTED):
+        assert a[topic] == b[topic], topic
+    for topic in (topics.STATE, topics.ACTUATOR_CMD, topics.WIND):
+        n = min(len(a[topic]), len(b[topic]))
+        assert n > 100
+        cut = int(0.9 * n)  # each graph was stopped at its own sim time
+        # quad run's sim has the mission from its parameter, so its wind(0) is the
+        # mission's; a graph whose mission comes later reports wind(0) = 0 while it waits
+        first = 1 if topic == topics.WIND else 0
+        assert a[topic][first:cut] == b[topic][first:cut], topic
 
 
 @pytest.mark.slow
