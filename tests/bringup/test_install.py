@@ -6,7 +6,9 @@ for the dependencies (numpy, CasADi, the ROS wheels): installing those again fro
 costs minutes and tests pip, not quad. The editable install of the checkout in that
 site-packages is not active there (``.pth`` files of a path added by a ``.pth`` are not run),
 and the test checks that every quad module comes from the fresh venv. Then ``quad run
-vertical --no-record`` runs from a directory outside the checkout.
+vertical --no-record`` runs from a directory outside the checkout, and the README's user
+test passes there under pytest, the ``quad_graph`` fixture found through the wheel's
+``pytest11`` entry point.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ import time
 from pathlib import Path
 
 import pytest
+
+from tests.bringup.readme_example import readme_example
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 REPO = Path(__file__).resolve().parents[2]
@@ -102,7 +106,28 @@ def test_wheel_installed_in_a_fresh_venv_runs_a_mission_from_elsewhere(tmp_path:
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
     result = json.loads(run.stdout.splitlines()[-1])
     assert result["success"] and result["outcome"] == "reached", result
+
+    # The README's user test, verbatim, in a project of its own: the quad_graph fixture
+    # comes from the installed wheel's pytest11 entry point, no conftest.
+    (elsewhere / "test_readme_example.py").write_text(readme_example())
+    example_started = time.monotonic()
+    example = subprocess.run(
+        [str(py), "-m", "pytest", "-q", "-p", "no:cacheprovider", "--trace-config"],
+        capture_output=True,
+        text=True,
+        cwd=elsewhere,
+        env=_env(),
+        timeout=300,
+        check=False,
+    )
+    example_s = time.monotonic() - example_started
+    assert example.returncode == 0, example.stdout[-4000:] + example.stderr[-2000:]
+    assert "1 passed" in example.stdout, example.stdout[-2000:]
+    (plugin,) = [
+        line for line in example.stdout.splitlines() if "quad_bringup.pytest_plugin" in line
+    ]
+    assert f"from '{venv}" in plugin, plugin  # the wheel's plugin, not the checkout's
     print(
         f"wheel built in {built_s:.1f} s, installed at {installed_s:.1f} s, "
-        f"vertical flown at {flown_s:.1f} s"
+        f"vertical flown at {flown_s:.1f} s, README example passed in {example_s:.1f} s"
     )
