@@ -32,7 +32,7 @@ from quad_msgs_py.admit import admit_trajectory_bytes
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 
-__all__ = ["BUILD_ORDER", "InProcessNodes", "Witness"]
+__all__ = ["BUILD_ORDER", "InProcessNodes", "Witness", "node_constructors"]
 
 #: the recorder first, so that it subscribes before anything is published; the planner last
 BUILD_ORDER = ("recorder", "sim", "lqr", "planner")
@@ -40,7 +40,7 @@ BUILD_ORDER = ("recorder", "sim", "lqr", "planner")
 STOP_ORDER = ("planner", "lqr", "sim", "recorder")
 
 
-def _constructors() -> dict[str, Callable[..., Node]]:
+def node_constructors() -> dict[str, Callable[..., Node]]:
     from quad_bag.recorder_node import RecorderNode
     from quad_lqr.node import LqrNode
     from quad_planner.node import PlannerNode
@@ -157,7 +157,7 @@ class InProcessNodes:
         self.extra: list[Node] = []
         self.executor = SingleThreadedExecutor(context=self.context)
         try:
-            make = _constructors()
+            make = node_constructors()
             for role in BUILD_ORDER:
                 if role not in params:
                     continue
