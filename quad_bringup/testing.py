@@ -363,6 +363,10 @@ class QuadGraph:
     def spin_for(self, wall_s: float) -> None:
         self.spin_until(lambda: False, wall_s)
 
+    def spin_once(self, timeout_s: float = SPIN_STEP_S) -> None:
+        """Run at most one ready callback, waiting up to ``timeout_s`` for one."""
+        self._running().spin_once(timeout_s)
+
     def _running(self) -> InProcessNodes:
         if self._nodes is None:
             raise RuntimeError("the graph is not running: use `with QuadGraph() as graph:`")
@@ -378,7 +382,7 @@ class QuadGraph:
     @property
     def events(self) -> list[StatusEvent]:
         """Every status event seen, oldest first."""
-        return self._running().witness.snapshot()[0]
+        return self._running().witness.events_since(0)
 
     @property
     def references(self) -> list[ReferenceTrajectory]:
