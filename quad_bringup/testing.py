@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 
 from quad_analysis.metrics import FlightMetrics, flight_metrics, reference_in_force
 from quad_bringup.parameters import node_parameters
+from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError
 from quad_msgs_py.mission import (
     Cylinder,
@@ -131,6 +132,14 @@ def mission_yaml(mission: str | MissionSpec | Mapping[str, Any]) -> str:
         **({"above_z": wind.above_z_m} if wind.above_z_m is not None else {}),
     }
     return yaml.safe_dump(body, sort_keys=False)
+
+
+def _ends_a_mission(event: StatusEvent) -> bool:
+    """Not a node's refusal of one stream message (``rejected`` with a ``topic`` that is
+    not the mission request: quad_msgs_py.guard), which ends nothing."""
+    if event.event != "rejected":
+        return True
+    return event.metrics.get("topic") in (None, topics.MISSION)
 
 
 def _describe(event: StatusEvent) -> str:
@@ -438,7 +447,7 @@ class QuadGraph:
         the mission; from now if none was sent), the wall timeout passes (the sim waiting
         for something that never comes), or a ``fail_on`` event that is not awaited comes
         first (by default a mission's other endings: waiting for ``reached``, a
-        ``collision`` fails at once).
+        ``collision`` fails at once; a node's refusal of a stream message is no ending).
         """
         kinds = {event} if isinstance(event, str) else set(event)
         unwanted = set(fail_on) - kinds
@@ -452,7 +461,7 @@ class QuadGraph:
             for e in witness.events_since(since):
                 if source is not None and e.source != source:
                     continue
-                if e.event in kinds or e.event in unwanted:
+                if e.event in kinds or (e.event in unwanted and _ends_a_mission(e)):
                     found.append(e)
                     return True
             return self.sim_time_s > start_s + sim_timeout_s

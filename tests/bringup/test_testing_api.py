@@ -77,3 +77,12 @@ def test_the_readme_example_is_a_whole_short_test_of_the_fixture() -> None:
     assert [t.args.args[0].arg for t in tests] == ["quad_graph"]
     assert tests[0].name.startswith("test_") and "clearance" in code
     assert len([line for line in code.splitlines() if line.strip()]) <= 15
+
+
+def test_a_refused_stream_message_ends_no_mission() -> None:
+    from quad_bringup.testing import _ends_a_mission
+
+    refused_state = StatusEvent("rejected", "", 1.0, "quad_lqr", "NaN", {"topic": "/quad/state"})
+    assert not _ends_a_mission(refused_state)
+    assert _ends_a_mission(StatusEvent("rejected", "", 0.0, "planner", "goal: ...", {}))
+    assert _ends_a_mission(StatusEvent("collision", "m", 2.0, "quad_sim"))
