@@ -156,10 +156,11 @@ class Flight:
 
     ``stamps_s`` (N,) and ``states`` (N, 12, the paper's eq. 10 order: position, velocity,
     Euler angles, Euler rates) are sorted by sim time, one row per stamp (the sim re-sends a
-    state while it waits), and end at the ``outcome`` event.
+    state while it waits), and end at the ``outcome`` event. ``mission`` is None when the
+    text sent is no valid mission (the planner rejects it; there is nothing to measure).
     """
 
-    mission: MissionSpec
+    mission: MissionSpec | None
     outcome: StatusEvent
     events: tuple[StatusEvent, ...]
     stamps_s: FloatArray
@@ -185,6 +186,11 @@ class Flight:
     @property
     def metrics(self) -> FlightMetrics:
         """Terminal and tracking errors and the obstacle clearance, as ``quad run`` prints."""
+        if self.mission is None:
+            raise GraphExpectationError(
+                f"expected a valid mission to measure the flight against, got none "
+                f"(the flight ended with {_describe(self.outcome)})"
+            )
         return flight_metrics(
             self.mission,
             self.references,
@@ -531,8 +537,6 @@ class QuadGraph:
         events, stamps, rows, trajs = witness.snapshot()
         s, x = unique_stamps(stamps, rows)
         keep = (s >= start_s) & (s <= end.stamp_s)
-        if spec is None:
-            spec = MissionSpec(end.mission or "rejected", (0.0, 0.0, 0.0), 0.0, 1.0)
         return Flight(
             mission=spec,
             outcome=end,

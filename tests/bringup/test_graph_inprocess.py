@@ -46,6 +46,8 @@ def test_fixture_options_and_failures_that_say_what_happened(quad_graph: QuadGra
         and "planner rejected '': goal: expected a point inside the geofence" in text
     )
     assert "sim time reached 0.00 s" in text and "last 1 of 1 status events" in text
+    refusal = quad_graph.fly("{goal: [0, 0, 500], horizon: 5}", expect="rejected")
+    assert refusal.mission is None and refusal.outcome.source == "planner"
     # A sim-time timeout names the sim time reached and the events so far.
     quad_graph.send_mission({"goal": [0.0, 0.0, 1.0], "horizon": 3.0})
     with pytest.raises(GraphExpectationError, match=r"within 0.5 s of sim time") as late:

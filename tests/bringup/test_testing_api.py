@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from quad_bringup.testing import Flight, mission_yaml, unique_stamps
+from quad_bringup.testing import Flight, GraphExpectationError, mission_yaml, unique_stamps
 from quad_msgs_py.mission import (
     Cylinder,
     MissionSpec,
@@ -68,6 +68,10 @@ def test_flight_numbers_from_its_arrays() -> None:
     assert flight.terminal_error_m == 0.0 and flight.positions.shape == (61, 3)
     assert np.isnan(flight.reference_states).all()  # no plan, no reference
     assert math.isnan(flight.metrics.max_tracking_error_m)
+    refused = StatusEvent("rejected", "", 0.0, "planner", "goal: expected ...")
+    nothing = Flight(None, refused, (refused,), stamps[:0], states[:0], (), 0.1, 0.0)
+    with pytest.raises(GraphExpectationError, match="expected a valid mission to measure"):
+        _ = nothing.metrics
 
 
 def test_the_readme_example_is_a_whole_short_test_of_the_fixture() -> None:
