@@ -259,7 +259,6 @@ class QuadGraph:
         self.seed = seed
         self.profile = profile
         self._record = record or bag_dir is not None
-        self._bag_given = bag_dir is not None
         self._bag_dir = Path(bag_dir) if bag_dir is not None else None
         self._temp_dir: Path | None = None
         params = node_parameters(
@@ -273,8 +272,8 @@ class QuadGraph:
                     f"parameters: expected roles among sim, lqr, planner, recorder, got {role!r}"
                 )
             params.setdefault(role, {}).update(values)
-        if not self._record:
-            params.pop("recorder", None)
+        if "recorder" in params and not self._record:
+            raise ValueError("parameters for the recorder: expected record=True or a bag_dir")
         self._params = params
         self._domain_id = domain_id
         self._ready_timeout_s = ready_timeout_s
@@ -288,7 +287,6 @@ class QuadGraph:
         self._sent_index = 0
         self._sent_at_s = 0.0
         self._sent_text = ""
-        self._started_wall = 0.0
 
     # --- life cycle ----------------------------------------------------------------------
 
@@ -309,7 +307,6 @@ class QuadGraph:
         from quad_bringup.domain import acquire_domain
         from quad_bringup.inprocess_node import InProcessNodes
 
-        self._started_wall = time.monotonic()
         if self._record:
             if self._bag_dir is None:
                 self._temp_dir = Path(tempfile.mkdtemp(prefix="quad-graph-"))

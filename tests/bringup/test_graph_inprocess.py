@@ -63,3 +63,5 @@ def test_a_parameter_no_node_declares_is_refused() -> None:
         QuadGraph(parameters={"lqr": {"gain": 2.0}}).start()
     with pytest.raises(ValueError, match="expected roles among sim, lqr, planner, recorder"):
         QuadGraph(parameters={"controller": {}})
+    with pytest.raises(ValueError, match="parameters for the recorder: expected record=True"):
+        QuadGraph(parameters={"recorder": {"compression": "none"}})
