@@ -7,10 +7,14 @@ pytest plugin quad registers by entry point, as it does in any project that inst
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from quad_bag import bag_info
 from quad_bringup.testing import GraphExpectationError, QuadGraph
+from quad_msgs_py import topics
 from quad_msgs_py.errors import QuadError
 
 pytestmark = pytest.mark.ros
@@ -33,8 +37,12 @@ def test_graph_flies_the_papers_missions_in_one_process(
     assert np.nanmax(tracking) == pytest.approx(flight.metrics.max_tracking_error_m)
 
 
-@pytest.mark.quad_graph(seed=4, profile="paper", parameters={"sim": {"voltage_noise": False}})
-def test_fixture_options_and_failures_that_say_what_happened(quad_graph: QuadGraph) -> None:
+@pytest.mark.quad_graph(
+    seed=4, profile="paper", record=True, parameters={"sim": {"voltage_noise": False}}
+)
+def test_fixture_options_and_failures_that_say_what_happened(
+    quad_graph: QuadGraph, tmp_path: Path
+) -> None:
     sim, lqr = quad_graph.node("sim"), quad_graph.node("lqr")
     assert (sim.cfg.seed, sim.cfg.voltage_noise, lqr.profile.name) == (4, False, "paper")
     # A mission the planner refuses: the wait for `reached` ends at the refusal, with why.
@@ -56,6 +64,11 @@ def test_fixture_options_and_failures_that_say_what_happened(quad_graph: QuadGra
     assert 0.5 < quad_graph.sim_time_s < 1.5
     # The graph flies on: the mission then ends as planned.
     assert quad_graph.wait_for("reached", sim_timeout_s=20.0).mission == "inline"
+    # The bag, in the test's tmp_path, has what the witness saw.
+    assert quad_graph.finish_recording() == quad_graph.bag_path == tmp_path / "bag"
+    info = bag_info(tmp_path / "bag")
+    assert info.counts[topics.MISSION_ACCEPTED] == 1 and info.counts[topics.TRAJECTORY] == 1
+    assert info.counts[topics.STATUS] >= len(quad_graph.events)
 
 
 def test_a_parameter_no_node_declares_is_refused() -> None:
