@@ -20,8 +20,10 @@ from quad_msgs_py.errors import QuadError
 pytestmark = pytest.mark.ros
 
 
+# The well flies in-process in tests/bringup/test_system.py, state for state the flight of
+# `quad run well` whose outcome, terminal error and clearance that file checks.
 @pytest.mark.slow
-@pytest.mark.parametrize("mission", ["vertical", "obstacle", "well"])
+@pytest.mark.parametrize("mission", ["vertical", "obstacle"])
 def test_graph_flies_the_papers_missions_in_one_process(
     quad_graph: QuadGraph, mission: str
 ) -> None:
