@@ -1,4 +1,5 @@
-"""The pure parts of quad_bringup.testing: mission text, state rows, flight numbers, README."""
+"""The pure parts of the testing API (quad_bringup.flights): mission text, state rows, flight
+numbers, and the README example's shape."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from quad_bringup.testing import Flight, GraphExpectationError, mission_yaml, unique_stamps
+from quad_bringup.flights import Flight, GraphExpectationError, mission_yaml, unique_stamps
 from quad_msgs_py.mission import (
     Cylinder,
     MissionSpec,
@@ -84,9 +85,9 @@ def test_the_readme_example_is_a_whole_short_test_of_the_fixture() -> None:
 
 
 def test_a_refused_stream_message_ends_no_mission() -> None:
-    from quad_bringup.testing import _ends_a_mission
+    from quad_bringup.flights import ends_a_mission
 
     refused_state = StatusEvent("rejected", "", 1.0, "quad_lqr", "NaN", {"topic": "/quad/state"})
-    assert not _ends_a_mission(refused_state)
-    assert _ends_a_mission(StatusEvent("rejected", "", 0.0, "planner", "goal: ...", {}))
-    assert _ends_a_mission(StatusEvent("collision", "m", 2.0, "quad_sim"))
+    assert not ends_a_mission(refused_state)
+    assert ends_a_mission(StatusEvent("rejected", "", 0.0, "planner", "goal: ...", {}))
+    assert ends_a_mission(StatusEvent("collision", "m", 2.0, "quad_sim"))
