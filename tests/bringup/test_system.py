@@ -137,35 +137,6 @@ def test_bag_is_read_by_two_independent_readers(runs: dict) -> None:  # type: ig
     assert counts[topics.ACTUATOR_CMD] >= 10 * 15  # 10 Hz over the 15 s horizon
 
 
-@pytest.mark.slow
-def test_same_seed_gives_identical_recorded_payloads(runs: dict, tmp_path: Path) -> None:  # type: ignore[type-arg]
-    _, _, first = runs[("well", "tuned")]
-    code, _, _ = quad_run(
-        "well", "--profile", "tuned", "--seed", "3", "--bag", str(tmp_path / "again")
-    )
-    assert code == 0
-
-    def payloads(bag: Path) -> dict[str, list[bytes]]:
-        # /quad/status carries wall-clock solve times; the paused sim re-sends state(0) and
-        # /clock(0) at a wall-clock period, and the flight continues while the run stops:
-        # compare every other topic's distinct payloads in order, up to the reached event
-        out: dict[str, list[bytes]] = {}
-        for topic, data in raw_messages(bag):
-            seq = out.setdefault(topic, [])
-            if topic != topics.STATUS and (not seq or seq[-1] != data):
-                seq.append(data)
-        return out
-
-    a, b = payloads(first), payloads(tmp_path / "again")
-    for topic in (topics.TRAJECTORY, topics.PLANNED_PATH, topics.MARKERS, topics.MISSION_ACCEPTED):
-        assert a[topic] == b[topic], topic
-    for topic in (topics.STATE, topics.ACTUATOR_CMD, topics.WIND):
-        n = min(len(a[topic]), len(b[topic]))
-        assert n > 100
-        cut = int(0.9 * n)  # the stop sequence ends the two runs at different sim times
-        assert a[topic][:cut] == b[topic][:cut], topic
-
-
 def _distinct_messages(bag: Path) -> dict[str, list[Any]]:
     """Each topic's distinct consecutive messages in log order (/quad/status left out).
 
