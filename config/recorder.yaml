@@ -11,3 +11,4 @@ summary_period_s: 0.25         # wall period of the recorder_summary.json rewrit
 discovery_period_s: 0.25       # wall period of the graph scan for new topics and publishers
 queue_depth: 10000             # subscription depth (KEEP_LAST): backlog tolerated before loss
 max_batch: 2000                # messages taken from the queues per executor wake-up
+tf_from_state: true            # also write /tf (world -> base_link) from each state (and publish it where tf2_msgs exists)

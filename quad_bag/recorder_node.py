@@ -40,6 +40,11 @@ What it does, and why:
 * **Crash safety**: a chunk is closed at ``chunk_size_bytes`` or after ``flush_period_s`` of
   wall time, whichever first, and handed to the OS, so a killed recorder loses at most
   about that much; ``quad_bag`` reads such a torn bag and can recover it.
+* **/tf** (``world -> base_link``): for each recorded ``/quad/state`` the recorder writes a
+  ``tf2_msgs/msg/TFMessage`` at the same log time (:mod:`quad_bag.tf` says why it is derived,
+  and why here): every bag has the vehicle frame. Where ``tf2_msgs`` is importable (a
+  sourced Jazzy) the same bytes are also published on ``/tf`` for RViz and ``tf2`` users.
+  ``tf_from_state: false`` turns both off.
 * **SIGINT / SIGTERM** shut the context down; ``destroy_node`` then closes the bag (MCAP
   summary and footer, ``metadata.yaml``, final summary) and the process exits 0.
 """
@@ -61,10 +66,11 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import HistoryPolicy, QoSProfile
 
 import quad_bag
+from quad_bag import tf
 from quad_msgs_py import topics
 from quad_msgs_py.cdr import leading_stamp_ns
 from quad_msgs_py.convert import TOPIC_QOS
-from quad_msgs_py.errors import ConfigError
+from quad_msgs_py.errors import ConfigError, QuadError
 from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode, message_class, qos_policies
 from quad_msgs_py.vehicle import CONFIG_DIR
@@ -85,6 +91,7 @@ class RecorderConfig:
     discovery_period_s: float = 0.25
     queue_depth: int = 10000
     max_batch: int = 2000
+    tf_from_state: bool = True
 
     def __post_init__(self) -> None:
         if self.compression not in quad_bag.COMPRESSIONS:
@@ -177,6 +184,7 @@ class RecorderNode(GuardedNode):
         self._finalized = False
         self._wall_end_s = 0.0
         self.stop_reason = "shutdown"
+        self._tf_pub = self._tf_publisher() if cfg.tf_from_state else None
 
         for name, msgtype in topics.TOPIC_TYPES.items():
             if self._regex.search(name) and name not in topics.REQUEST_TOPICS:
@@ -234,6 +242,16 @@ class RecorderNode(GuardedNode):
             raw=True,
             event_callbacks=SubscriptionEventCallbacks(incompatible_qos=on_incompatible),
         )
+
+    def _tf_publisher(self) -> Any:
+        """A ``/tf`` publisher where the type is importable, else None (the bag still gets it)."""
+        try:
+            cls = message_class(tf.TF_MSGTYPE)
+        except QuadError as exc:  # not importable here
+            self.get_logger().info(f"/tf derived into the bag only: {exc}")
+            return None
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=tf.TF_OFFERED_QOS.depth)
+        return self.create_publisher(cls, tf.TF_TOPIC, qos)
 
     def _discover(self) -> None:
         """Subscribe to new matching topics; refresh every topic's publishers and offers."""
@@ -334,6 +352,31 @@ class RecorderNode(GuardedNode):
         except Exception as exc:  # never let one bad message stop the recording
             self._write_errors += 1
             self.get_logger().error(f"{name}: message not written: {exc}")
+            return
+        if name == topics.STATE and self.config.tf_from_state:
+            self._record_tf(data, log_ns, stamp_ns)
+
+    def _record_tf(self, state: bytes, log_ns: int, stamp_ns: int | None) -> None:
+        """Write (and publish, where the type exists) the ``/tf`` of one recorded state."""
+        tally = self._tallies.setdefault(tf.TF_TOPIC, quad_bag.TopicTally(tf.TF_MSGTYPE))
+        tally.received += 1
+        try:
+            data = tf.tf_from_state_cdr(state)
+            if not self._bag.has_topic(tf.TF_TOPIC):
+                self._bag.add_topic(
+                    tf.TF_TOPIC,
+                    tf.TF_MSGTYPE,
+                    offered_qos=[tf.TF_OFFERED_QOS],
+                    msgdef=tf.tf_message_definition(),
+                    type_hash=tf.tf_type_hash(),
+                )
+            self._bag.write(tf.TF_TOPIC, data, log_ns, stamp_ns)
+            tally.written += 1
+            if self._tf_pub is not None:
+                self._tf_pub.publish(data)
+        except Exception as exc:  # a bad state loses its /tf, never the recording
+            self._write_errors += 1
+            self.get_logger().error(f"{tf.TF_TOPIC}: not derived from a state: {exc}")
 
     def _flush(self) -> None:
         if self._dirty and not self._bag.closed:

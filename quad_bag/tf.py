@@ -1,0 +1,90 @@
+"""``/tf`` (``world -> base_link``) derived from ``/quad/state``, as ``tf2_msgs/msg/TFMessage`` CDR.
+
+Why derived, and here: the ROS 2 Jazzy wheels on PyPI ship no ``tf2_msgs``, so on a machine
+without a sourced Jazzy no node can import the type to publish ``/tf``. Generating its Python
+type support at install time was rejected: it needs ``ament_cmake`` (not among the wheels), a C
+compiler and CMake on every user's machine, and a build step inside ``pip install``. The
+transform is fully determined by each state (``nav_msgs/Odometry``: pose of ``child_frame_id``
+in ``header.frame_id``, REP 105), so the recorder and the live bridge build the TFMessage
+bytes from the state bytes with rosbags' CDR serializer, which knows every Jazzy type. The
+bytes are what ``tf2_ros`` would put on the wire: ``ros2 bag play`` of a quad bag feeds RViz,
+and Foxglove's 3D panel reads them from a bag, a replay or the live bridge alike.
+
+Pure: bytes in, bytes out; no rclpy.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from typing import Any, Final
+
+from quad_bag.layout import BagError
+from quad_bag.qos import OfferedQos
+
+__all__ = [
+    "TF_MSGTYPE",
+    "TF_OFFERED_QOS",
+    "TF_TOPIC",
+    "tf_from_state_cdr",
+    "tf_message_definition",
+    "tf_type_hash",
+]
+
+TF_TOPIC: Final = "/tf"
+TF_MSGTYPE: Final = "tf2_msgs/msg/TFMessage"
+STATE_MSGTYPE: Final = "nav_msgs/msg/Odometry"
+#: What tf2_ros' TransformBroadcaster offers (``DynamicBroadcasterQoS``: reliable, volatile,
+#: keep last 100), recorded so that a replay re-offers it.
+TF_OFFERED_QOS: Final = OfferedQos(
+    history="keep_last", depth=100, reliability="reliable", durability="volatile"
+)
+
+
+@cache
+def _typestore() -> Any:
+    # rosbags is imported here, not at module import: `quad_bag` stays importable (and the
+    # CLI fast) where only the bag reader is needed
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+@cache
+def tf_message_definition() -> str:
+    """Full ``ros2msg`` text of TFMessage with its nested types (rosbags' generator)."""
+    text, _ = _typestore().generate_msgdef(TF_MSGTYPE, ros_version=2)
+    return str(text)
+
+
+@cache
+def tf_type_hash() -> str:
+    """RIHS01 type hash of TFMessage (rosbags computes it as rosidl does)."""
+    return str(_typestore().hash_rihs01(TF_MSGTYPE))
+
+
+def tf_from_state_cdr(state_cdr: bytes | memoryview) -> bytes:
+    """The ``/tf`` message of one ``/quad/state``: one TransformStamped, same stamp and frames.
+
+    The state's header (sim-time stamp, ``frame_id`` = world) becomes the transform's header,
+    its ``child_frame_id`` (base_link) the child frame, its pose the translation and rotation.
+    A payload that is not an Odometry raises :class:`BagError`.
+    """
+    store = _typestore()
+    try:
+        odom = store.deserialize_cdr(bytes(state_cdr), STATE_MSGTYPE)
+    except Exception as exc:  # rosbags raises several kinds for a malformed payload
+        raise BagError(f"/tf from state: expected a CDR {STATE_MSGTYPE}, got {exc}") from exc
+    types = store.types
+    pose = odom.pose.pose
+    transform = types["geometry_msgs/msg/TransformStamped"](
+        header=odom.header,
+        child_frame_id=odom.child_frame_id,
+        transform=types["geometry_msgs/msg/Transform"](
+            translation=types["geometry_msgs/msg/Vector3"](
+                x=pose.position.x, y=pose.position.y, z=pose.position.z
+            ),
+            rotation=pose.orientation,
+        ),
+    )
+    message = types[TF_MSGTYPE](transforms=[transform])
+    return bytes(store.serialize_cdr(message, TF_MSGTYPE))
