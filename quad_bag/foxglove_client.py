@@ -16,6 +16,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any, Final
 
+from websockets.exceptions import ConnectionClosed
+
 from quad_bag.layout import BagError
 
 __all__ = ["SUBPROTOCOL", "Advertised", "FoxgloveClient", "Frame", "parse_binary"]
@@ -68,6 +70,7 @@ class FoxgloveClient:
     max_queue: int | None = 16
     channels: dict[str, Advertised] = field(default_factory=dict)
     received: Counter[str] = field(default_factory=Counter)
+    closed: bool = False
     _ws: Any = None
     _subs: dict[int, str] = field(default_factory=dict)
 
@@ -82,6 +85,8 @@ class FoxgloveClient:
                     subprotocols=[SUBPROTOCOL],  # type: ignore[list-item]
                     max_queue=self.max_queue,
                     open_timeout=timeout_s,
+                    compression=None,
+                    legacy=True,  # a connection object to keep, closed by close()
                 )
                 return self
             except OSError:
@@ -136,14 +141,17 @@ class FoxgloveClient:
             subs.append({"id": sub_id, "channelId": self.channels[name].id})
         self._ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
 
-    def recv_frames(self, timeout_s: float) -> list[tuple[str, Frame]]:
-        """Every message-data frame arriving within ``timeout_s``, as (topic, frame)."""
+    def recv_frames(self, timeout_s: float, count: int | None = None) -> list[tuple[str, Frame]]:
+        """Message-data frames arriving within ``timeout_s`` (at most ``count``), (topic, frame)."""
         out: list[tuple[str, Frame]] = []
         deadline = time.monotonic() + timeout_s
-        while (left := deadline - time.monotonic()) > 0:
+        while (left := deadline - time.monotonic()) > 0 and (count is None or len(out) < count):
             try:
                 message = self._ws.recv(timeout=left)
             except TimeoutError:
+                break
+            except ConnectionClosed:  # the server stopped: what came is what there is
+                self.closed = True
                 break
             if isinstance(message, str):
                 self._on_json(json.loads(message))

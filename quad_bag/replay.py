@@ -5,6 +5,10 @@ message is published again, as the serialized bytes that were recorded, on its t
 the recorded spacing of log times divided by ``--rate``. Publishers offer the QoS recorded
 in the bag (latched topics stay transient_local, see :func:`quad_bag.replay_qos`).
 
+``--foxglove [HOST:PORT]`` also serves the replay to Foxglove clients (WebSocket), the
+recorded bytes with the bag's own message definitions (:mod:`quad_bag.foxglove_replay`);
+topics whose type is not importable here (``/tf`` on the PyPI wheels) go to Foxglove only.
+
 ``/clock``: nodes with ``use_sim_time`` follow the replay. When the bag has a ``/clock``
 topic (every quad run records the sim's), its messages are republished with the rest, so
 the clock is the sim's own; otherwise a ``/clock`` is generated from the log times at
@@ -23,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import quad_bag
+from quad_bag import relay
 from quad_msgs_py import topics
 
 
@@ -36,6 +41,8 @@ class ReplayOptions:
     clock_hz: float = 100.0
     delay_s: float = 0.0
     wait_for_subscribers_s: float = 0.0
+    #: HOST:PORT of a Foxglove WebSocket server fed by the replay, None = none
+    foxglove: str | None = None
 
     def __post_init__(self) -> None:
         if not self.rate > 0.0:
@@ -118,6 +125,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="wait up to S seconds until every topic has a subscriber before playing",
     )
+    parser.add_argument(
+        "--foxglove",
+        nargs="?",
+        const=relay.DEFAULT_ADDRESS,
+        default=None,
+        metavar="HOST:PORT",
+        help="also serve the replay to Foxglove (WebSocket) on HOST:PORT "
+        f"(default {relay.DEFAULT_ADDRESS}, this machine only)",
+    )
     return parser
 
 
@@ -132,4 +148,5 @@ def parse_options(argv: Sequence[str]) -> ReplayOptions:
         clock_hz=args.clock_hz,
         delay_s=args.delay,
         wait_for_subscribers_s=args.wait_for_subscribers,
+        foxglove=None if args.foxglove is None else str(relay.parse_address(args.foxglove)),
     )

@@ -21,6 +21,7 @@ import quad_bag
 from quad_bag import replay
 from quad_msgs_py import topics
 from quad_msgs_py.convert import QOS_STREAM
+from quad_msgs_py.errors import QuadError
 from quad_msgs_py.lifecycle import StopSignals, ignore_stop_signals
 from quad_msgs_py.shell import message_class, qos_policies
 
@@ -39,7 +40,16 @@ class ReplayNode(Node):
         self.options = options
         self.info = info
         self._pubs: dict[str, Any] = {}
+        #: called with each message as it is published (the Foxglove relay of --foxglove)
+        self.on_played: Callable[[quad_bag.RawMessage], None] | None = None
+        self.unpublishable: list[str] = []
         for topic in chosen:
+            try:
+                cls = message_class(topic.msgtype)
+            except QuadError:
+                # /tf of a quad bag on the PyPI wheels (no tf2_msgs): still played to a relay
+                self.unpublishable.append(topic.name)
+                continue
             reliability, durability, depth = quad_bag.replay_qos(topic.offered_qos)
             reliability_policy, durability_policy = qos_policies(reliability, durability)
             qos = QoSProfile(
@@ -48,15 +58,14 @@ class ReplayNode(Node):
                 reliability=reliability_policy,
                 durability=durability_policy,
             )
-            self._pubs[topic.name] = self.create_publisher(
-                message_class(topic.msgtype), topic.name, qos
-            )
+            self._pubs[topic.name] = self.create_publisher(cls, topic.name, qos)
         self._clock_pub = None
         if options.clock and topics.CLOCK not in info.counts:
             self._clock_pub = self.create_publisher(Clock, topics.CLOCK, QOS_STREAM)
-        messages = list(quad_bag.read_bag_raw(info.path, list(self._pubs)))
+        played = [t.name for t in chosen]
+        messages = list(quad_bag.read_bag_raw(info.path, played))
         self.items = replay.schedule(messages, options.rate)
-        self.published: dict[str, int] = dict.fromkeys(self._pubs, 0)
+        self.published: dict[str, int] = dict.fromkeys(played, 0)
         self.passes = 0
         #: True once the replay must end (a signal, or the context shut down by the caller)
         self.stopping: Callable[[], bool] = lambda: not self.context.ok()
@@ -99,7 +108,11 @@ class ReplayNode(Node):
                 if now >= target:
                     break
                 time.sleep(min(target - now, clock_period_s))
-            self._pubs[item.message.topic].publish(item.message.data)
+            pub = self._pubs.get(item.message.topic)
+            if pub is not None:
+                pub.publish(item.message.data)
+            if self.on_played is not None:
+                self.on_played(item.message)
             self.published[item.message.topic] += 1
         self._publish_clock(self.items, float("inf"))
         self.passes += 1
@@ -132,10 +145,20 @@ def run(
     stop = StopSignals().install()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node: ReplayNode | None = None
+    relay = None
     started = time.monotonic()
     try:
         node = ReplayNode(options, info, chosen)
         node.stopping = lambda: stop.requested or not rclpy.ok()
+        if node.unpublishable:
+            node.get_logger().warning(
+                f"not republished on the graph (type not importable here): {node.unpublishable}"
+            )
+        if options.foxglove is not None:
+            from quad_bag.foxglove_replay import start_relay
+
+            relay = start_relay(options.foxglove, info, chosen, log=node.get_logger().info)
+            node.on_played = lambda m: relay.offer(m.topic, m.data, m.log_time_ns)
         if options.wait_for_subscribers_s > 0.0 and not node.wait_for_subscribers(
             options.wait_for_subscribers_s
         ):
@@ -159,6 +182,8 @@ def run(
                 flush=True,
             )
             node.destroy_node()
+        if relay is not None:
+            relay.close()
         rclpy.try_shutdown()
         ignore_stop_signals()  # only exiting from here (see quad_msgs_py.lifecycle)
     return 0

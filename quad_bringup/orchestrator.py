@@ -27,6 +27,7 @@ import yaml
 
 from quad_analysis.metrics import flight_metrics
 from quad_bag import read_recorder_summary, recover_bag
+from quad_bag.relay import DEFAULT_ADDRESS as DEFAULT_FOXGLOVE
 from quad_bringup.domain import (
     DomainLock,
     acquire_domain,
@@ -62,14 +63,15 @@ NODES = {  # role -> (module, node name forced by remapping)
     "sim": ("quad_sim.node", "quad_sim"),
     "lqr": ("quad_lqr.node", "quad_lqr"),
     "planner": ("quad_planner.node", "quad_planner"),
+    "foxglove": ("quad_bringup.foxglove_node", "quad_foxglove"),
 }
-STOP_ORDER = ("planner", "lqr", "sim", "recorder")
+STOP_ORDER = ("foxglove", "planner", "lqr", "sim", "recorder")
 #: quad serve restarts these when they die (like launch's respawn): the latched trajectory
 #: and the sim's hold make an LQR restart mid-flight safe; a new planner takes new missions
 #: (the one in flight goes on, without its reached/failed verdict). Not the recorder (a new
 #: one could not continue the bag) nor the sim (a new one is a new world at t = 0: sim time
 #: would run backwards for every other node and in the bag): their death ends the serve.
-RESPAWNED = ("lqr", "planner")
+RESPAWNED = ("lqr", "planner", "foxglove")  # a viewer's bridge crashing ends no flight
 #: restarts of one child within a window before quad serve gives up and stops
 RESPAWN_LIMIT = 3
 RESPAWN_WINDOW_S = 60.0
@@ -94,6 +96,8 @@ class RunOptions:
     state_rate_hz: float = 50.0
     #: ROS domain: None = private for a run, the caller's ROS_DOMAIN_ID (0 if unset) for serve
     domain: int | None = None
+    #: HOST:PORT of a live Foxglove bridge (quad_bringup.foxglove_node), None = none
+    foxglove: str | None = None
 
 
 @dataclass
@@ -162,6 +166,8 @@ def _children(
     }
     if bag_dir is not None:
         params["recorder"] = {"use_sim_time": True, "bag_dir": str(bag_dir)}
+    if opts.foxglove is not None:
+        params["foxglove"] = {"address": opts.foxglove}
     out: dict[str, Child] = {}
     for role, values in params.items():
         module, node_name = NODES[role]
@@ -301,8 +307,9 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
             if not spin_until(summary_file.exists, READY_TIMEOUT_S):
                 result.outcome = "recorder not ready"
                 raise _StopRunError
-        for role in ("sim", "lqr", "planner"):
-            children[role].start()
+        for role in ("sim", "lqr", "planner", "foxglove"):
+            if role in children:
+                children[role].start()
         pids = ", ".join(f"{role} {child.pid}" for role, child in children.items())
         log(f"[quad] started: {pids}", flush=True)
         where = "private, localhost only" if discovery else "shared"
@@ -556,8 +563,29 @@ def _parser(serve: bool) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--rate-factor", type=float, default=1.0, help="realtime pacing factor")
+    p.add_argument(
+        "--foxglove",
+        nargs="?",
+        const=DEFAULT_FOXGLOVE,
+        default=None,
+        metavar="HOST:PORT",
+        help=f"serve a live Foxglove view (WebSocket) on HOST:PORT (default {DEFAULT_FOXGLOVE}, "
+        "this machine only; name another address to expose it)",
+    )
     p.add_argument("--bag", type=Path, default=None, help="bag directory to write")
     return p
+
+
+def _foxglove_address(text: str | None) -> str | None:
+    """``--foxglove`` checked before any process starts (a bad address fails fast)."""
+    if text is None:
+        return None
+    from quad_bag.relay import parse_address
+
+    try:
+        return str(parse_address(text))
+    except QuadError as exc:
+        raise SystemExit(f"quad: {exc}") from exc
 
 
 def main_run(argv: Sequence[str]) -> int:
@@ -577,6 +605,7 @@ def main_run(argv: Sequence[str]) -> int:
         disturbances=args.disturbances,
         state_rate_hz=args.state_rate,
         domain=args.domain,
+        foxglove=_foxglove_address(args.foxglove),
     )
     try:
         result = execute(opts, log=(lambda *_, **__: None) if args.json else print)
@@ -606,6 +635,7 @@ def main_serve(argv: Sequence[str]) -> int:
         wall_timeout_s=math.inf,
         state_rate_hz=args.state_rate,
         domain=args.domain,
+        foxglove=_foxglove_address(args.foxglove),
     )
     try:
         result = execute(opts)
