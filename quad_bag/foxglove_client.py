@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any, Final
 
 from websockets.exceptions import ConnectionClosed
+from websockets.typing import Subprotocol
 
 from quad_bag.layout import BagError
 
@@ -82,7 +83,7 @@ class FoxgloveClient:
             try:
                 self._ws = connect(
                     self.url,
-                    subprotocols=[SUBPROTOCOL],  # type: ignore[list-item]
+                    subprotocols=[Subprotocol(SUBPROTOCOL)],
                     max_queue=self.max_queue,
                     open_timeout=timeout_s,
                     compression=None,
