@@ -43,6 +43,8 @@ LATCHED = (topics.TRAJECTORY, topics.PLANNED_PATH, topics.MARKERS, topics.MISSIO
 RECORDED_TYPES = {
     name: kind for name, kind in topics.TOPIC_TYPES.items() if name not in topics.REQUEST_TOPICS
 }
+#: what the bag holds: the graph's topics and the /tf the recorder derives from each state
+BAG_TYPES = {**RECORDED_TYPES, "/tf": "tf2_msgs/msg/TFMessage"}
 STREAM_COUNT = 5
 
 
@@ -136,6 +138,7 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
     executor.add_node(recorder)
     streams = [name for name in samples if name not in LATCHED]
     expected = {name: 1 if name in LATCHED else STREAM_COUNT for name in samples}
+    in_bag = {**expected, "/tf": STREAM_COUNT}
     try:
         assert (bag_dir / quad_bag.SUMMARY_FILE).is_file()  # the "ready" signal
         _spin_until(
@@ -151,7 +154,7 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
         _spin_until(
             executor,
             lambda: (
-                recorder.summary().received == expected
+                recorder.summary().received == in_bag
                 and {n: len(v) for n, v in wire.items()} == expected
             ),
             10.0,
@@ -165,13 +168,13 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
         talker.destroy_node()
 
     assert summary.finalized and summary.stop_reason == "test" and summary.write_errors == 0
-    assert summary.written == expected
-    assert all(t.seq_gaps == 0 for t in summary.topics.values())
+    assert summary.written == in_bag
+    assert all(t.seq_gaps == 0 for n, t in summary.topics.items() if n != "/tf")
     assert quad_bag.read_recorder_summary(bag_dir) == summary
 
     info = quad_bag.bag_info(bag_dir)
-    assert not info.partial and info.counts == expected
-    assert info.types == RECORDED_TYPES
+    assert not info.partial and info.counts == in_bag
+    assert info.types == BAG_TYPES
     for name in samples:
         (offer,) = info.topic(name).offered_qos
         assert offer.durability == ("transient_local" if name in LATCHED else "volatile")
@@ -179,10 +182,12 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
 
     # Reader 1: rosbags (rosbag2 directory reader), raw bytes.
     with Reader(bag_dir) as reader:
-        assert {c.topic: c.msgcount for c in reader.connections} == expected
-        assert {c.topic: c.msgtype for c in reader.connections} == RECORDED_TYPES
+        assert {c.topic: c.msgcount for c in reader.connections} == in_bag
+        assert {c.topic: c.msgtype for c in reader.connections} == BAG_TYPES
         got: dict[str, list[bytes]] = {name: [] for name in samples}
         for conn, _, data in reader.messages():
+            if conn.topic == "/tf":
+                continue  # derived, not on the wire: decoded below
             got[conn.topic].append(bytes(data))
             msg = deserialize_message(bytes(data), type(samples[conn.topic]))
             assert msg == samples[conn.topic], conn.topic
@@ -191,6 +196,9 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
     with AnyReader([bag_dir]) as reader:
         decoded = {c.topic: reader.deserialize(d, c.msgtype) for c, _, d in reader.messages()}
     assert decoded[topics.STATE].pose.pose.position.z == 3.0
+    (transform,) = decoded["/tf"].transforms  # world -> base_link at the state's pose
+    assert (transform.header.frame_id, transform.child_frame_id) == ("world", "base_link")
+    assert transform.transform.translation.z == 3.0
     assert decoded[topics.MARKERS].markers[0].ns == "shaft"
     assert len(decoded[topics.TRAJECTORY].points) == 6
 
@@ -200,7 +208,11 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for schema, channel, message, msg in reader.iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-            assert schema is not None and schema.name == RECORDED_TYPES[channel.topic]
+            assert schema is not None and schema.name == BAG_TYPES[channel.topic]
+            if channel.topic == "/tf":
+                assert message.publish_time == 500_000_000  # the state's stamp
+                assert msg.transforms[0].transform.translation.z == 3.0
+                continue
             assert message.data in wire[channel.topic]
             if channel.topic == topics.STATE:
                 assert message.publish_time == 500_000_000  # the header stamp
@@ -209,7 +221,7 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
                 assert list(msg.velocity) == [1516.0, 1517.0, 1515.0, 1516.5]
             if channel.topic == topics.CLOCK:
                 assert (msg.clock.sec, msg.clock.nanosec) == (0, 500_000_000)
-    assert counts == expected
+    assert counts == in_bag
     # The recorded trajectory converts back to the planner's record through the contract.
     with Reader(bag_dir) as reader:
         (data,) = [bytes(d) for c, _, d in reader.messages() if c.topic == topics.TRAJECTORY]
@@ -338,5 +350,6 @@ def test_messages_queued_at_the_stop_are_recorded(ros_context: Any, tmp_path: Pa
         talker.destroy_node()
     assert summary.topics[topics.STATE].received == 300
     assert summary.topics[topics.STATE].seq_gaps == 0
-    stamps = [m.publish_time_ns for m in quad_bag.read_bag_raw(tmp_path / "b")]
-    assert stamps == list(range(300))
+    for topic in (topics.STATE, "/tf"):  # each state and the transform derived from it
+        stamps = [m.publish_time_ns for m in quad_bag.read_bag_raw(tmp_path / "b", [topic])]
+        assert stamps == list(range(300)), topic

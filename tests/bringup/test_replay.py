@@ -62,6 +62,9 @@ def _record_bag(context: Any, bag_dir: Path) -> None:
         parameter_overrides=[
             Parameter("bag_dir", value=str(bag_dir)),
             Parameter("use_sim_time", value=True),
+            # the graph's topics only: a listener here cannot subscribe to /tf (no tf2_msgs
+            # in the wheels); the replay of a bag with /tf is in test_foxglove
+            Parameter("tf_from_state", value=False),
         ],
     )
     executor = SingleThreadedExecutor(context=context)
