@@ -113,6 +113,13 @@ class FoxgloveRelay:
     def stats(self) -> RelayStats:
         return self.queue.stats
 
+    def wanted_topics(self) -> set[str]:
+        """Topics some client subscribes to (the state too while ``/tf`` is derived for one)."""
+        wanted = {name for name, ch in self._channels.items() if ch.has_sinks()}
+        if self.derive_tf and tf.TF_TOPIC in wanted:
+            wanted.add(topics.STATE)
+        return wanted
+
     def offer(self, topic: str, data: bytes, log_time_ns: int | None = None) -> None:
         """Queue one serialized message (never blocks; ``None``: log at its sim-time stamp)."""
         self.queue.put(RelayItem(topic, data, -1 if log_time_ns is None else log_time_ns))
@@ -122,7 +129,8 @@ class FoxgloveRelay:
         self.queue.close()
         self._thread.join(timeout=2.0)
         self._server.stop()
-        self._log(f"foxglove bridge stopped: {self.stats.line()}")
+        cpu = time.process_time()
+        self._log(f"foxglove bridge stopped: {self.stats.line()}; process cpu {cpu:.2f} s")
         return self.stats
 
     # -- the sender thread

@@ -7,9 +7,12 @@ the contract's topics hand the received CDR bytes, undecoded, to the relay's bou
 its sender thread gives them to the Foxglove SDK. ``/tf`` is derived from each state (the
 wheels have no ``tf2_msgs``; :mod:`quad_bag.tf`).
 
-Why it cannot slow the graph: it is a process of its own; its stream subscriptions (state,
-commands, wind) are **best effort**, so DDS writers keep no history and resend nothing for
-it, and a bridge that falls behind loses samples instead of holding anyone back; the events
+Why it cannot slow the graph: it is a process of its own; the streams (state, commands,
+wind) are subscribed only **while a client subscribes** to them (or to ``/tf``, derived from
+the state), so a bridge nobody watches costs the graph nothing, and **best effort**, so DDS
+writers keep no history and resend nothing for it and a bridge that falls behind loses
+samples instead of holding anyone back; once woken, a callback takes the backlog of every
+subscription itself (rclpy's executor costs more per message than relaying does); the events
 and latched topics (status, trajectory, path, markers) are reliable (few messages, and a
 late joiner needs the latched ones); the callbacks only append to a bounded queue that drops
 its oldest entry (counted) when full; the SDK's per-client outbox drops the oldest for a
@@ -23,6 +26,7 @@ import sys
 from dataclasses import dataclass, fields
 from typing import Any
 
+from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from quad_bag import message_definition, relay
@@ -37,6 +41,10 @@ __all__ = ["BridgeConfig", "FoxgloveBridgeNode", "main"]
 
 #: subscription depth per topic: what may queue in DDS between two executor wake-ups
 DEPTH = 50
+#: wall period of the check which streams some client wants
+FOLLOW_PERIOD_S = 0.2
+#: rounds of taking the backlog in one callback (bounded: the executor must see signals)
+MAX_DRAIN_ROUNDS = 50
 
 
 @dataclass(frozen=True)
@@ -89,7 +97,35 @@ class FoxgloveBridgeNode(GuardedNode):
             log=self.get_logger().info,
         )
         self.address = self.relay.address
-        self._subs = [self._subscribe(name, msgtype) for name, msgtype in chosen.items()]
+        self._types = chosen
+        self._streams = {n for n in chosen if TOPIC_QOS[n] is QOS_STREAM}
+        self._subs: dict[str, Any] = {
+            n: self._subscribe(n, t) for n, t in chosen.items() if n not in self._streams
+        }
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(FOLLOW_PERIOD_S, self._follow_clients, clock=steady)
+
+    def _follow_clients(self) -> None:
+        """Subscribe to a stream while some client wants it; drop it when none does."""
+        wanted = self.relay.wanted_topics()
+        for name in sorted(self._streams):
+            if name in wanted and name not in self._subs:
+                self._subs[name] = self._subscribe(name, self._types[name])
+            elif name not in wanted and name in self._subs:
+                self.destroy_subscription(self._subs.pop(name))
+
+    def _drain(self) -> None:
+        """Relay what every subscription holds already, without a trip through the executor."""
+        for _ in range(MAX_DRAIN_ROUNDS):
+            taken = 0
+            for name, sub in list(self._subs.items()):
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                if got is not None:
+                    self.relay.offer(name, got[0])
+                    taken += 1
+            if not taken:
+                return
 
     def _subscribe(self, name: str, msgtype: str) -> Any:
         contract = TOPIC_QOS[name]
@@ -103,6 +139,7 @@ class FoxgloveBridgeNode(GuardedNode):
 
         def on_message(data: bytes) -> None:
             self.relay.offer(name, data)
+            self._drain()
 
         return self.create_subscription(message_class(msgtype), name, on_message, qos, raw=True)
 
