@@ -41,6 +41,9 @@ __all__ = ["FoxgloveRelay", "RelayTopic"]
 
 #: wall period of the drop report (log line and a status message to the clients)
 STATS_PERIOD_S = 10.0
+#: wall period of the sender: what gathered in the queue goes out in one batch (a viewer
+#: draws at tens of Hz; a wake-up per message cost more CPU than the relaying itself)
+SEND_PERIOD_S = 0.02
 
 
 @dataclass(frozen=True)
@@ -138,7 +141,7 @@ class FoxgloveRelay:
     def _send_loop(self) -> None:
         next_report = time.monotonic() + STATS_PERIOD_S
         while True:
-            batch = self.queue.take(timeout_s=0.2)
+            batch = self.queue.take(timeout_s=SEND_PERIOD_S)
             for item in batch:
                 try:
                     self._send(item)

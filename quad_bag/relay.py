@@ -100,7 +100,9 @@ class RelayQueue:
     """A bounded FIFO that never blocks its producer: when full, the oldest item is dropped.
 
     Why the oldest: a viewer wants the present; a stale message behind a slow consumer is
-    worth less than the new one. Thread-safe (one or more producers, one consumer).
+    worth less than the new one. Thread-safe (one or more producers, one consumer). A put
+    does not wake the consumer: waking a thread per message (a GIL hand-over each) cost more
+    than relaying it, so the consumer takes what has gathered at its own cadence.
     """
 
     def __init__(self, capacity: int) -> None:
@@ -118,12 +120,11 @@ class RelayQueue:
             if len(self._items) >= self.capacity:
                 self.stats.dropped[self._items.popleft().topic] += 1
             self._items.append(item)
-            self._cond.notify()
 
-    def take(self, timeout_s: float, max_items: int = 256) -> list[RelayItem]:
-        """Up to ``max_items`` oldest items; waits up to ``timeout_s`` when empty."""
+    def take(self, timeout_s: float, max_items: int = 4096) -> list[RelayItem]:
+        """Up to ``max_items`` oldest items, after waiting ``timeout_s`` (less if closed)."""
         with self._cond:
-            if not self._items and not self._closed:
+            if not self._closed and timeout_s > 0.0:
                 self._cond.wait(timeout_s)
             n = min(max_items, len(self._items))
             return [self._items.popleft() for _ in range(n)]
