@@ -12,6 +12,7 @@ import socket
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -227,3 +228,58 @@ def test_live_bridge_and_replay_deliver_what_the_bag_holds(tmp_path: Path) -> No
     assert proc.returncode == 0, out[-3000:]
     assert _check_against_bag(replayed, bag) == info.counts[topics.STATE], out[-2000:]
     assert sum(t == tf.TF_TOPIC for t, _, _ in replayed) == info.counts[tf.TF_TOPIC]
+
+
+# --- viewer configs ------------------------------------------------------------------------
+
+VIEWERS = REPO / "docs" / "viewers"
+VIEWED_TYPES = {**topics.TOPIC_TYPES, tf.TF_TOPIC: tf.TF_MSGTYPE}
+
+
+def _resolve(path: str) -> str:
+    """Check a Foxglove message path (``/topic.field[0].sub.@rpy...``) against the types."""
+    topic = max((t for t in VIEWED_TYPES if path == t or path.startswith(t + ".")), key=len)
+    msgtype = VIEWED_TYPES[topic]
+    for raw in path[len(topic) + 1 :].split(".") if path != topic else []:
+        if raw.startswith("@"):
+            break  # a function (@rpy, @degrees) of what is resolved so far
+        name = raw.split("[", 1)[0]
+        fields = dict(STORE.fielddefs[msgtype][1])
+        assert name in fields, f"{path}: {msgtype} has no field {name!r}"
+        kind, sub = fields[name]
+        while kind.name in ("SEQUENCE", "ARRAY"):  # an element of a sequence
+            kind, sub = sub[0]
+        msgtype = sub if kind.name == "NAME" else sub[0]
+    return topic
+
+
+def test_the_foxglove_layout_reads_fields_the_graph_has() -> None:
+    import json
+
+    layout = json.loads((VIEWERS / "quad.foxglove-layout.json").read_text())
+    panels = layout["configById"]
+    seen = set()
+    for panel in panels.values():
+        for series in panel.get("paths", []):
+            seen |= {_resolve(series["value"]), _resolve(series.get("xValuePath", series["value"]))}
+        if "topicPath" in panel:
+            seen.add(_resolve(panel["topicPath"]))
+        seen |= {_resolve(t) for t in panel.get("topics", {})}
+    assert {topics.STATE, topics.ACTUATOR_CMD, topics.PLANNED_PATH, topics.MARKERS} <= seen
+    assert topics.STATUS in seen
+
+    def leaves(node: Any) -> set[str]:
+        return leaves(node["first"]) | leaves(node["second"]) if isinstance(node, dict) else {node}
+
+    assert leaves(layout["layout"]) == set(panels)
+
+
+def test_the_rviz_config_shows_graph_topics_in_the_world_frame() -> None:
+    import yaml
+
+    config = yaml.safe_load((VIEWERS / "quad.rviz").read_text())["Visualization Manager"]
+    assert config["Global Options"]["Fixed Frame"] == topics.WORLD_FRAME
+    shown = {d["Topic"]["Value"] for d in config["Displays"] if "Topic" in d}
+    assert shown == {topics.PLANNED_PATH, topics.MARKERS, topics.STATE}
+    kinds = {d["Class"] for d in config["Displays"]}
+    assert "rviz_default_plugins/TF" in kinds
