@@ -122,7 +122,17 @@ def _draw_frame(ax: Any, transform: Any, size_m: float) -> None:
 def live_view_figure(cap: LiveCapture, title: str, frames_shown: int = 12) -> Figure:
     """The layout's panels, drawn from a capture of the live bridge."""
     fig = Figure(figsize=(14.0, 8.0), dpi=100)
-    grid = fig.add_gridspec(4, 2, width_ratios=(1.25, 1.0), hspace=0.55, wspace=0.12)
+    grid = fig.add_gridspec(
+        4,
+        2,
+        width_ratios=(1.2, 1.0),
+        hspace=0.6,
+        wspace=0.08,
+        left=0.0,
+        right=0.98,
+        top=0.95,
+        bottom=0.06,
+    )
     ax3: Any = fig.add_subplot(grid[:, 0], projection="3d")
     states = cap.of(topics.STATE)
     t_s = np.array([_stamp_s(m.header) for m in states])
@@ -133,8 +143,9 @@ def live_view_figure(cap: LiveCapture, title: str, frames_shown: int = 12) -> Fi
     euler_deg = np.degrees(
         np.array([attitude.euler_from_quaternion([q.x, q.y, q.z, q.w]) for q in quat])
     )
+    ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], color=FLOWN, lw=2.2, label="/quad/state (flown)")
     paths = cap.of(topics.PLANNED_PATH)
-    if paths:
+    if paths:  # on top of the flown path, which follows it within centimetres
         ref = np.array(
             [[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in paths[-1].poses]
         )
@@ -144,10 +155,9 @@ def live_view_figure(cap: LiveCapture, title: str, frames_shown: int = 12) -> Fi
             ref[:, 2],
             color=REFERENCE,
             ls="--",
-            lw=1.0,
+            lw=1.2,
             label="/quad/planned_path",
         )
-    ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], color=FLOWN, lw=1.6, label="/quad/state (flown)")
     for array in cap.of(topics.MARKERS)[-1:]:
         for marker in array.markers:
             _draw_marker(ax3, marker)

@@ -81,18 +81,25 @@ class RelayItem:
 
 @dataclass
 class RelayStats:
-    """Per topic: messages offered to the relay, sent to the viewers, dropped unsent."""
+    """Per topic: messages offered to the relay, sent to the viewers, dropped unsent, and
+    ``missed``: published but never received (the live bridge's best-effort subscriptions
+    lose samples rather than slow the graph; counted from the DDS sequence numbers)."""
 
     received: Counter[str] = field(default_factory=Counter)
     sent: Counter[str] = field(default_factory=Counter)
     dropped: Counter[str] = field(default_factory=Counter)
+    missed: Counter[str] = field(default_factory=Counter)
 
     def line(self) -> str:
         """One log line: totals, then the topics that lost messages."""
         lost = ", ".join(f"{t}={n}" for t, n in sorted(self.dropped.items()) if n)
+        missed = ", ".join(f"{t}={n}" for t, n in sorted(self.missed.items()) if n)
         return (
             f"received {self.received.total()}, sent {self.sent.total()}, "
-            f"dropped {self.dropped.total()}" + (f" ({lost})" if lost else "")
+            f"dropped {self.dropped.total()}"
+            + (f" ({lost})" if lost else "")
+            + f", missed {self.missed.total()}"
+            + (f" ({missed})" if missed else "")
         )
 
 

@@ -35,7 +35,8 @@ from quad_bag.foxglove_client import FoxgloveClient
 
 MODES = ("off", "bridge", "reader", "stalled")
 _STOPPED = re.compile(
-    r"foxglove bridge stopped: received (\d+), sent (\d+), dropped (\d+).*cpu ([\d.]+) s"
+    r"foxglove bridge stopped: received (\d+), sent (\d+), dropped (\d+).*"
+    r"missed (\d+).*cpu ([\d.]+) s"
 )
 
 
@@ -106,11 +107,12 @@ def _one(mode: str, args: argparse.Namespace, seed: int, tmp: Path) -> dict[str,
     log = Path(body.get("run_dir", "")) / "foxglove.log"
     match = _STOPPED.search(log.read_text()) if mode != "off" and log.is_file() else None
     if match:
-        received, sent, dropped, cpu = match.groups()
+        received, sent, dropped, missed, cpu = match.groups()
         row.update(
             bridge_received=int(received),
             bridge_sent=int(sent),
             bridge_dropped=int(dropped),
+            bridge_missed=int(missed),
             bridge_cpu_s=float(cpu),
         )
     if client is not None:

@@ -98,6 +98,7 @@ class FoxgloveBridgeNode(GuardedNode):
         )
         self.address = self.relay.address
         self._types = chosen
+        self._last_seq: dict[str, int] = {}
         self._streams = {n for n in chosen if TOPIC_QOS[n] is QOS_STREAM}
         self._subs: dict[str, Any] = {
             n: self._subscribe(n, t) for n, t in chosen.items() if n not in self._streams
@@ -113,6 +114,7 @@ class FoxgloveBridgeNode(GuardedNode):
                 self._subs[name] = self._subscribe(name, self._types[name])
             elif name not in wanted and name in self._subs:
                 self.destroy_subscription(self._subs.pop(name))
+                self._last_seq.pop(name, None)  # a gap while unsubscribed is no loss
 
     def _drain(self) -> None:
         """Relay what every subscription holds already, without a trip through the executor."""
@@ -122,7 +124,7 @@ class FoxgloveBridgeNode(GuardedNode):
                 with sub.handle:
                     got = sub.handle.take_message(sub.msg_type, True)
                 if got is not None:
-                    self.relay.offer(name, got[0])
+                    self._take(name, got[0], got[1])
                     taken += 1
             if not taken:
                 return
@@ -137,11 +139,21 @@ class FoxgloveBridgeNode(GuardedNode):
             durability=contract.durability,
         )
 
-        def on_message(data: bytes) -> None:
-            self.relay.offer(name, data)
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            self._take(name, data, info)
             self._drain()
 
         return self.create_subscription(message_class(msgtype), name, on_message, qos, raw=True)
+
+    def _take(self, name: str, data: bytes, info: dict[str, Any]) -> None:
+        """Relay one message; a jump in the DDS sequence numbers counts samples never taken."""
+        seq = info.get("publication_sequence_number")
+        last = self._last_seq.get(name)
+        if seq is not None and last is not None and seq > last + 1:
+            self.relay.stats.missed[name] += seq - last - 1
+        if seq is not None:
+            self._last_seq[name] = seq
+        self.relay.offer(name, data)
 
     def destroy_node(self) -> None:
         self.relay.close()
