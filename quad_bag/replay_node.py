@@ -113,6 +113,8 @@ class ReplayNode(Node):
                 pub.publish(item.message.data)
             if self.on_played is not None:
                 self.on_played(item.message)
+            elif pub is None:
+                continue  # neither on the graph nor to a relay: not played
             self.published[item.message.topic] += 1
         self._publish_clock(self.items, float("inf"))
         self.passes += 1
