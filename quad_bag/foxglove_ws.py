@@ -90,6 +90,10 @@ class FoxgloveRelay:
             )
             self._stamped[topic.name] = definition_has_leading_stamp(topic.msgdef)
         self._sim = SimTime()
+        # The SDK's own log (connections; "outbox for client ... full" when a client does not
+        # read and its oldest messages are dropped: the SDK counts those per client but does
+        # not expose the count) goes to this process's log. Only the first call has effect.
+        foxglove.set_log_level("INFO")
         self._server = foxglove.start_server(
             name=name,
             host=address.host,
