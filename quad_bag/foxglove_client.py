@@ -69,6 +69,8 @@ class FoxgloveClient:
 
     url: str
     max_queue: int | None = 16
+    #: how long close() waits for the server's answer (a client that stopped reading gets none)
+    close_timeout_s: float = 1.0
     channels: dict[str, Advertised] = field(default_factory=dict)
     received: Counter[str] = field(default_factory=Counter)
     closed: bool = False
@@ -87,6 +89,7 @@ class FoxgloveClient:
                     max_queue=self.max_queue,
                     open_timeout=timeout_s,
                     compression=None,
+                    close_timeout=self.close_timeout_s,
                     legacy=True,  # a connection object to keep, closed by close()
                 )
                 return self

@@ -44,6 +44,8 @@ STATS_PERIOD_S = 10.0
 #: wall period of the sender: what gathered in the queue goes out in one batch (a viewer
 #: draws at tens of Hz; a wake-up per message cost more CPU than the relaying itself)
 SEND_PERIOD_S = 0.02
+#: wall period of the server-time announcement (the newest state's stamp)
+TIME_PERIOD_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -144,23 +146,35 @@ class FoxgloveRelay:
 
     def _send_loop(self) -> None:
         next_report = time.monotonic() + STATS_PERIOD_S
+        next_time = 0.0
         while True:
             batch = self.queue.take(timeout_s=SEND_PERIOD_S)
+            newest_state_ns = -1
             for item in batch:
                 try:
-                    self._send(item)
+                    log_ns = self._send(item)
                 except Exception as exc:  # one bad message never stops the relay
                     self._log(f"foxglove bridge: {item.topic} not relayed: {exc}")
+                    continue
+                if item.topic == topics.STATE:
+                    newest_state_ns = max(newest_state_ns, log_ns)
+            now = time.monotonic()
+            if newest_state_ns >= 0 and now >= next_time:
+                # at most 10 Hz: time messages travel in the SDK's control queue, and a
+                # client whose control queue fills is disconnected (one per state did that)
+                self._server.broadcast_time(newest_state_ns)
+                next_time = now + TIME_PERIOD_S
             if not batch and self.queue.closed:
                 return
             if time.monotonic() >= next_report:
                 next_report = time.monotonic() + STATS_PERIOD_S
                 self._report_drops()
 
-    def _send(self, item: RelayItem) -> None:
+    def _send(self, item: RelayItem) -> int:
+        """Hand one message to the SDK; its log time."""
         channel = self._channels.get(item.topic)
         if channel is None:
-            return
+            return -1
         stamp = leading_stamp_ns(item.data) if self._stamped[item.topic] else None
         log_ns = self._sim.observe(stamp) if item.log_time_ns < 0 else item.log_time_ns
         if item.topic in self._latched:
@@ -168,11 +182,11 @@ class FoxgloveRelay:
         channel.log(item.data, log_time=log_ns)
         self.queue.mark_sent(item.topic)
         if item.topic == topics.STATE:
-            self._server.broadcast_time(log_ns)
             tf_channel = self._channels.get(tf.TF_TOPIC) if self.derive_tf else None
             if tf_channel is not None and tf_channel.has_sinks():
                 tf_channel.log(tf.tf_from_state_cdr(item.data), log_time=log_ns)
                 self.queue.mark_sent(tf.TF_TOPIC)
+        return log_ns
 
     def _report_drops(self) -> None:
         dropped = self.stats.dropped.total()

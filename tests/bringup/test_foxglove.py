@@ -11,6 +11,7 @@ from __future__ import annotations
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -159,6 +160,40 @@ def test_relay_serves_cdr_and_latched_messages_to_a_websocket_client() -> None:
     assert by_topic[topics.STATE] == states  # the bytes offered, not re-encoded
     assert by_topic[tf.TF_TOPIC] == [tf.tf_from_state_cdr(s) for s in states]
     assert stats.dropped.total() == 0
+
+
+def test_a_client_that_never_reads_holds_back_neither_the_producer_nor_another_client() -> None:
+    relay = FoxgloveRelay(
+        Address("127.0.0.1", 0),
+        [RelayTopic(topics.STATE, ODOM, quad_bag.message_definition(ODOM))],
+        derive_tf=False,
+        queue_capacity=100,
+        client_backlog=16,
+        log=lambda _: None,
+    )
+    url = f"ws://127.0.0.1:{relay.address.port}"
+    burst = [_state_cdr(i, (float(i), 0.0, 0.0), np.array([0, 0, 0, 1.0])) for i in range(3000)]
+    try:
+        stalled_client = FoxgloveClient(url, max_queue=1, close_timeout_s=0.1)
+        with stalled_client as stalled, FoxgloveClient(url) as reader:
+            for client in (stalled, reader):
+                client.wait_for_topics([topics.STATE])
+                client.subscribe([topics.STATE])
+            reader.recv_frames(0.3)  # both subscriptions in force
+            for data in burst:  # the stalled client's socket fills; offer never waits
+                relay.offer(topics.STATE, data)
+            last = burst[-1]
+            relay.offer(topics.STATE, last)
+            got: list[bytes] = []
+            deadline = time.monotonic() + 10.0
+            while not got or got[-1] != last:  # the reader keeps up, to the newest message
+                assert time.monotonic() < deadline, f"{len(got)} frames, not the newest"
+                got += [f.payload for _, f in reader.recv_frames(0.2)]
+    finally:
+        stats = relay.close()
+    assert stats.received[topics.STATE] == len(burst) + 1
+    # what the queue could not hold was dropped (oldest first) and counted, nothing waited
+    assert stats.sent[topics.STATE] + stats.dropped[topics.STATE] == len(burst) + 1
 
 
 # --- the graph -----------------------------------------------------------------------------
