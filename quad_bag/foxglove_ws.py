@@ -189,10 +189,10 @@ class FoxgloveRelay:
         return log_ns
 
     def _report_drops(self) -> None:
-        dropped = self.stats.dropped.total()
-        if dropped == self._reported_drops:
+        lost = self.stats.dropped.total() + self.stats.missed.total()
+        if lost == self._reported_drops:
             return
-        self._reported_drops = dropped
+        self._reported_drops = lost
         line = f"foxglove bridge falling behind: {self.stats.line()}"
         self._log(line)
         self._server.publish_status(line, foxglove.StatusLevel.Warning, id="quad-relay-drops")
