@@ -82,6 +82,7 @@ class FoxgloveRelay:
         wanted = list(relay_topics)
         self.derive_tf = derive_tf and not any(t.name == tf.TF_TOPIC for t in wanted)
         if self.derive_tf:
+            tf.warm_up()
             wanted.append(RelayTopic(tf.TF_TOPIC, tf.TF_MSGTYPE, tf.tf_message_definition()))
         for topic in wanted:
             schema = foxglove.Schema(

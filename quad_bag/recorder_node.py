@@ -197,6 +197,10 @@ class RecorderNode(GuardedNode):
         self.create_timer(cfg.flush_period_s, self._on_flush_timer, clock=wall)
         self.create_timer(cfg.discovery_period_s, self._discover, clock=wall)
         self.create_timer(cfg.summary_period_s, self._write_summary, clock=wall)
+        if cfg.tf_from_state:
+            # rosbags' type store and serializers, built while the rest of the graph starts
+            # (after the ready signal, so no run waits for it) rather than at the first state
+            self._warm = self.create_timer(0.01, self._warm_tf, clock=wall)
         self._write_summary()
         self.get_logger().info(
             f"recording {sorted(self._subs)} (regex {cfg.topics_regex!r}) to {self.bag_dir}; "
@@ -242,6 +246,10 @@ class RecorderNode(GuardedNode):
             raw=True,
             event_callbacks=SubscriptionEventCallbacks(incompatible_qos=on_incompatible),
         )
+
+    def _warm_tf(self) -> None:
+        self._warm.cancel()
+        tf.warm_up()
 
     def _tf_publisher(self) -> Any:
         """A ``/tf`` publisher where the type is importable, else None (the bag still gets it)."""

@@ -18,6 +18,8 @@ from __future__ import annotations
 from functools import cache
 from typing import Any, Final
 
+import numpy as np
+
 from quad_bag.layout import BagError
 from quad_bag.qos import OfferedQos
 
@@ -28,6 +30,7 @@ __all__ = [
     "tf_from_state_cdr",
     "tf_message_definition",
     "tf_type_hash",
+    "warm_up",
 ]
 
 TF_TOPIC: Final = "/tf"
@@ -88,3 +91,33 @@ def tf_from_state_cdr(state_cdr: bytes | memoryview) -> bytes:
     )
     message = types[TF_MSGTYPE](transforms=[transform])
     return bytes(store.serialize_cdr(message, TF_MSGTYPE))
+
+
+def warm_up() -> None:
+    """Build the type store and rosbags' generated (de)serializers now, not at the first state.
+
+    The first conversion costs a few hundred milliseconds (the Jazzy type store, code
+    generation); a node calls this while starting, so a flight's first states do not wait.
+    """
+    types = _typestore().types
+    vec = types["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+    cov = np.zeros(36)
+    state = types[STATE_MSGTYPE](
+        header=types["std_msgs/msg/Header"](
+            stamp=types["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id="world"
+        ),
+        child_frame_id="base_link",
+        pose=types["geometry_msgs/msg/PoseWithCovariance"](
+            pose=types["geometry_msgs/msg/Pose"](
+                position=types["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
+                orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            ),
+            covariance=cov,
+        ),
+        twist=types["geometry_msgs/msg/TwistWithCovariance"](
+            twist=types["geometry_msgs/msg/Twist"](linear=vec, angular=vec), covariance=cov
+        ),
+    )
+    tf_from_state_cdr(_typestore().serialize_cdr(state, STATE_MSGTYPE))
+    tf_message_definition()
+    tf_type_hash()
