@@ -185,6 +185,7 @@ class RecorderNode(GuardedNode):
         self._wall_end_s = 0.0
         self.stop_reason = "shutdown"
         self._tf_pub = self._tf_publisher() if cfg.tf_from_state else None
+        self._tf_refused = 0  # states that did not decode: no /tf (received - written)
 
         for name, msgtype in topics.TOPIC_TYPES.items():
             if self._regex.search(name) and name not in topics.REQUEST_TOPICS:
@@ -370,6 +371,14 @@ class RecorderNode(GuardedNode):
         tally.received += 1
         try:
             data = tf.tf_from_state_cdr(state)
+        except quad_bag.BagError as exc:  # recorded as it came; it has no pose to derive
+            self._tf_refused += 1
+            if self._tf_refused == 1 or self._tf_refused % 100 == 0:
+                self.get_logger().warning(
+                    f"{tf.TF_TOPIC}: {self._tf_refused} state(s) without a transform: {exc}"
+                )
+            return
+        try:
             if not self._bag.has_topic(tf.TF_TOPIC):
                 self._bag.add_topic(
                     tf.TF_TOPIC,
@@ -382,9 +391,9 @@ class RecorderNode(GuardedNode):
             tally.written += 1
             if self._tf_pub is not None:
                 self._tf_pub.publish(data)
-        except Exception as exc:  # a bad state loses its /tf, never the recording
+        except Exception as exc:  # never let /tf stop the recording
             self._write_errors += 1
-            self.get_logger().error(f"{tf.TF_TOPIC}: not derived from a state: {exc}")
+            self.get_logger().error(f"{tf.TF_TOPIC}: message not written: {exc}")
 
     def _flush(self) -> None:
         if self._dirty and not self._bag.closed:
