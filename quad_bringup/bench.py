@@ -1,4 +1,4 @@
-"""``quad bench {sim,control,plan,run,inprocess,foxglove}``: dispatch to each package's benchmark."""
+"""``quad bench NAME``: dispatch to each package's benchmark (names in BENCHES)."""
 
 from __future__ import annotations
 
