@@ -36,10 +36,11 @@ from quad_msgs_py.types import ReferenceTrajectory, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.flatness import reference_from_flat
 from quad_sim.core import Simulation, load_sim_config
+from tests.tiers import examples
 
 VEHICLE = load_vehicle()
 PROFILE = load_profile("tuned")
-EXAMPLES = 60
+EXAMPLES = examples(60)
 
 
 @functools.cache

@@ -39,9 +39,10 @@ from quad_msgs_py.errors import QuadError
 from quad_msgs_py.guard import InputError
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
+from tests.tiers import examples
 
 REFUSALS = (ValueError, QuadError)
-EXAMPLES = 600
+EXAMPLES = examples(600)
 
 # Floats as hostile publishers send them: normal, huge, tiny, NaN, +-inf.
 wild = st.one_of(

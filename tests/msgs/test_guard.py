@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.guard import ERROR, REJECTED, CallbackGuard, Incident, InputError, incident_event
+from tests.tiers import examples
 
 
 class ShutdownError(Exception):
@@ -42,7 +43,7 @@ class Clock:
         return self.t
 
 
-@settings(max_examples=600, deadline=None)
+@settings(max_examples=examples(600), deadline=None)
 @given(
     raised=st.lists(
         st.one_of(st.none(), st.sampled_from(REFUSALS), st.sampled_from(BUGS)), max_size=40

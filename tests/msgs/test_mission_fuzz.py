@@ -25,9 +25,12 @@ from quad_msgs_py.mission import (
     load_catalog,
     parse_mission,
 )
+from tests.tiers import examples
 
 CATALOG = load_catalog()
-FUZZ = settings(max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FUZZ = settings(
+    max_examples=examples(500), deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
 
 
 def _outcome(text: str | bytes) -> MissionSpec | MissionError:

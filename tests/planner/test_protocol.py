@@ -22,10 +22,11 @@ from quad_planner.protocol import (
     holding,
     judge_arrival,
 )
+from tests.tiers import examples
 
 DELAY_S = 0.1
 NEAR_M = 0.3
-EXAMPLES = 200
+EXAMPLES = examples(200)
 
 
 def _start(state: VehicleState, plan: FlatPlan | None = None) -> PlanStart:

@@ -27,10 +27,11 @@ from quad_sim.lockstep import (
     WaitLog,
     integrate_tick,
 )
+from tests.tiers import examples
 
 HOVER = np.full(4, 400.0)
 VERTICAL = parse_mission("vertical", load_catalog())
-EXAMPLES = 200
+EXAMPLES = examples(200)
 
 
 def _cmd(stamp_s: float, speeds: np.ndarray = HOVER) -> ActuatorCommand:
