@@ -153,6 +153,32 @@ def coefficient_preconditioner(basis: str, order: int, scaling: str) -> FloatArr
     return np.asarray(np.linalg.inv(r), dtype=float)
 
 
+def _orthonormal_free_map(
+    basis: str, order: int, maps: list[tuple[FloatArray, FloatArray]]
+) -> FloatArray:
+    """``W`` with ``z = W y``: free directions whose outputs are orthonormal on the horizon.
+
+    SLSQP has no internal scaling (IPOPT scales its problem and regularises its steps), and
+    with the ``diagonal`` coefficient scaling it stalled on the well with the Laguerre and
+    Taylor bases and found a poor optimum with the polynomial one (issue 14). In ``y`` every
+    basis is the same well-conditioned problem: per output, the free part of the flat output
+    sampled on the horizon is ``Q y`` with ``Q`` orthonormal (QR of ``B F``).
+    """
+    tau = np.linspace(0.0, 1.0, 4 * (order + 1) + 1)
+    mat = basis_derivs(basis, order, tau, 1)[0]
+    blocks = []
+    for _, f_mat in maps:
+        _, r = np.linalg.qr(mat @ f_mat / math.sqrt(tau.size))
+        blocks.append(np.linalg.inv(r))
+    n = sum(b.shape[0] for b in blocks)
+    out = np.zeros((n, n))
+    at = 0
+    for b in blocks:
+        out[at : at + b.shape[0], at : at + b.shape[0]] = b
+        at += b.shape[0]
+    return out
+
+
 def _boundary_rows(basis: str, order: int, end_at_rest: bool) -> tuple[FloatArray, FloatArray]:
     """Boundary rows on scaled time for position (per axis) and for yaw.
 
@@ -220,6 +246,7 @@ class TrajectoryNlp:
             self._maps.append((precond @ np.linalg.pinv(cp), precond @ null))
         self.n_free = [f.shape[1] for _, f in self._maps]
         self.n_x = int(sum(self.n_free))
+        self._slsqp_map = _orthonormal_free_map(key.basis, key.order, self._maps)
 
         # Parameters: T, goal (3), goal yaw, smoothing (2), start (12 + 2), obstacles.
         n_obst = 4 * key.n_spheres + 3 * key.n_cylinders + 4 * key.n_shafts
@@ -453,19 +480,23 @@ class TrajectoryNlp:
     ) -> tuple[FloatArray, bool, str, int, float, float]:
         lo = np.isfinite(lbg)
         hi = np.isfinite(ubg)
-        cache: dict[str, Any] = {"x": None}
+        cache: dict[str, Any] = {"y": None}
+        w_map = self._slsqp_map  # SLSQP works on y with x = x0 + W y (_orthonormal_free_map)
 
-        def g_and_jac(x: FloatArray) -> tuple[FloatArray, FloatArray]:
-            if cache["x"] is None or not np.array_equal(cache["x"], x):
-                gv, jv = self._g(x, p)
-                cache["x"] = x.copy()
+        def to_x(y: FloatArray) -> FloatArray:
+            return np.asarray(x0 + w_map @ y, dtype=float)
+
+        def g_and_jac(y: FloatArray) -> tuple[FloatArray, FloatArray]:
+            if cache["y"] is None or not np.array_equal(cache["y"], y):
+                gv, jv = self._g(to_x(y), p)
+                cache["y"] = y.copy()
                 cache["g"] = np.asarray(gv, dtype=float).reshape(-1)
-                cache["j"] = np.asarray(ca.densify(jv), dtype=float)
+                cache["j"] = np.asarray(ca.densify(jv), dtype=float) @ w_map
             return cache["g"], cache["j"]
 
-        def fun(x: FloatArray) -> tuple[float, FloatArray]:
-            fv, gv = self._f(x, p)
-            return float(fv), np.asarray(gv, dtype=float).reshape(-1)
+        def fun(y: FloatArray) -> tuple[float, FloatArray]:
+            fv, gv = self._f(to_x(y), p)
+            return float(fv), w_map.T @ np.asarray(gv, dtype=float).reshape(-1)
 
         def c_in(x: FloatArray) -> FloatArray:
             gv = g_and_jac(x)[0]
@@ -485,7 +516,7 @@ class TrajectoryNlp:
 
         res = optimize.minimize(
             fun,
-            x0,
+            np.zeros(self.n_x),
             jac=True,
             method="SLSQP",
             constraints=[{"type": "ineq", "fun": c_in, "jac": c_in_jac}],
@@ -493,9 +524,10 @@ class TrajectoryNlp:
             callback=deadline if math.isfinite(max_time_s) else None,
         )
         elapsed = time.perf_counter() - started
+        x_out = to_x(np.asarray(res.x, dtype=float))
         if timed_out["flag"]:
             return (
-                np.asarray(res.x, dtype=float),
+                x_out,
                 False,
                 f"Maximum_Time_Exceeded ({max_time_s:.3g} s)",
                 int(res.nit),
@@ -503,7 +535,7 @@ class TrajectoryNlp:
                 float(res.fun),
             )
         return (
-            np.asarray(res.x, dtype=float),
+            x_out,
             bool(res.success),
             str(res.message),
             int(res.nit),
@@ -519,6 +551,15 @@ def ipopt_options(max_iterations: int, max_cpu_time_s: float, tol: float) -> dic
     hundreds of log-barrier terms of the path constraints: with IPOPT's default 0.1 the
     barrier problem first pushed every path far from every constraint (up to the geofence),
     and with 1e-3 the paths wandered round the sphere for a hundred iterations.
+
+    The multipliers start at zero (``constr_mult_init_max = 0``; the slacks' bound
+    multipliers at ``mu / slack``, ``mu-based``): IPOPT's default least-squares estimate put
+    large multipliers on the obstacle and tilt constraints, whose curvature (a keep-out
+    constraint is concave) made the first Lagrangian Hessian strongly indefinite; IPOPT then
+    regularised it with ``delta ~ 100`` and crept for ten iterations while the
+    regularisation decayed. From zero multipliers the first Hessian is the (convex) cost's.
+    Measured (``quad bench plan``, issue 14): Chebyshev well 26 -> 11 iterations, obstacle
+    27 -> 12, polynomial and Taylor obstacle 26 -> 14, every basis now within Table 1.
     """
     return {
         "ipopt.print_level": 0,
@@ -528,4 +569,6 @@ def ipopt_options(max_iterations: int, max_cpu_time_s: float, tol: float) -> dic
         "ipopt.tol": tol,
         "ipopt.acceptable_tol": math.sqrt(tol),
         "ipopt.mu_init": 1e-5,
+        "ipopt.constr_mult_init_max": 0.0,
+        "ipopt.bound_mult_init_method": "mu-based",
     }
