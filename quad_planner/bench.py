@@ -19,6 +19,7 @@ import json
 import math
 import statistics
 import sys
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -27,6 +28,7 @@ from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.nlp import SCALINGS
 from quad_planner.planner import BACKENDS, Planner, load_planner_config
+from quad_planner.reference import load_best_known
 from quad_planner.robustness import Summary, generate, summarise
 from quad_planner.robustness import run as run_requests
 
@@ -56,6 +58,7 @@ def run(
         config = config.with_changes(coefficient_scaling=scaling)
     planner = Planner(vehicle, config)
     catalog = load_catalog()
+    best_known = load_best_known()
     rows: list[dict[str, Any]] = []
     for backend in backends:
         for basis in bases:
@@ -64,7 +67,9 @@ def run(
                     f", order: {order}}}" if order else "}"
                 )
                 spec = parse_mission(request, catalog, clearance_m=vehicle.collision_radius_m)
+                wall0 = time.perf_counter()
                 first = planner.plan(spec, VehicleState.hover(), 0.0, backend)
+                first_wall = time.perf_counter() - wall0
                 times = []
                 result = first
                 for _ in range(max(repeats, 1)):
@@ -80,12 +85,16 @@ def run(
                         "iterations": result.iterations,
                         "solve_time_s": statistics.median(times),
                         "first_solve_time_s": first.solve_time_s,
+                        # the first plan of a structure: building it (CasADi, IPOPT) + solving
+                        "first_plan_wall_s": first_wall,
                         "ok": result.ok,
                         "status": "ok" if result.ok else "failed",
                         "reason": result.reason,
                         "cost": result.cost,
                         "cost_bound": result.cost_bound,
                         "cost_ratio": result.cost_ratio,
+                        "best_known": best_known.get(name, math.nan),
+                        "cost_best_known": result.cost / best_known.get(name, math.nan),
                         "refinements": result.refinements,
                     }
                 )
@@ -99,14 +108,16 @@ def _fmt(value: float, spec: str) -> str:
 def table(rows: list[dict[str, Any]]) -> str:
     lines = [
         f"{'backend':7s} {'basis':10s} {'mission':8s} {'M':>2s} {'paper':>5s} {'iter':>4s} "
-        f"{'median ms':>9s} {'status':6s} {'cost m/s':>8s} {'cost/bound':>10s}"
+        f"{'median ms':>9s} {'first ms':>8s} {'status':6s} {'cost m/s':>8s} {'cost/bound':>10s} "
+        f"{'cost/best':>9s}"
     ]
     for r in rows:
         lines.append(
             f"{r['backend']:7s} {r['basis']:10s} {r['mission']:8s} {r['order']:2d} "
             f"{r['paper_iterations']:5d} {r['iterations']:4d} "
-            f"{_fmt(r['solve_time_s'] * 1e3, '9.1f')} {r['status']:6s} "
-            f"{_fmt(r['cost'], '8.4f')} {_fmt(r['cost_ratio'], '10.4f')}"
+            f"{_fmt(r['solve_time_s'] * 1e3, '9.1f')} {_fmt(r['first_plan_wall_s'] * 1e3, '8.0f')} "
+            f"{r['status']:6s} {_fmt(r['cost'], '8.4f')} {_fmt(r['cost_ratio'], '10.4f')} "
+            f"{_fmt(r['cost_best_known'], '9.4f')}"
         )
     return "\n".join(lines)
 
@@ -206,7 +217,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     for backend in dict.fromkeys(r["backend"] for r in rows):
         print()
         print(side_by_side(rows, backend))
-    print("\n(timings are wall-clock medians on this machine, after one warm-up solve)")
+    print(
+        "\n(timings are wall-clock medians on this machine, after one warm-up solve; first ms:"
+        " the first plan of each structure, building it included; cost/best: against the"
+        " best-known optimum of config/best_known.yaml)"
+    )
     return 0
 
 

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -214,6 +215,40 @@ def _smooth_abs_under(u: ca.SX, width: float, depth: float = ROUNDING_DEPTH) -> 
     return ca.if_else(ca.fabs(u) < width, inner, ca.fabs(u))
 
 
+class _StopCallback(ca.Callback):
+    """IPOPT's intermediate callback: stops the solve when ``should_stop()`` turns true.
+
+    A new mission preempts a running solve this way (the planner node), within one
+    iteration (a few milliseconds) instead of after the whole solve.
+    """
+
+    def __init__(self, n_x: int, n_g: int, n_p: int) -> None:
+        ca.Callback.__init__(self)
+        self._sizes = {"x": n_x, "lam_x": n_x, "g": n_g, "lam_g": n_g, "lam_p": n_p, "f": 1}
+        self.should_stop: Callable[[], bool] | None = None
+        self.construct("planner_stop", {})
+
+    def get_n_in(self) -> int:
+        return int(ca.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return str(ca.nlpsol_out(i))
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        size = self._sizes.get(str(ca.nlpsol_out(i)), 0)
+        return ca.Sparsity.dense(size) if size else ca.Sparsity(0, 0)
+
+    def eval(self, arg: Sequence[ca.DM]) -> list[int]:
+        stop = self.should_stop
+        return [1 if stop is not None and stop() else 0]
+
+
 class TrajectoryNlp:
     """One CasADi problem structure (built once) with IPOPT and SLSQP solvers."""
 
@@ -348,7 +383,13 @@ class TrajectoryNlp:
         objective = cost + smooth_scale * ca.dot(w_q, ca.sum2(jerk_tau**2)) + energy_scale * energy
 
         nlp = {"x": x, "p": par, "f": objective, "g": g}
-        self._ipopt = ca.nlpsol("planner", "ipopt", nlp, {"print_time": False, **ipopt_options})
+        self._stop = _StopCallback(self.n_x, self.n_g, self.n_params)
+        self._ipopt = ca.nlpsol(
+            "planner",
+            "ipopt",
+            nlp,
+            {"print_time": False, "iteration_callback": self._stop, **ipopt_options},
+        )
         self._f = ca.Function("f", [x, par], [objective, ca.gradient(objective, x)])
         self._g = ca.Function("g", [x, par], [g, ca.jacobian(g, x)])
 
@@ -427,21 +468,27 @@ class TrajectoryNlp:
         guess: FloatArray,
         backend: str,
         max_time_s: float | None = None,
+        should_stop: Callable[[], bool] | None = None,
     ) -> NlpSolution:
         """Solve from ``guess`` (M+1, 4 coefficients) with ``ipopt`` or ``slsqp``.
 
         ``max_time_s`` tightens SLSQP's wall-clock limit for this solve (IPOPT's CPU-time
-        limit is fixed when the problem is built).
+        limit is fixed when the problem is built). ``should_stop`` is polled once per
+        iteration by either solver; when it returns true the solve stops, unsuccessful.
         """
         p = self._params(req)
         x0 = self._to_x(guess, p)
         lbg, ubg = self._bounds(req)
         if backend == "ipopt":
-            x, success, status, iterations, elapsed, fval = self._solve_ipopt(x0, p, lbg, ubg)
+            self._stop.should_stop = should_stop
+            try:
+                x, success, status, iterations, elapsed, fval = self._solve_ipopt(x0, p, lbg, ubg)
+            finally:
+                self._stop.should_stop = None
         elif backend == "slsqp":
             limit = self._slsqp_max_time_s if max_time_s is None else max_time_s
             x, success, status, iterations, elapsed, fval = self._solve_slsqp(
-                x0, p, lbg, ubg, min(limit, self._slsqp_max_time_s)
+                x0, p, lbg, ubg, min(limit, self._slsqp_max_time_s), should_stop=should_stop
             )
         else:
             raise ValueError(f"backend: expected 'ipopt' or 'slsqp', got {backend!r}")
@@ -477,6 +524,8 @@ class TrajectoryNlp:
         lbg: FloatArray,
         ubg: FloatArray,
         max_time_s: float = math.inf,
+        *,
+        should_stop: Callable[[], bool] | None = None,
     ) -> tuple[FloatArray, bool, str, int, float, float]:
         lo = np.isfinite(lbg)
         hi = np.isfinite(ubg)
@@ -507,9 +556,12 @@ class TrajectoryNlp:
             return np.vstack([jv[lo], -jv[hi]])
 
         started = time.perf_counter()
-        timed_out = {"flag": False}
+        timed_out = {"flag": False, "stopped": False}
 
         def deadline(intermediate_result: Any) -> None:
+            if should_stop is not None and should_stop():
+                timed_out["stopped"] = True
+                raise StopIteration
             if time.perf_counter() - started > max_time_s:
                 timed_out["flag"] = True
                 raise StopIteration
@@ -521,10 +573,12 @@ class TrajectoryNlp:
             method="SLSQP",
             constraints=[{"type": "ineq", "fun": c_in, "jac": c_in_jac}],
             options=dict(self._slsqp_options),
-            callback=deadline if math.isfinite(max_time_s) else None,
+            callback=deadline if math.isfinite(max_time_s) or should_stop is not None else None,
         )
         elapsed = time.perf_counter() - started
         x_out = to_x(np.asarray(res.x, dtype=float))
+        if timed_out["stopped"]:
+            return x_out, False, "User_Requested_Stop", int(res.nit), elapsed, float(res.fun)
         if timed_out["flag"]:
             return (
                 x_out,

@@ -27,6 +27,7 @@ import contextlib
 import ctypes
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -146,7 +147,7 @@ class FlatPlan:
 class Attempt:
     """One solve of the fallback chain (see :meth:`Planner.plan`), for the status event."""
 
-    name: str  # primary | regularised | energy | warm_start | other_backend
+    name: str  # primary | previous_plan | regularised | energy | warm_start | other_backend
     backend: str
     status: str
     iterations: int
@@ -268,6 +269,42 @@ def _fit_guess(  # noqa: PLR0917
         path = path + h[:, None] * (horizon**j * start.pos_derivs[j])[None, :]
     blend = np.polynomial.polynomial.polyval(tau, START_BLEND[0])
     yaw = yaw + blend * horizon * float(start.yaw_derivs[1])
+    return _fit_target(key, tau, path, yaw, start, waypoints[-1], goal_yaw, horizon)
+
+
+def _warm_guess(  # noqa: PLR0917
+    key: NlpKey,
+    previous: FlatPlan,
+    start_stamp_s: float,
+    origin: FloatArray,
+    start: StartFlat,
+    goal_yaw: float,
+    horizon: float,
+) -> FloatArray:
+    """Coefficients (M+1, 4) closest to a previous plan over the new horizon (warm start).
+
+    The previous plan (any basis, order or horizon) is sampled from ``start_stamp_s`` over
+    the new horizon (holding its end point beyond its own), moved to the start-relative
+    frame and fitted like :func:`_fit_guess`, under the new boundary conditions.
+    """
+    tau = np.linspace(0.0, 1.0, 401)
+    out = previous.derivs(start_stamp_s - previous.start_stamp_s + tau * horizon, 1)[0]
+    path = out[:, :3] - origin[None, :]
+    return _fit_target(key, tau, path, out[:, 3], start, path[-1], goal_yaw, horizon)
+
+
+def _fit_target(  # noqa: PLR0917
+    key: NlpKey,
+    tau: FloatArray,
+    path: FloatArray,
+    yaw: FloatArray,
+    start: StartFlat,
+    end_pos: FloatArray,
+    goal_yaw: float,
+    horizon: float,
+) -> FloatArray:
+    """Least-squares fit of a target path (N, 3) and yaw (N,) at ``tau`` under the boundary
+    conditions (start derivatives, end at ``end_pos`` and ``goal_yaw``, at rest)."""
     mats = bases.basis_derivs(key.basis, key.order, tau, 1)[0]
     b0 = bases.basis_derivs(key.basis, key.order, [0.0], 4)[:, 0, :]
     b1 = bases.basis_derivs(key.basis, key.order, [1.0], 4)[:, 0, :]
@@ -280,7 +317,7 @@ def _fit_guess(  # noqa: PLR0917
                 rows.append(b0[j] / horizon**j)
                 vals.append(float(start.pos_derivs[j, axis]))
             rows.append(b1[0])
-            vals.append(float(waypoints[-1, axis]))
+            vals.append(float(end_pos[axis]))
             target = path[:, axis]
             rest = range(1, 4)
         else:
@@ -412,6 +449,10 @@ class _Problem:
     limits: CheckLimits
     l_ref: float
     t_check: FloatArray
+    cancel: Callable[[], bool] | None = None
+
+    def cancelled(self) -> bool:
+        return self.cancel is not None and self.cancel()
 
 
 @dataclass(frozen=True)
@@ -498,12 +539,20 @@ class Planner:
         *,
         start_flat: StartFlat | None = None,
         start_thrust_mps2: float | None = None,
+        warm_start: FlatPlan | None = None,
+        cancel: Callable[[], bool] | None = None,
     ) -> PlanResult:
         """Plan ``mission`` from ``start`` (the state at ``start_stamp_s``).
 
         ``start_flat`` (e.g. :meth:`FlatPlan.start_at` of the active plan) overrides the
         flat image of ``start``; otherwise ``start_thrust_mps2`` (default: the thrust that
         holds altitude) completes the 12-state into acceleration and jerk.
+
+        ``warm_start``: a previous plan (e.g. the active one when replanning) whose
+        remaining path, fitted to this mission's basis, is the first solve's initial guess
+        instead of the polyline (:func:`_warm_guess`); the fallbacks still start from the
+        polyline. ``cancel`` is polled once per solver iteration and between solves: when it
+        returns true the plan stops and comes back failed, ``preempted`` (a newer mission).
         """
         cfg = self.config
         basis = mission.basis
@@ -594,15 +643,21 @@ class Planner:
             ),
             l_ref=max(float(np.linalg.norm(goal)), 1.0),
             t_check=np.linspace(0.0, horizon, max(math.ceil(horizon / cfg.check_dt_s), 1) + 1),
+            cancel=cancel,
         )
         guess = _fit_guess(
             key, waypoints, start_rel, mission.goal_yaw_rad, horizon, cfg.guess_fillet_m
         )
+        first_guess = guess
+        if warm_start is not None:
+            first_guess = _warm_guess(
+                key, warm_start, start_stamp_s, origin, start_rel, mission.goal_yaw_rad, horizon
+            )
         wall0 = time.perf_counter()
-        primary = self._solve_refined(problem, guess, backend, cfg.smoothness_weight)
-        outcomes = [("primary", backend, primary)]
+        primary = self._solve_refined(problem, first_guess, backend, cfg.smoothness_weight)
+        outcomes = [("primary" if warm_start is None else "previous_plan", backend, primary)]
         chosen = outcomes[0]
-        if not primary.ok:
+        if not primary.ok and not problem.cancelled():
             chosen = self._fallbacks(problem, guess, backend, outcomes, wall0)
         name, used_backend, outcome = chosen
         solution, report = outcome.solution, outcome.report
@@ -631,6 +686,8 @@ class Planner:
         )
         if outcome.ok:
             return replace(result, ok=True, trajectory=self.sample(plan, mission.name))
+        if problem.cancelled():
+            return replace(result, reason="preempted: a newer request replaced it while solving")
         tried = (
             " (fallbacks: " + "; ".join(a.describe() for a in attempts[1:]) + ")"
             if len(attempts) > 1
@@ -680,7 +737,7 @@ class Planner:
         cfg = self.config
 
         def time_left() -> bool:
-            return time.perf_counter() - wall0 < cfg.fallback_budget_s
+            return time.perf_counter() - wall0 < cfg.fallback_budget_s and not problem.cancelled()
 
         chosen = outcomes[0]
         if cfg.fallback_budget_s <= 0.0:
@@ -693,7 +750,7 @@ class Planner:
             # the first relaxation always runs (it is cheap: 6-30 iterations where the first
             # solve crawled for 300), so a first solve slowed by a loaded machine still has
             # a fallback; the others only within the budget
-            if chosen[2].ok or (k > 0 and not time_left()):
+            if chosen[2].ok or problem.cancelled() or (k > 0 and not time_left()):
                 break
             relaxed = self._solve_refined(problem, guess, backend, smoothness, energy)
             outcomes.append((name, backend, relaxed))
@@ -772,7 +829,7 @@ class Planner:
                 energy_scale=energy / (2.0 * horizon * problem.l_ref),
             )
             left = None if deadline is None else max(deadline - time.perf_counter(), 0.0)
-            solution = problem.nlp.solve(req, guess, backend, left)
+            solution = problem.nlp.solve(req, guess, backend, left, problem.cancel)
             total_time += solution.solve_time_s
             total_iter += solution.iterations
             derivs = bases.evaluate(
@@ -795,7 +852,7 @@ class Planner:
                 limits=problem.limits,
                 cost_weights=cfg.cost_weights,
             )
-            if report.ok or not solution.success:
+            if report.ok or not solution.success or problem.cancelled():
                 break
             if deadline is not None and time.perf_counter() > deadline:
                 break
