@@ -7,7 +7,9 @@ for the sim and the recorder) and status events on ``/quad/status``. Every reque
 answered exactly once, ``accepted`` or ``rejected``, naming it by text and digest
 (:mod:`quad_msgs_py.requests`). Planning runs in a worker thread so the node's other callbacks
 (state, reached detection) keep running; one plan at a time, and a mission that arrives while
-planning replaces any queued one. A rejected or failed request leaves the current plan in force.
+planning replaces any queued one and preempts the running solve (the solver polls a flag once
+per iteration; the preempted request is answered ``failed``, preempted). A rejected or failed
+request leaves the current plan in force.
 
 Start of a plan: ``start_stamp_s`` = stamp of the latest state + ``start_delay_s``. With an
 active plan that the vehicle tracks within ``replan_from_reference_m``, the new plan starts
@@ -94,6 +96,9 @@ class PlannerNode(GuardedNode):
         self._active: tuple[MissionSpec, FlatPlan, ReferenceTrajectory] | None = None
         self._outcome_sent = True
         self._stop = False
+        # set by a newer mission (and by stopping): the running solve gives up at its next
+        # iteration (Planner.plan's cancel)
+        self._preempt = threading.Event()
 
         self.traj_pub = self.create_publisher(
             MultiDOFJointTrajectory, topics.TRAJECTORY, convert.QOS_LATCHED
@@ -161,6 +166,7 @@ class PlannerNode(GuardedNode):
         )
         with self._wake:
             self._queued = spec
+            self._preempt.set()
             self._wake.notify()
 
     def _on_state(self, msg: Odometry) -> None:
@@ -217,6 +223,7 @@ class PlannerNode(GuardedNode):
                 if self._stop:
                     return
                 spec, self._queued = self._queued, None
+                self._preempt.clear()
                 # a mission can arrive before the first state: wait for one, briefly
                 deadline = time.monotonic() + STATE_WAIT_S
                 while self._state is None and not self._stop and time.monotonic() < deadline:
@@ -273,7 +280,12 @@ class PlannerNode(GuardedNode):
             )
         wall0 = time.perf_counter()
         result: PlanResult = self.planner.plan(
-            spec, state, start_stamp, self.backend, start_flat=start_flat
+            spec,
+            state,
+            start_stamp,
+            self.backend,
+            start_flat=start_flat,
+            cancel=self._preempt.is_set,
         )
         if self._stop:  # stopped while solving: the node is going away
             return
@@ -353,6 +365,7 @@ class PlannerNode(GuardedNode):
     def destroy_node(self) -> None:
         with self._wake:
             self._stop = True
+            self._preempt.set()
             self._wake.notify()
         # a plan under way finishes (it publishes nothing once stopped); an endless one is
         # left to the process exit (quad_msgs_py.node.run_node)

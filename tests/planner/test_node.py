@@ -151,6 +151,33 @@ def test_infeasible_request_fails_with_a_reason(ros_context: Any) -> None:
         harness.destroy_node()
 
 
+@pytest.mark.slow
+def test_a_new_mission_preempts_a_running_solve(ros_context: Any) -> None:
+    """5 m up in 1.5 s has no plan (the solver runs to its iteration limits, seconds); a
+    mission sent meanwhile stops it at the next iteration and is planned."""
+    planner = PlannerNode(context=ros_context)
+    harness = Harness(context=ros_context)
+    executor = MultiThreadedExecutor(num_threads=3, context=ros_context)
+    executor.add_node(planner)
+    executor.add_node(harness)
+    try:
+        assert _spin_until(executor, lambda: harness.mission_pub.get_subscription_count() > 0, 10)
+        harness.state_pub.publish(convert.state_to_msg(VehicleState.hover()))
+        harness.mission_pub.publish(convert.mission_to_msg("{name: vertical, horizon: 1.5}"))
+        assert _spin_until(executor, lambda: "accepted" in harness.kinds(), 10), harness.events
+        _spin_until(executor, lambda: False, 0.3)
+        harness.mission_pub.publish(convert.mission_to_msg("{name: vertical}"))
+        assert _spin_until(executor, lambda: "planned" in harness.kinds(), 60), harness.events
+        failed = [e for e in harness.events if e["event"] == "failed"]
+        assert len(failed) == 1 and failed[0]["reason"].startswith("preempted"), harness.events
+        assert harness.kinds().index("failed") < harness.kinds().index("planned")
+        assert len(harness.trajectories) == 1
+    finally:
+        executor.shutdown()
+        planner.destroy_node()
+        harness.destroy_node()
+
+
 def test_each_request_is_answered_once_naming_it_and_accepted_ones_are_latched(
     ros_context: Any,
 ) -> None:

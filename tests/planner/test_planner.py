@@ -87,6 +87,7 @@ def test_every_basis_plans_every_paper_mission_with_ipopt(
     assert result.trajectory is not None and result.trajectory.start_stamp_s == 0.1
     assert result.solver_status == "Solve_Succeeded"
     assert result.cost_ratio < 1.06
+    assert result.iterations <= PAPER_TABLE_1[basis][name]  # Table 1: fmincon's count
 
 
 @pytest.mark.parametrize("name", PAPER_MISSIONS)
@@ -287,6 +288,62 @@ def test_slsqp_backend_with_chebyshev(
     _assert_good(result, spec, planner)
     assert result.backend == "slsqp"
     assert result.cost_ratio < 1.06
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("basis", ("polynomial", "laguerre", "taylor"))
+def test_slsqp_plans_the_well_with_every_basis_at_ipopts_cost(
+    planner: Planner, catalog: MissionCatalog, vehicle: VehicleParams, basis: str
+) -> None:
+    """The well, where SLSQP on the diagonally scaled coefficients failed (Laguerre,
+    Taylor) or stopped at 1.7 times the bound (polynomial): on orthonormal free directions
+    it reaches IPOPT's optimum."""
+    spec = _mission(f"{{name: well, basis: {basis}}}", catalog, vehicle)
+    result = planner.plan(spec, VehicleState.hover(), 0.0, backend="slsqp")
+    _assert_good(result, spec, planner)
+    assert result.backend == "slsqp" and result.attempt == "primary"
+    reference = planner.plan(spec, VehicleState.hover(), 0.0, backend="ipopt")
+    assert abs(result.cost - reference.cost) <= 0.01 * reference.cost
+
+
+def test_a_cancelled_plan_stops_within_an_iteration(
+    planner: Planner, catalog: MissionCatalog, vehicle: VehicleParams
+) -> None:
+    """``cancel`` is polled once per solver iteration: the plan stops there, failed, and
+    runs no fallback."""
+    spec = _mission("obstacle", catalog, vehicle)
+    polls: list[int] = []
+
+    def cancel() -> bool:
+        polls.append(1)
+        return len(polls) > 3
+
+    for backend in ("ipopt", "slsqp"):
+        polls.clear()
+        result = planner.plan(spec, VehicleState.hover(), 0.0, backend, cancel=cancel)
+        assert not result.ok and result.trajectory is None
+        assert result.reason is not None and result.reason.startswith("preempted"), result.reason
+        assert len(result.attempts) == 1 and result.iterations <= 4
+    result = planner.plan(spec, VehicleState.hover(), 0.0, cancel=lambda: False)
+    assert result.ok, result.reason
+
+
+def test_warm_start_from_the_active_plan_when_replanning(
+    planner: Planner, catalog: MissionCatalog, vehicle: VehicleParams
+) -> None:
+    """Replanning the obstacle mission 5 s in, from the active plan's reference: started
+    from that plan the solve reaches the same optimum in fewer iterations."""
+    spec = _mission("obstacle", catalog, vehicle)
+    active = planner.plan(spec, VehicleState.hover(), 0.0)
+    assert active.ok and active.plan is not None
+    again = _mission("{name: obstacle, horizon: 10}", catalog, vehicle)
+    start = active.plan.start_at(5.0)
+    cold = planner.plan(again, VehicleState.hover(), 5.0, start_flat=start)
+    warm = planner.plan(again, VehicleState.hover(), 5.0, start_flat=start, warm_start=active.plan)
+    _assert_good(warm, again, planner)
+    assert cold.ok and warm.attempt == "previous_plan"
+    assert warm.cost == pytest.approx(cold.cost, rel=1e-3)
+    assert warm.iterations < cold.iterations
 
 
 def test_reference_is_the_flatness_image_of_the_plan(
