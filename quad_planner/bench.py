@@ -26,6 +26,7 @@ from typing import Any
 from quad_msgs_py.mission import BASES, load_catalog, parse_mission
 from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import load_vehicle
+from quad_planner.infeasible import summary_text, time_to_fail
 from quad_planner.nlp import SCALINGS
 from quad_planner.planner import BACKENDS, Planner, load_planner_config
 from quad_planner.reference import load_best_known
@@ -184,7 +185,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="plan N seeded random requests of known outcome instead of Table 1",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of --robustness (0)")
+    parser.add_argument(
+        "--infeasible",
+        action="store_true",
+        help="time the failed answer to requests that pass the pre-checks but have no plan",
+    )
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    if args.infeasible:
+        timings = time_to_fail(Planner(load_vehicle(), load_planner_config()))
+        if args.json:
+            print(json.dumps([dataclasses.asdict(t) for t in timings], indent=2))
+        else:
+            print(summary_text(timings))
+        return 0 if all(t.failed for t in timings) else 1
     if args.robustness is not None:
         if args.robustness < 1:
             parser.error(f"--robustness: expected at least 1 request, got {args.robustness}")
