@@ -2,9 +2,9 @@
 
 Two kinds, each infeasible for a reason the pre-checks do not see:
 
-* ``vertical`` in 1.45-1.8 s: above the bang-bang minimum of the thrust band (1.40 s, the
+* ``vertical`` in 1.42-1.7 s: above the bang-bang minimum of the thrust band (1.40 s, the
   pre-check), but no degree-12 plan from hover to hover with zero jerk at both ends meets
-  the thrust band in so little time (the planner finds one from 1.9 s);
+  the thrust band in so little time (the planner finds one at 1.8 s);
 * a goal inside a ring of eight columns that overlap once inflated by the vehicle radius:
   no path at all reaches it (columns are infinite), yet the goal itself is clear and every
   single column's geodesic is short, so the path-length bound and the horizon pass.
@@ -48,7 +48,7 @@ def ring_request(centre_xy: tuple[float, float], goal_z_m: float, horizon_s: flo
 
 
 INFEASIBLE_REQUESTS: tuple[str, ...] = (
-    *(f"{{name: vertical, horizon: {h}}}" for h in (1.45, 1.5, 1.6, 1.7, 1.8)),
+    *(f"{{name: vertical, horizon: {h}}}" for h in (1.42, 1.45, 1.5, 1.6, 1.7)),
     ring_request((5.0, 0.0), 1.0, 10.0),
     ring_request((5.0, 0.0), 0.0, 20.0),
     ring_request((-4.0, 3.0), 2.0, 12.0),
