@@ -19,14 +19,17 @@ import json
 import math
 import statistics
 import sys
+import time
 from collections.abc import Sequence
 from typing import Any
 
 from quad_msgs_py.mission import BASES, load_catalog, parse_mission
 from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import load_vehicle
+from quad_planner.infeasible import summary_text, time_to_fail
 from quad_planner.nlp import SCALINGS
 from quad_planner.planner import BACKENDS, Planner, load_planner_config
+from quad_planner.reference import load_best_known
 from quad_planner.robustness import Summary, generate, summarise
 from quad_planner.robustness import run as run_requests
 
@@ -56,6 +59,7 @@ def run(
         config = config.with_changes(coefficient_scaling=scaling)
     planner = Planner(vehicle, config)
     catalog = load_catalog()
+    best_known = load_best_known()
     rows: list[dict[str, Any]] = []
     for backend in backends:
         for basis in bases:
@@ -64,7 +68,9 @@ def run(
                     f", order: {order}}}" if order else "}"
                 )
                 spec = parse_mission(request, catalog, clearance_m=vehicle.collision_radius_m)
+                wall0 = time.perf_counter()
                 first = planner.plan(spec, VehicleState.hover(), 0.0, backend)
+                first_wall = time.perf_counter() - wall0
                 times = []
                 result = first
                 for _ in range(max(repeats, 1)):
@@ -80,12 +86,16 @@ def run(
                         "iterations": result.iterations,
                         "solve_time_s": statistics.median(times),
                         "first_solve_time_s": first.solve_time_s,
+                        # the first plan of a structure: building it (CasADi, IPOPT) + solving
+                        "first_plan_wall_s": first_wall,
                         "ok": result.ok,
                         "status": "ok" if result.ok else "failed",
                         "reason": result.reason,
                         "cost": result.cost,
                         "cost_bound": result.cost_bound,
                         "cost_ratio": result.cost_ratio,
+                        "best_known": best_known.get(name, math.nan),
+                        "cost_best_known": result.cost / best_known.get(name, math.nan),
                         "refinements": result.refinements,
                     }
                 )
@@ -99,14 +109,16 @@ def _fmt(value: float, spec: str) -> str:
 def table(rows: list[dict[str, Any]]) -> str:
     lines = [
         f"{'backend':7s} {'basis':10s} {'mission':8s} {'M':>2s} {'paper':>5s} {'iter':>4s} "
-        f"{'median ms':>9s} {'status':6s} {'cost m/s':>8s} {'cost/bound':>10s}"
+        f"{'median ms':>9s} {'first ms':>8s} {'status':6s} {'cost m/s':>8s} {'cost/bound':>10s} "
+        f"{'cost/best':>9s}"
     ]
     for r in rows:
         lines.append(
             f"{r['backend']:7s} {r['basis']:10s} {r['mission']:8s} {r['order']:2d} "
             f"{r['paper_iterations']:5d} {r['iterations']:4d} "
-            f"{_fmt(r['solve_time_s'] * 1e3, '9.1f')} {r['status']:6s} "
-            f"{_fmt(r['cost'], '8.4f')} {_fmt(r['cost_ratio'], '10.4f')}"
+            f"{_fmt(r['solve_time_s'] * 1e3, '9.1f')} {_fmt(r['first_plan_wall_s'] * 1e3, '8.0f')} "
+            f"{r['status']:6s} {_fmt(r['cost'], '8.4f')} {_fmt(r['cost_ratio'], '10.4f')} "
+            f"{_fmt(r['cost_best_known'], '9.4f')}"
         )
     return "\n".join(lines)
 
@@ -173,7 +185,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="plan N seeded random requests of known outcome instead of Table 1",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of --robustness (0)")
+    parser.add_argument(
+        "--infeasible",
+        action="store_true",
+        help="time the failed answer to requests that pass the pre-checks but have no plan",
+    )
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    if args.infeasible:
+        timings = time_to_fail(Planner(load_vehicle(), load_planner_config()))
+        if args.json:
+            print(json.dumps([dataclasses.asdict(t) for t in timings], indent=2))
+        else:
+            print(summary_text(timings))
+        return 0 if all(t.failed for t in timings) else 1
     if args.robustness is not None:
         if args.robustness < 1:
             parser.error(f"--robustness: expected at least 1 request, got {args.robustness}")
@@ -206,7 +230,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     for backend in dict.fromkeys(r["backend"] for r in rows):
         print()
         print(side_by_side(rows, backend))
-    print("\n(timings are wall-clock medians on this machine, after one warm-up solve)")
+    print(
+        "\n(timings are wall-clock medians on this machine, after one warm-up solve; first ms:"
+        " the first plan of each structure, building it included; cost/best: against the"
+        " best-known optimum of config/best_known.yaml)"
+    )
     return 0
 
 
