@@ -58,3 +58,13 @@ node:
   reached_speed_mps: 0.1      # "settled" for the reached event
   not_reached_after_s: 10.0   # failed "not reached" this long after the horizon
   path_dt_s: 0.05             # spacing of /quad/planned_path poses
+  # Dual-loop replanning (quad_planner.replan; `quad run --replan`, `quad serve --replan`).
+  replan: false               # false: one plan per mission (the paper's scheme)
+  replan_period_s: 1.0        # receding horizon: replan this often [s of sim time]; 0: off
+  replan_deviation_m: 0.3     # replan when the vehicle is this far off its reference; 0: off
+  replan_obstacles: true      # replan when /quad/obstacles cuts the rest of the plan
+  replan_lead_s: 0.3          # a replan takes over this long after its request [s of sim time]
+  replan_min_horizon_s: 2.0   # no replan closer than this to the end of the plan
+  replan_max_correction_m: 0.15    # bound of the start's position correction toward the vehicle
+  replan_max_correction_mps: 0.1   # bound of its (filtered) velocity correction
+  replan_velocity_filter_s: 0.5    # time constant of the velocity deviation's average

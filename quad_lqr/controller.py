@@ -177,6 +177,7 @@ class TrackingController:
             rotor_drag=self.profile.nominal_rotor_drag,
             u1_limits_mps2=(self.u1_min, self.u1_max),
             euler_acc_max_rad_s2=self.acc_max,
+            continue_from=self._in_force_at(traj.start_stamp_s),
         )
         end = HoldTarget(
             (float(traj.pos_w_m[-1, 0]), float(traj.pos_w_m[-1, 1]), float(traj.pos_w_m[-1, 2])),
@@ -187,6 +188,15 @@ class TrackingController:
         self._pending = [p for p in self._pending if p[0].start_stamp_s < ff.start_stamp_s]
         self._pending.append((ff, end))
         return shift
+
+    def _in_force_at(self, stamp_s: float) -> Feedforward | None:
+        """The trajectory's feedforward that would fly at ``stamp_s`` (None: a hold)."""
+        flying = [p[0] for p in self._pending if p[0].start_stamp_s <= stamp_s + STAMP_EPS_S]
+        if flying:
+            return flying[-1]
+        if self._active is not None and stamp_s <= self._active[0].end_stamp_s + STAMP_EPS_S:
+            return self._active[0]
+        return None
 
     def _select_source(self, stamp_s: float) -> Source:
         due = [p for p in self._pending if p[0].start_stamp_s <= stamp_s + STAMP_EPS_S]

@@ -18,6 +18,17 @@ about 3e-7, so the feedforward alone flies the trajectory, and how it is sampled
   accumulate. The pair ``(x_k, u_k)`` is an exact trajectory of the held model, so the tracking
   law only has to reject disturbances.
 
+A trajectory that takes over from one being flown (a replan) continues the held model from
+the previous feedforward's state at its first tick (``continue_from``), not from its own
+reference state. The vehicle flies the model state, not the reference: with the paper's
+weights the two differ by a small attitude (the held model's residual), which the weak
+attitude loop never removes, so restarting the model on the reference left that offset
+uncorrected in the vehicle and it integrated into metres of drift (measured: the well with
+a switch to the *same* trajectory every 1.3 s ended 87 m off instead of 0.73 m). The model
+keeps its residual from the reference across the switch (its state is the previous model
+state plus the jump of the reference), so a reference moved toward the vehicle moves the
+model with it and asks the vehicle for no motion the new plan does not contain.
+
 Both are built once per trajectory (:func:`build_feedforward`) and queried at any time with
 ``at(stamp_s) -> (x_ref (12,), u_ff (4,))``.
 """
@@ -46,6 +57,7 @@ class Feedforward(Protocol):
     method: str
     start_stamp_s: float
     end_stamp_s: float
+    sampler: ReferenceSampler
 
     def at(self, stamp_s: float) -> tuple[FloatArray, FloatArray]: ...
 
@@ -194,6 +206,7 @@ class HoldFeedforward:
         rotor_drag: bool = True,
         u1_limits_mps2: tuple[float, float] = (1.0, math.inf),
         euler_acc_max_rad_s2: FloatArray | None = None,
+        continue_from: Feedforward | None = None,
     ) -> None:
         self.sampler = ReferenceSampler(traj)
         self.model = HeldModel(vehicle, rotor_drag=rotor_drag)
@@ -215,6 +228,14 @@ class HoldFeedforward:
         states = np.empty((n + 1, NX))
         inputs = np.empty((n + 1, 4))
         states[0] = x_ref[0]
+        if (
+            continue_from is not None
+            and continue_from.start_stamp_s - 1e-9 <= self.t0_s <= continue_from.end_stamp_s
+        ):
+            # the model's residual from the previous reference carries over: a reference
+            # shifted toward the vehicle (a replan's correction) shifts the model with it
+            prev_ref = continue_from.sampler.at(self.t0_s - continue_from.start_stamp_s)[0]
+            states[0] = continue_from.at(self.t0_s)[0] + (x_ref[0] - prev_ref)
         for k in range(n):
             err = tracking_error(states[k], x_ref[k])
             u = limit_input(
@@ -271,8 +292,10 @@ def build_feedforward(
     rotor_drag: bool = True,
     u1_limits_mps2: tuple[float, float] = (1.0, math.inf),
     euler_acc_max_rad_s2: FloatArray | None = None,
+    continue_from: Feedforward | None = None,
 ) -> Feedforward:
-    """The feedforward ``method`` (``hold`` or ``naive``) for one trajectory."""
+    """The feedforward ``method`` (``hold`` or ``naive``) for one trajectory; ``continue_from``:
+    the feedforward it takes over from (a hold feedforward continues its model state)."""
     if method == "naive":
         return NaiveFeedforward(traj)
     if method == "hold":
@@ -285,5 +308,6 @@ def build_feedforward(
             rotor_drag=rotor_drag,
             u1_limits_mps2=u1_limits_mps2,
             euler_acc_max_rad_s2=euler_acc_max_rad_s2,
+            continue_from=continue_from,
         )
     raise ValueError(f"feedforward: expected 'hold' or 'naive', got {method!r}")

@@ -494,6 +494,26 @@ def parse_mission(
     )
 
 
+def parse_obstacles(text: str | bytes) -> tuple[Obstacle, ...]:
+    """Parse and validate one ``/quad/obstacles`` payload: a YAML list in the mission's
+    ``obstacles`` schema, with the same checks and messages (an empty text or list: none)."""
+    size = len(text.encode("utf-8", "surrogatepass") if isinstance(text, str) else text)
+    if size > MAX_REQUEST_BYTES:
+        raise MissionError("obstacles", f"at most {MAX_REQUEST_BYTES} bytes", f"{size} bytes")
+    try:
+        raw = load_yaml(text)
+    except yaml.YAMLError as exc:
+        problem = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise MissionError("obstacles", "YAML text", f"unparsable YAML ({problem})") from None
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        raise MissionError("obstacles", "a YAML list of obstacles", raw)
+    if len(raw) > MAX_OBSTACLES:
+        raise MissionError("obstacles", f"at most {MAX_OBSTACLES} obstacles", len(raw))
+    return tuple(_obstacle(item, i) for i, item in enumerate(raw))
+
+
 def load_catalog(path: Path | str | None = None) -> MissionCatalog:
     """Load ``config/missions.yaml`` (or ``path``); every entry is validated on load."""
     path = Path(path) if path is not None else CONFIG_DIR / "missions.yaml"

@@ -11,6 +11,11 @@ from typing import Final
 MISSION: Final = "/quad/mission"
 #: The request text of each mission the planner accepted (planner -> sim, recorder), latched.
 MISSION_ACCEPTED: Final = "/quad/mission/accepted"
+#: Extra obstacles of the active mission (user/perception -> planner; replanning): a YAML list
+#: in the mission's obstacle schema. A request topic like MISSION: the planner alone subscribes.
+OBSTACLES: Final = "/quad/obstacles"
+#: The obstacle lists the planner accepted (planner -> sim, recorder), latched.
+OBSTACLES_ACCEPTED: Final = "/quad/obstacles/accepted"
 TRAJECTORY: Final = "/quad/trajectory"
 STATE: Final = "/quad/state"
 ACTUATOR_CMD: Final = "/quad/actuator_cmd"
@@ -23,7 +28,7 @@ CLOCK: Final = "/clock"
 
 #: Request topics: only their addressee subscribes (recorders and witnesses must not, see
 #: :data:`MISSION`); what was asked is on ``/quad/status`` and :data:`MISSION_ACCEPTED`.
-REQUEST_TOPICS: Final = frozenset({MISSION})
+REQUEST_TOPICS: Final = frozenset({MISSION, OBSTACLES})
 
 #: World frame: ENU, z up (REP 103). Child frame of the vehicle: FLU (REP 103).
 WORLD_FRAME: Final = "world"
@@ -37,6 +42,8 @@ ROTOR_NAMES: Final = ("rotor_1_front", "rotor_2_back", "rotor_3_left", "rotor_4_
 TOPIC_TYPES: Final = {
     MISSION: "std_msgs/msg/String",
     MISSION_ACCEPTED: "std_msgs/msg/String",
+    OBSTACLES: "std_msgs/msg/String",
+    OBSTACLES_ACCEPTED: "std_msgs/msg/String",
     TRAJECTORY: "trajectory_msgs/msg/MultiDOFJointTrajectory",
     STATE: "nav_msgs/msg/Odometry",
     ACTUATOR_CMD: "sensor_msgs/msg/JointState",

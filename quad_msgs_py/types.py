@@ -23,6 +23,8 @@ STATUS_EVENTS = (
     "accepted",
     "rejected",
     "planned",
+    "replanning",  # a replan was asked for (its trigger and takeover time in the metrics)
+    "replan_kept",  # a replan failed or came too late: the plan in force stays
     "failed",
     "reached",
     "collision",

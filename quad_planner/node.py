@@ -18,6 +18,21 @@ continuous and the LQR switches without a jump); otherwise from the measured sta
 predicted to the start time (:func:`quad_planner.planner.predict_start`; in hover that is
 the measured state itself). These decisions, and the reached check, are
 :mod:`quad_planner.protocol` (pure, tested without DDS).
+
+**Replanning** (``replan`` true; :mod:`quad_planner.replan`, the paper's dual loop): on each
+state of a flight the node checks the triggers (periodic, deviation), on ``/quad/obstacles``
+the rest of the plan against the new obstacles, and a new mission mid-flight is a replan
+too. A replan is announced ``replanning`` (its trigger, request and takeover stamps), solved
+warm-started from the plan in force, from that plan's reference at the takeover plus a
+bounded correction, and published as a trajectory starting at the takeover, with a
+``planned`` event naming the trigger. A replan that fails or would take over too late is
+answered ``replan_kept`` and the plan in force stays; an obstacle that cuts the plan in
+force and leaves no plan is ``failed`` (with the reason) and the vehicle is sent to hover
+where its reference stops (a stopping plan, else the LQR's hold at the end of the plan).
+Accepted obstacle lists are re-published on ``/quad/obstacles/accepted`` for the sim and
+the recorder. In lockstep the sim holds on ``replanning`` until the trajectory or a
+``replan_kept``/``failed`` comes, as for a first plan, so a replan never depends on wall
+time; the takeover is fixed in sim time (request stamp + ``replan_lead_s``).
 """
 
 from __future__ import annotations
@@ -25,8 +40,10 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, replace
 from typing import Any
 
+import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import String
@@ -36,7 +53,17 @@ from visualization_msgs.msg import Marker, MarkerArray
 from quad_msgs_py import convert, requests, topics
 from quad_msgs_py.admit import StateStream
 from quad_msgs_py.errors import MissionError, QuadError
-from quad_msgs_py.mission import Cylinder, MissionSpec, Shaft, Sphere, load_catalog, parse_mission
+from quad_msgs_py.guard import InputError
+from quad_msgs_py.mission import (
+    Cylinder,
+    MissionSpec,
+    Obstacle,
+    Shaft,
+    Sphere,
+    load_catalog,
+    parse_mission,
+    parse_obstacles,
+)
 from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
@@ -44,6 +71,16 @@ from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.config import load_node_defaults, load_planner_config
 from quad_planner.planner import FlatPlan, Planner, PlanResult
 from quad_planner.protocol import Outcome, choose_start, judge_arrival
+from quad_planner.replan import (
+    DeviationTracker,
+    Handover,
+    ReplanConfig,
+    Trigger,
+    due_trigger,
+    first_violation,
+    handover_start,
+    remaining_mission,
+)
 
 STATE_WAIT_S = 10.0
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
@@ -57,7 +94,29 @@ NODE_DEFAULTS: dict[str, Any] = {
     "path_dt_s": 0.05,
     "vehicle_file": "",
     "planner_config": "",
+    "replan": False,
+    "replan_period_s": 1.0,
+    "replan_deviation_m": 0.3,
+    "replan_obstacles": True,
+    "replan_lead_s": 0.3,
+    "replan_min_horizon_s": 2.0,
+    "replan_max_correction_m": 0.15,
+    "replan_max_correction_mps": 0.1,
+    "replan_velocity_filter_s": 0.5,
 }
+
+
+@dataclass(frozen=True)
+class _Job:
+    """One plan to make: a mission's first plan (``trigger`` None) or a replan."""
+
+    spec: MissionSpec
+    trigger: Trigger | None = None
+    handover: Handover | None = None
+    request_stamp_s: float = 0.0
+    request_wall_s: float = 0.0
+    #: an obstacle replan: the plan in force is cut (no plan: hold, not keep)
+    plan_cut: str | None = None
 
 
 class PlannerNode(GuardedNode):
@@ -78,10 +137,25 @@ class PlannerNode(GuardedNode):
         self.vehicle = load_vehicle(params["vehicle_file"] or None)
         self.catalog = load_catalog()
         self.planner = Planner(self.vehicle, load_planner_config(params["planner_config"] or None))
+        self.replan = ReplanConfig(
+            enabled=bool(params["replan"]),
+            period_s=float(params["replan_period_s"]),
+            deviation_m=float(params["replan_deviation_m"]),
+            obstacles=bool(params["replan_obstacles"]),
+            lead_s=float(params["replan_lead_s"]),
+            min_horizon_s=float(params["replan_min_horizon_s"]),
+            max_correction_m=float(params["replan_max_correction_m"]),
+            max_correction_mps=float(params["replan_max_correction_mps"]),
+            velocity_filter_s=float(params["replan_velocity_filter_s"]),
+        )
+        self._tracker = DeviationTracker(self.replan.velocity_filter_s)
+        self._extra_obstacles: tuple[Obstacle, ...] = ()
+        self._last_request_s = 0.0
+        self._busy = False  # the worker is solving
 
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
-        self._queued: MissionSpec | None = None
+        self._queued: _Job | None = None
         self._state: VehicleState | None = None
         self._stream = StateStream()
         self._active: tuple[MissionSpec, FlatPlan, ReferenceTrajectory] | None = None
@@ -104,12 +178,24 @@ class PlannerNode(GuardedNode):
         on_mission: Callable[..., None] = self._on_mission
         self.create_subscription(String, topics.MISSION, on_mission, convert.QOS_EVENTS)
         self.create_subscription(Odometry, topics.STATE, self._on_state, convert.QOS_STREAM)
+        self.obstacles_pub = self.create_publisher(
+            String, topics.OBSTACLES_ACCEPTED, convert.TOPIC_QOS[topics.OBSTACLES_ACCEPTED]
+        )
+        self.create_subscription(
+            String, topics.OBSTACLES, self._on_obstacles, convert.TOPIC_QOS[topics.OBSTACLES]
+        )
         self._worker = threading.Thread(target=self._work, name="planner", daemon=True)
         self._worker.start()
         self.get_logger().info(
             f"planner ready: backend {self.backend}, tilt disc "
             f"{self.planner.config.tilt_disc_radius_deg:.1f} deg, "
-            f"start delay {self.start_delay_s} s"
+            f"start delay {self.start_delay_s} s, replanning "
+            + (
+                f"on (period {self.replan.period_s:g} s, deviation {self.replan.deviation_m:g} m, "
+                f"obstacles {self.replan.obstacles}, lead {self.replan.lead_s:g} s)"
+                if self.replan.enabled
+                else "off"
+            )
         )
 
     # --- callbacks ----------------------------------------------------------------------
@@ -156,9 +242,40 @@ class PlannerNode(GuardedNode):
             **request,
         )
         with self._wake:
-            self._queued = spec
+            flying = self._active is not None and not self._outcome_sent
+            self._extra_obstacles = ()  # the extra obstacles were the previous mission's
+            self._queued = _Job(
+                spec,
+                Trigger.MISSION if flying and self.replan.enabled else None,
+                request_stamp_s=self._state.stamp_s if self._state is not None else 0.0,
+                request_wall_s=time.perf_counter(),
+            )
             self._preempt.set()
             self._wake.notify()
+
+    def _on_obstacles(self, msg: String) -> None:
+        """The extra obstacles of the active mission (each message replaces the last)."""
+        try:
+            extra = parse_obstacles(msg.data)
+        except MissionError as exc:
+            raise InputError(str(exc)) from None
+        self.obstacles_pub.publish(String(data=msg.data))
+        with self._lock:
+            self._extra_obstacles = extra
+            active, state = self._active, self._state
+            flying = active is not None and not self._outcome_sent
+        self._status("info", active[0].name if active else "", f"{len(extra)} extra obstacles")
+        if not (flying and active is not None and state is not None and self.replan.enabled):
+            return
+        spec, plan, _ = active
+        if not self.replan.obstacles:
+            return
+        inflation = self.vehicle.collision_radius_m + spec.safety_margin_m
+        hit = first_violation(plan, state.stamp_s, extra, inflation)
+        if hit is None:
+            self._status("info", spec.name, "the rest of the plan clears the new obstacles")
+            return
+        self._request_replan(Trigger.OBSTACLES, state, spec, plan, cut=hit.describe())
 
     def _on_state(self, msg: Odometry) -> None:
         state = convert.state_from_msg(msg)
@@ -180,7 +297,9 @@ class PlannerNode(GuardedNode):
                 self._wake.notify()
         if active is None or sent:
             return
-        spec, _, traj = active
+        spec, plan, traj = active
+        if self.replan.enabled:
+            self._check_triggers(state, spec, plan)
         arrival = judge_arrival(
             state,
             spec.goal_w_m,
@@ -210,6 +329,58 @@ class PlannerNode(GuardedNode):
                 terminal_error_m=arrival.error_m,
             )
 
+    # --- replanning -------------------------------------------------------------------------
+    def _check_triggers(self, state: VehicleState, spec: MissionSpec, plan: FlatPlan) -> None:
+        with self._lock:
+            deviation = self._tracker.update(state, plan)
+            idle = not self._busy and self._queued is None
+            last = max(self._last_request_s, plan.start_stamp_s)
+        if not idle:
+            return
+        end_s = plan.start_stamp_s + plan.horizon_s
+        trigger = due_trigger(self.replan, state.stamp_s, last, end_s, deviation.distance_m)
+        if trigger is not None:
+            self._request_replan(trigger, state, spec, plan)
+
+    def _request_replan(
+        self,
+        trigger: Trigger,
+        state: VehicleState,
+        spec: MissionSpec,
+        plan: FlatPlan,
+        cut: str | None = None,
+    ) -> None:
+        takeover = state.stamp_s + self.replan.lead_s
+        with self._lock:
+            deviation = self._tracker.latest
+            extra = self._extra_obstacles
+        full = replace(spec, obstacles=spec.obstacles + extra) if extra else spec
+        end_s = plan.start_stamp_s + plan.horizon_s
+        rest = remaining_mission(full, end_s, takeover, self.replan)
+        if rest is None:
+            rest = replace(full, horizon_s=self.replan.min_horizon_s)
+        handover = handover_start(plan, takeover, deviation, self.replan)
+        job = _Job(rest, trigger, handover, state.stamp_s, time.perf_counter(), plan_cut=cut)
+        with self._wake:
+            self._last_request_s = state.stamp_s
+            if cut is not None and self._busy:
+                # a replan under way does not know the new obstacles: it gives way
+                self._preempt.set()
+            self._queued = job
+            self._wake.notify()
+        self._status(
+            "replanning",
+            spec.name,
+            f"{trigger.value}" + (f": {cut}" if cut else ""),
+            trigger=trigger.value,
+            request_stamp_s=state.stamp_s,
+            takeover_stamp_s=takeover,
+            horizon_s=rest.horizon_s,
+            deviation_m=0.0 if deviation is None else deviation.distance_m,
+            correction_m=float(np.linalg.norm(handover.correction_pos_m)),
+            correction_mps=float(np.linalg.norm(handover.correction_vel_mps)),
+        )
+
     # --- planning worker ------------------------------------------------------------------
     def _work(self) -> None:
         while True:
@@ -218,29 +389,38 @@ class PlannerNode(GuardedNode):
                     self._wake.wait()
                 if self._stop:
                     return
-                spec, self._queued = self._queued, None
+                job, self._queued = self._queued, None
                 self._preempt.clear()
+                self._busy = True
                 # a mission can arrive before the first state: wait for one, briefly
                 deadline = time.monotonic() + STATE_WAIT_S
                 while self._state is None and not self._stop and time.monotonic() < deadline:
                     self._wake.wait(timeout=0.1)
                 state, active = self._state, self._active
-            if spec is None:
+            if job is None:
                 continue
+            spec = job.spec
             try:
-                self._plan(spec, state, active)
+                if job.handover is not None and active is not None:
+                    self._replan(job, active)
+                else:
+                    self._plan(job, state, active)
             except QuadError as exc:
                 self._status("failed", spec.name, str(exc))
             except Exception as exc:  # a bug in one plan must not kill the node
                 self.get_logger().error(f"planning {spec.name} raised {type(exc).__name__}: {exc}")
                 self._status("failed", spec.name, f"internal error: {type(exc).__name__}: {exc}")
+            finally:
+                with self._lock:
+                    self._busy = False
 
     def _plan(
         self,
-        spec: MissionSpec,
+        job: _Job,
         state: VehicleState | None,
         active: tuple[MissionSpec, FlatPlan, ReferenceTrajectory] | None,
     ) -> None:
+        spec = job.spec
         if state is None:
             self._status(
                 "failed", spec.name, f"no vehicle state on /quad/state within {STATE_WAIT_S} s"
@@ -254,6 +434,14 @@ class PlannerNode(GuardedNode):
             gravity_mps2=self.vehicle.gravity_mps2,
         )
         start_stamp, start_flat, from_reference = start.stamp_s, start.flat, start.from_reference
+        replan_metrics: dict[str, Any] = {}
+        if job.trigger is Trigger.MISSION and active is not None:
+            # a new mission mid-flight: hand over from the reference, corrected and bounded
+            with self._lock:
+                deviation = self._tracker.latest
+            handover = handover_start(active[1], start_stamp, deviation, self.replan)
+            start_flat, from_reference = handover.flat, True
+            replan_metrics = self._announce(job, handover)
         wall0 = time.perf_counter()
         result: PlanResult = self.planner.plan(
             spec,
@@ -275,6 +463,8 @@ class PlannerNode(GuardedNode):
         with self._lock:
             self._active = (spec, result.plan, traj)
             self._outcome_sent = False
+            self._tracker.reset()
+            self._last_request_s = start_stamp
         self._status(
             "planned",
             spec.name,
@@ -282,7 +472,127 @@ class PlannerNode(GuardedNode):
             wall_time_s=time.perf_counter() - wall0,
             start_stamp_s=start_stamp,
             from_reference=from_reference,
+            **replan_metrics,
         )
+
+    def _announce(self, job: _Job, handover: Handover) -> dict[str, Any]:
+        """The ``replanning`` event of a mission replan; the metrics its ``planned`` adds."""
+        assert job.trigger is not None
+        metrics = {
+            "trigger": job.trigger.value,
+            "request_stamp_s": job.request_stamp_s,
+            "takeover_stamp_s": handover.takeover_s,
+        }
+        self._status(
+            "replanning",
+            job.spec.name,
+            job.trigger.value,
+            **metrics,
+            correction_m=float(np.linalg.norm(handover.correction_pos_m)),
+            correction_mps=float(np.linalg.norm(handover.correction_vel_mps)),
+        )
+        return {**metrics, "replan": True}
+
+    def _replan(self, job: _Job, active: tuple[MissionSpec, FlatPlan, ReferenceTrajectory]) -> None:
+        """A replan of the mission in force (periodic, deviation, obstacles)."""
+        assert job.handover is not None and job.trigger is not None
+        spec, plan, _ = active
+        with self._lock:
+            state = self._state
+        assert state is not None
+        takeover = job.handover.takeover_s
+        wall0 = time.perf_counter()
+        result = self.planner.plan(
+            job.spec,
+            state,
+            takeover,
+            self.backend,
+            start_flat=job.handover.flat,
+            warm_start=plan,
+            cancel=self._preempt.is_set,
+        )
+        if self._stop:
+            return
+        metrics = {
+            "trigger": job.trigger.value,
+            "request_stamp_s": job.request_stamp_s,
+            "takeover_stamp_s": takeover,
+            "latency_wall_s": time.perf_counter() - job.request_wall_s,
+        }
+        with self._lock:
+            now_s = self._state.stamp_s if self._state is not None else state.stamp_s
+            superseded = self._active is not active
+        if superseded:  # a new mission's plan came first
+            self._status("replan_kept", spec.name, "superseded by a newer plan", **metrics)
+            return
+        if not result.ok or result.trajectory is None or result.plan is None:
+            reason = result.reason or "no plan"
+            if job.plan_cut is not None:
+                self._status(
+                    "failed",
+                    spec.name,
+                    f"{job.plan_cut}, and no plan avoids it: {reason}; holding",
+                    **result.metrics(),
+                    **metrics,
+                )
+                self._hold(spec, plan, takeover, job.spec)
+                return
+            self._status("replan_kept", spec.name, reason, **result.metrics(), **metrics)
+            return
+        # the LQR must have it before it commands the takeover tick (realtime: a slow solve)
+        if now_s > takeover - 0.5 * (1.0 / 10.0):
+            self._status(
+                "replan_kept",
+                spec.name,
+                f"late: the vehicle was at t={now_s:.3f} s for a takeover at {takeover:.3f} s",
+                **result.metrics(),
+                **metrics,
+            )
+            return
+        traj = result.trajectory
+        self.traj_pub.publish(convert.trajectory_to_msg(traj))
+        self.path_pub.publish(self._path(traj))
+        self.marker_pub.publish(self._markers(job.spec))
+        with self._lock:
+            self._active = (replace(spec, obstacles=job.spec.obstacles), result.plan, traj)
+            self._tracker.reset()
+        self._status(
+            "planned",
+            spec.name,
+            **result.metrics(),
+            wall_time_s=time.perf_counter() - wall0,
+            start_stamp_s=takeover,
+            from_reference=True,
+            replan=True,
+            **metrics,
+        )
+
+    def _hold(
+        self, spec: MissionSpec, plan: FlatPlan, takeover_s: float, blocked: MissionSpec
+    ) -> None:
+        """No plan avoids the new obstacles: stop where the reference is and hover there."""
+        ref = plan.start_at(takeover_s)
+        here = ref.pos_derivs[0]
+        stop = replace(
+            blocked,
+            name=spec.name,
+            goal_w_m=(float(here[0]), float(here[1]), float(here[2])),
+            horizon_s=max(2.0, 2.0 * float(np.linalg.norm(ref.pos_derivs[1]))),
+        )
+        with self._lock:
+            state = self._state
+        assert state is not None
+        result = self.planner.plan(stop, state, takeover_s, self.backend, start_flat=ref)
+        with self._lock:
+            self._outcome_sent = True  # the mission has ended (failed)
+        if result.ok and result.trajectory is not None:
+            self.traj_pub.publish(convert.trajectory_to_msg(result.trajectory))
+            self.path_pub.publish(self._path(result.trajectory))
+            self._status("info", spec.name, "holding: a stopping plan to hover in place")
+        else:
+            self._status(
+                "info", spec.name, f"holding at the end of the plan in force ({result.reason})"
+            )
 
     # --- visualisation ----------------------------------------------------------------
     def _path(self, traj: ReferenceTrajectory) -> Path:

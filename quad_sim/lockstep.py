@@ -14,6 +14,7 @@ closed loop drives the same gate as the graph's sim node.
     gate.on_mission(spec, now_s)                        # an accepted mission arrived
     gate.on_trajectory(start_s)       -> MissionSpec | None  # the mission to fly from now on
     gate.on_status(event)             -> bool           # True: the planner failed it, go on
+                                                        # (or a replan's pause began / ended)
     gate.blocked()                    -> Blocked | None # None: the next tick can run
     gate.take_tick()                  -> LockstepTick | Blocked  # pops the tick's command
     gate.wait_text(blocked, time_s)   -> str            # the log line for a wait
@@ -23,6 +24,15 @@ A lockstep run is: while ``take_tick()`` returns a :class:`LockstepTick`, integr
 :func:`integrate_tick`, publishing ``/clock(t)`` then ``state(t)`` after every chunk; a
 :class:`Blocked` result means wait for the input it names (a command for
 :attr:`Blocked.COMMAND`, a plan or a ``failed`` status for :attr:`Blocked.PLANNING`, ...).
+
+**Replans.** The planner announces a replan of the mission in force with a ``replanning``
+status event (its ``takeover_stamp_s`` fixed in sim time, ahead of the request); lockstep
+pauses on it as for a first plan, until a trajectory starting at the takeover or the
+planner's ``replan_kept`` / ``failed``. So a replan is made and switched in at the same sim
+time whatever the wall time it takes, and a lockstep run stays deterministic (provided the
+announcement arrives before the sim reaches the takeover: the lead is several ticks, each a
+round trip with the LQR; a later one pauses the sim all the same, see the node's warning).
+A new mission's replan needs no extra pause: the accepted mission already pauses the sim.
 
 Also here: :class:`WaitLog` (when to log a wait, on the wall clock) and
 :class:`CommandWatchdog` (realtime: hold sim time while the controller is silent).
@@ -130,6 +140,7 @@ class LockstepGate:
         self.awaiting_plan = False
         self.pending_mission: MissionSpec | None = None
         self.mission_arrival_s = 0.0
+        self.awaiting_replan_s: float | None = None  # takeover of the replan the sim waits for
         self.latest_command: FloatArray | None = None
         self.latest_command_stamp_s = -math.inf
 
@@ -188,6 +199,11 @@ class LockstepGate:
         """A plan starting at ``start_s``: the pending mission to fly from now on, or None
         for an old (latched) plan that answers no pending mission."""
         slack = PLAN_START_SLACK_TICKS * self.control_period_s
+        replan = self.awaiting_replan_s
+        if replan is not None and self.pending_mission is None and start_s >= replan - 1e-6:
+            self.awaiting_replan_s = None
+            self.awaiting_plan = False
+            return None  # the same mission, replanned
         if self.pending_mission is None or start_s < self.mission_arrival_s - slack:
             return None
         spec = self.pending_mission
@@ -199,7 +215,19 @@ class LockstepGate:
         """True when ``event`` is the planner's ``failed`` for the pending mission: the
         pause ends and the previous wind and obstacles stay in force."""
         # "rejected" is never about a mission of ours: only accepted requests reach the sim
-        if event.source == self.source or event.event != "failed":
+        if event.source == self.source:
+            return False
+        if event.event == "replanning":
+            return self._on_replanning(event)
+        if event.event == "replan_kept" or (
+            event.event == "failed" and self.awaiting_replan_s is not None
+        ):
+            if self.awaiting_replan_s is None:
+                return False
+            self.awaiting_replan_s = None
+            self.awaiting_plan = self.pending_mission is not None and self.lockstep
+            return True
+        if event.event != "failed":
             return False
         pending = self.pending_mission
         if pending is not None and event.mission and event.mission != pending.name:
@@ -208,6 +236,15 @@ class LockstepGate:
             return False
         self.pending_mission = None
         self.awaiting_plan = False
+        return True
+
+    def _on_replanning(self, event: StatusEvent) -> bool:
+        takeover = event.metrics.get("takeover_stamp_s")
+        if event.metrics.get("trigger") == "mission" or not isinstance(takeover, (int, float)):
+            return False  # a new mission: its acceptance paused the sim already
+        self.awaiting_replan_s = float(takeover)
+        if self.lockstep:
+            self.awaiting_plan = True
         return True
 
     # --- ticks -----------------------------------------------------------------------------

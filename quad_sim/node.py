@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import replace
 from typing import Any
 
 from geometry_msgs.msg import PointStamped, Vector3Stamped
@@ -57,7 +58,7 @@ from quad_msgs_py.admit import admitted_command
 from quad_msgs_py.cdr import leading_stamp_ns
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.guard import InputError
-from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
+from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission, parse_obstacles
 from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import StatusEvent
@@ -136,6 +137,9 @@ class SimNode(GuardedNode):
             raw=True,
         )
         self.create_subscription(String, topics.STATUS, self._on_status, qos[topics.STATUS])
+        self.create_subscription(
+            String, topics.OBSTACLES_ACCEPTED, self._on_obstacles, qos[topics.OBSTACLES_ACCEPTED]
+        )
         self.watch_single_publisher([topics.ACTUATOR_CMD])
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -265,7 +269,10 @@ class SimNode(GuardedNode):
             raise InputError("trajectory.header.stamp: expected a CDR-encoded time, got none")
         spec = self.gate.on_trajectory(stamp_ns * 1e-9)
         if spec is None:
-            return  # an old (latched) plan, not the answer to the pending mission
+            # a replan of the mission in force (the pause for it ends), or an old (latched)
+            # plan that answers no pending mission
+            self._step_lockstep()
+            return
         self._fly_mission(spec)
         self._step_lockstep()
 
@@ -275,11 +282,31 @@ class SimNode(GuardedNode):
         except ValueError:
             return
         if self.gate.on_status(event):
-            self.get_logger().info(
-                f"planner {event.event} the mission ({event.reason}): previous wind and "
-                "obstacles stay in force"
-            )
+            if event.event == "replanning":
+                what = f"paused at t={self.sim.time_s:.3f} s for a replan ({event.reason})"
+                if self.sim.time_s > float(event.metrics["takeover_stamp_s"]) + 1e-6:
+                    self.get_logger().warning(f"{what}, past its takeover")
+                elif self.lockstep:
+                    self.get_logger().info(what)
+            elif event.event == "replan_kept":
+                self.get_logger().info(f"replan kept the plan in force ({event.reason})")
+            else:
+                self.get_logger().info(
+                    f"planner {event.event} the mission ({event.reason}): previous wind and "
+                    "obstacles stay in force"
+                )
             self._step_lockstep()
+
+    def _on_obstacles(self, msg: String) -> None:
+        """Extra obstacles of the mission in force join the collision check (from now)."""
+        try:
+            extra = parse_obstacles(msg.data)
+        except MissionError as exc:
+            raise InputError(str(exc)) from None
+        if self.mission is not None:
+            self.sim.set_mission(replace(self.mission, obstacles=self.mission.obstacles + extra))
+            self.published_collisions = 0
+            self.get_logger().info(f"{len(extra)} extra obstacles in the collision check")
 
     def _fly_mission(self, spec: MissionSpec) -> None:
         self.mission = spec
