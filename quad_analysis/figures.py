@@ -250,6 +250,13 @@ def path3d_figure(runs: Sequence[RunData], series: Sequence[Series] | None = Non
             )
     if len(runs) > 1 and series is not None:
         ax.plot([], [], color=REFERENCE, ls="--", lw=1.0, label="references (dashed)")
+    if len(runs) == 1 and len(first.trajectories) > 1:
+        # replanning: every plan whole, faint (the dashed reference is the one in force)
+        for traj in first.trajectories:
+            q = traj.pos_w_m
+            ax.plot(q[:, 0], q[:, 1], q[:, 2], color=REFERENCE, ls=":", lw=0.6, alpha=0.5, **clip)
+        plans = f"{len(first.trajectories)} plans (whole)"
+        ax.plot([], [], color=REFERENCE, ls=":", lw=0.6, label=plans)
     if first.mission is not None:
         g = first.mission.goal_w_m
         ax.scatter([g[0]], [g[1]], [g[2]], color=GOAL, marker="*", s=120, label="Destination")

@@ -98,6 +98,8 @@ class RunOptions:
     domain: int | None = None
     #: HOST:PORT of a live Foxglove bridge (quad_bringup.foxglove_node), None = none
     foxglove: str | None = None
+    #: dual-loop replanning (quad_planner.replan); None = the planner's config default
+    replan: bool | None = None
 
 
 @dataclass
@@ -154,6 +156,7 @@ def _children(
         rate_factor=opts.rate_factor,
         mission_text="" if opts.serve else mission_text,
         bag_dir=bag_dir,
+        replan=opts.replan,
     )
     if opts.foxglove is not None:
         params["foxglove"] = {"address": opts.foxglove}
@@ -561,6 +564,13 @@ def _parser(serve: bool) -> argparse.ArgumentParser:
         help=f"serve a live Foxglove view (WebSocket) on HOST:PORT (default {DEFAULT_FOXGLOVE}, "
         "this machine only; name another address to expose it)",
     )
+    p.add_argument(
+        "--replan",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="dual-loop replanning (periodic, deviation, new mission, /quad/obstacles; "
+        "config/planner.yaml replan_*); default: the config's (off)",
+    )
     p.add_argument("--bag", type=Path, default=None, help="bag directory to write")
     return p
 
@@ -595,6 +605,7 @@ def main_run(argv: Sequence[str]) -> int:
         state_rate_hz=args.state_rate,
         domain=args.domain,
         foxglove=_foxglove_address(args.foxglove),
+        replan=args.replan,
     )
     try:
         result = execute(opts, log=(lambda *_, **__: None) if args.json else print)
@@ -625,6 +636,7 @@ def main_serve(argv: Sequence[str]) -> int:
         state_rate_hz=args.state_rate,
         domain=args.domain,
         foxglove=_foxglove_address(args.foxglove),
+        replan=args.replan,
     )
     try:
         result = execute(opts)

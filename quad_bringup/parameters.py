@@ -26,6 +26,7 @@ def node_parameters(
     rate_factor: float = 1.0,
     mission_text: str = "",
     bag_dir: Path | None = None,
+    replan: bool | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Role (sim, lqr, planner, recorder if ``bag_dir``) -> parameter name -> value."""
     if disturbances not in DISTURBANCES:
@@ -48,6 +49,8 @@ def node_parameters(
             "start_delay_s": 1.5 if clock_mode == "realtime" else 0.1,
         },
     }
+    if replan is not None:
+        params["planner"]["replan"] = replan
     if bag_dir is not None:
         params["recorder"] = {"use_sim_time": True, "bag_dir": str(bag_dir)}
     return params

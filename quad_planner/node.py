@@ -334,7 +334,7 @@ class PlannerNode(GuardedNode):
         with self._lock:
             deviation = self._tracker.update(state, plan)
             idle = not self._busy and self._queued is None
-            last = max(self._last_request_s, plan.start_stamp_s)
+            last = self._last_request_s  # a request's stamp, or a first plan's start
         if not idle:
             return
         end_s = plan.start_stamp_s + plan.horizon_s
