@@ -121,8 +121,10 @@ def test_bag_is_read_by_two_independent_readers(runs: dict) -> None:  # type: ig
             if c.topic == topics.STATE
         )
     assert first_state.child_frame_id == "base_link" and first_state.header.frame_id == "world"
-    # no collision, no message; requests are the planner's alone (their text is in the status)
-    expected = {t for t in topics.TOPIC_TYPES if t != topics.COLLISION} - topics.REQUEST_TOPICS
+    # no collision, no message; no extra obstacles, none accepted; requests are the planner's
+    # alone (their text is in the status)
+    events_only = {topics.COLLISION, topics.OBSTACLES_ACCEPTED}
+    expected = set(topics.TOPIC_TYPES) - events_only - topics.REQUEST_TOPICS
     assert expected <= set(counts), set(counts)
     for topic in expected:
         assert types[topic] == topics.TOPIC_TYPES[topic]

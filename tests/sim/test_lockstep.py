@@ -122,6 +122,38 @@ def test_only_a_plan_for_the_pending_mission_applies_it() -> None:
     assert gate.on_trajectory(2.1) is None  # answered already
 
 
+def _replanning(takeover_s: float, trigger: str = "periodic") -> StatusEvent:
+    metrics = {"trigger": trigger, "takeover_stamp_s": takeover_s}
+    return StatusEvent("replanning", "vertical", source="planner", reason=trigger, metrics=metrics)
+
+
+def test_a_replan_pauses_lockstep_until_its_plan_or_kept() -> None:
+    gate = LockstepGate(10.0, start_paused=False)
+    gate.on_mission(VERTICAL, 0.0)
+    assert gate.on_trajectory(0.1) is VERTICAL
+    assert gate.on_status(_replanning(2.3))
+    assert gate.blocked() is Blocked.PLANNING
+    assert gate.on_trajectory(0.1) is None and gate.blocked() is Blocked.PLANNING  # latched
+    assert gate.on_trajectory(2.3) is None  # the same mission replanned: the pause ends
+    assert gate.blocked() is Blocked.COMMAND and gate.awaiting_replan_s is None
+    # a replan that keeps the plan in force ends it too, and so does a failure
+    assert gate.on_status(_replanning(3.6))
+    assert gate.on_status(StatusEvent("replan_kept", "vertical", source="planner"))
+    assert gate.blocked() is Blocked.COMMAND
+    assert not gate.on_status(StatusEvent("replan_kept", "vertical", source="planner"))
+    assert gate.on_status(_replanning(4.9))
+    assert gate.on_status(_failed("vertical")) and gate.blocked() is Blocked.COMMAND
+    # a new mission's replan: its acceptance pauses, not the announcement
+    assert not gate.on_status(_replanning(5.0, trigger="mission"))
+
+
+def test_realtime_does_not_pause_for_a_replan() -> None:
+    gate = LockstepGate(10.0, lockstep=False, start_paused=False)
+    assert gate.on_status(_replanning(2.3))
+    assert not gate.awaiting_plan
+    assert gate.on_trajectory(2.3) is None and gate.awaiting_replan_s is None
+
+
 def test_only_the_planners_failure_of_the_pending_mission_ends_the_pause() -> None:
     gate = LockstepGate(10.0, start_paused=False)
     assert not gate.on_status(_failed("vertical"))  # nothing pending

@@ -1,0 +1,137 @@
+"""Replanning's decisions (quad_planner.replan) without DDS: triggers, handover, obstacles."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from quad_msgs_py.errors import MissionError
+from quad_msgs_py.mission import Sphere, load_catalog, parse_mission, parse_obstacles
+from quad_msgs_py.types import VehicleState
+from quad_msgs_py.vehicle import load_vehicle
+from quad_planner.planner import FlatPlan, Planner
+from quad_planner.replan import (
+    Deviation,
+    DeviationTracker,
+    ReplanConfig,
+    Trigger,
+    due_trigger,
+    first_violation,
+    handover_start,
+    remaining_mission,
+)
+
+VEHICLE = load_vehicle()
+CATALOG = load_catalog()
+ON = ReplanConfig(enabled=True, period_s=1.0, deviation_m=0.3, lead_s=0.3, min_horizon_s=2.0)
+
+
+@pytest.fixture(scope="module")
+def vertical() -> tuple[Planner, FlatPlan]:
+    spec = parse_mission("vertical", CATALOG, clearance_m=VEHICLE.collision_radius_m)
+    planner = Planner(VEHICLE)
+    result = planner.plan(spec, VehicleState.hover(), 0.1)
+    assert result.ok and result.plan is not None
+    return planner, result.plan
+
+
+def test_triggers_periodic_deviation_and_none() -> None:
+    assert due_trigger(replace(ON, enabled=False), 5.0, 0.0, 20.0, 9.0) is None
+    assert due_trigger(ON, 0.9, 0.0, 20.0, 0.0) is None
+    assert due_trigger(ON, 1.0, 0.0, 20.0, 0.0) is Trigger.PERIODIC
+    # the deviation trigger comes before the period, but not within a lead of a request
+    assert due_trigger(ON, 0.5, 0.0, 20.0, 0.31) is Trigger.DEVIATION
+    assert due_trigger(ON, 0.2, 0.0, 20.0, 0.31) is None
+    # too close to the end of the plan: nothing
+    assert due_trigger(ON, 17.8, 0.0, 20.0, 5.0) is None
+    # a period or threshold of 0 switches that trigger off
+    assert due_trigger(replace(ON, period_s=0.0), 9.0, 0.0, 20.0, 0.0) is None
+    assert due_trigger(replace(ON, deviation_m=0.0, period_s=0.0), 9.0, 0.0, 20.0, 5.0) is None
+
+
+def test_config_rejects_bad_values() -> None:
+    with pytest.raises(ValueError, match="lead_s"):
+        ReplanConfig(lead_s=0.0)
+    with pytest.raises(ValueError, match="period_s"):
+        ReplanConfig(period_s=-1.0)
+
+
+def test_handover_without_deviation_is_the_reference(vertical: tuple[Planner, FlatPlan]) -> None:
+    _, plan = vertical
+    h = handover_start(plan, 2.3, None, ON)
+    np.testing.assert_array_equal(h.flat.pos_derivs, plan.start_at(2.3).pos_derivs)
+    assert not h.correction_pos_m.any() and not h.correction_vel_mps.any()
+
+
+def test_handover_correction_is_bounded(vertical: tuple[Planner, FlatPlan]) -> None:
+    _, plan = vertical
+    dev = Deviation(2.0, np.array([1.0, 0.0, 0.0]), np.array([0.0, 2.0, 0.0]))
+    h = handover_start(plan, 2.3, dev, ON)
+    ref = plan.start_at(2.3).pos_derivs
+    jump = h.flat.pos_derivs - ref
+    assert np.linalg.norm(jump[0]) == pytest.approx(ON.max_correction_m)
+    assert np.linalg.norm(jump[1]) == pytest.approx(ON.max_correction_mps)
+    np.testing.assert_array_equal(jump[2:], 0.0)  # accelerations and jerk: the reference's
+
+
+def test_replan_reference_is_continuous_at_the_switch(vertical: tuple[Planner, FlatPlan]) -> None:
+    """A replan from the handover: position, velocity, acceleration and jerk of the new plan
+    at its start equal the old plan's at the takeover (the reference is continuous)."""
+    planner, plan = vertical
+    spec = parse_mission("vertical", CATALOG, clearance_m=VEHICLE.collision_radius_m)
+    takeover = 2.3
+    rest = remaining_mission(spec, plan.start_stamp_s + plan.horizon_s, takeover, ON)
+    assert rest is not None and rest.horizon_s == pytest.approx(7.1 - takeover)
+    h = handover_start(plan, takeover, None, ON)
+    result = planner.plan(rest, VehicleState.hover(), takeover, start_flat=h.flat, warm_start=plan)
+    assert result.ok and result.trajectory is not None and result.plan is not None
+    old = plan.derivs([takeover - plan.start_stamp_s], 4)[:, 0, :3]
+    new = result.plan.derivs([0.0], 4)[:, 0, :3]
+    np.testing.assert_allclose(new, old, atol=1e-7)
+    old_traj = planner.sample(plan)
+    i = round((takeover - old_traj.start_stamp_s) / float(old_traj.t_s[1]))
+    np.testing.assert_allclose(result.trajectory.pos_w_m[0], old_traj.pos_w_m[i], atol=1e-7)
+    np.testing.assert_allclose(result.trajectory.vel_w_mps[0], old_traj.vel_w_mps[i], atol=1e-7)
+    assert remaining_mission(spec, 7.1, 5.5, ON) is None
+
+
+def test_velocity_deviation_is_filtered(vertical: tuple[Planner, FlatPlan]) -> None:
+    _, plan = vertical
+    rng = np.random.default_rng(0)
+    tracker = DeviationTracker(0.5)
+    raw, filtered = [], []
+    for k in range(200):
+        t = 1.0 + 0.02 * k
+        ref = plan.derivs([t - plan.start_stamp_s], 2)[:, 0, :3]
+        noise = rng.normal(0.0, 0.2, 3)
+        state = VehicleState(t, ref[0], ref[1] + noise, np.zeros(3), np.zeros(3))
+        raw.append(noise)
+        filtered.append(tracker.update(state, plan).vel_mps)
+    assert np.std(np.array(filtered)[50:]) < 0.3 * np.std(np.array(raw))
+
+
+def test_first_violation_only_ahead(vertical: tuple[Planner, FlatPlan]) -> None:
+    _, plan = vertical  # climbs from (0, 0, 0) to about (0, 0, 5) over 7 s
+    sphere = (Sphere((0.0, 0.0, 3.0), 0.5),)
+    hit = first_violation(plan, 0.5, sphere, 0.08)
+    assert hit is not None and hit.index == 0 and hit.kind == "sphere"
+    assert 0.5 < hit.time_s < 7.1 and hit.clearance_m < 0.0
+    assert "obstacle 0" in hit.describe()
+    # passed already: the rest of the plan is clear of it
+    assert first_violation(plan, 7.0, sphere, 0.08) is None
+    assert first_violation(plan, 0.5, (Sphere((3.0, 0.0, 3.0), 0.5),), 0.08) is None
+
+
+def test_obstacle_messages_parse_like_missions() -> None:
+    text = "[{sphere: {center: [3, 0, 0], radius: 1}}, {cylinder: {center: [1, 1], radius: 0.2}}]"
+    obstacles = parse_obstacles(text)
+    assert obstacles[0] == Sphere((3.0, 0.0, 0.0), 1.0) and len(obstacles) == 2
+    assert parse_obstacles("[]") == () and parse_obstacles("") == ()
+    with pytest.raises(MissionError, match=r"obstacles\[0\]\.sphere\.radius"):
+        parse_obstacles("[{sphere: {center: [3, 0, 0], radius: -1}}]")
+    with pytest.raises(MissionError, match="a YAML list"):
+        parse_obstacles("{sphere: {center: [3, 0, 0], radius: 1}}")
+    with pytest.raises(MissionError, match="YAML text"):
+        parse_obstacles("[{")
