@@ -1,0 +1,52 @@
+"""Replanning in the in-process graph: a new goal and a pop-up obstacle mid-flight."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rclpy.node
+from std_msgs.msg import String
+
+from quad_bringup.testing import QuadGraph
+from quad_msgs_py import convert, topics
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+REPLAN = {"planner": {"replan": True}}
+
+
+@pytest.mark.quad_graph(seed=1, parameters=REPLAN)
+def test_goal_change_mid_flight_hands_over_continuously(quad_graph: QuadGraph) -> None:
+    graph = quad_graph
+    graph.send_mission("name: vertical")
+    graph.wait_for("planned", sim_timeout_s=1.0)
+    graph.spin_until(lambda: graph.sim_time_s >= 3.0, 60.0)
+    graph.send_mission({"goal": [2.0, 1.0, 4.0], "horizon": 7.0})
+    announced = graph.wait_for("replanning", sim_timeout_s=1.0)
+    assert announced.metrics["trigger"] == "mission"
+    end = graph.wait_for("reached", sim_timeout_s=20.0)
+    assert np.linalg.norm(np.array(end.metrics["pos_w_m"]) - [2.0, 1.0, 4.0]) <= 0.25
+    old, new = graph.references[-2:]
+    i = round((new.start_stamp_s - old.start_stamp_s) / float(old.t_s[1] - old.t_s[0]))
+    # continuous in position and velocity up to the bounded correction toward the vehicle
+    assert np.linalg.norm(new.pos_w_m[0] - old.pos_w_m[i]) <= 0.15 + 1e-9
+    assert np.linalg.norm(new.vel_w_mps[0] - old.vel_w_mps[i]) <= 0.1 + 1e-9
+
+
+@pytest.mark.quad_graph(seed=0, parameters=REPLAN)
+def test_popup_obstacle_is_avoided(quad_graph: QuadGraph) -> None:
+    """The obstacle mission flown with no obstacle known; the sphere comes 3 s in."""
+    graph = quad_graph
+    node = rclpy.node.Node("popup", context=graph.context)
+    graph.add_node(node)
+    pub = node.create_publisher(String, topics.OBSTACLES, convert.TOPIC_QOS[topics.OBSTACLES])
+    assert graph.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    graph.send_mission({"name": "obstacle", "obstacles": []})
+    graph.wait_for("planned", sim_timeout_s=1.0)
+    graph.spin_until(lambda: graph.sim_time_s >= 3.0, 60.0)
+    pub.publish(String(data="[{sphere: {center: [3.0, 0.0, 0.0], radius: 1.0}}]"))
+    graph.wait_for("reached", sim_timeout_s=30.0)  # a collision fails the wait
+    triggers = [e.metrics.get("trigger") for e in graph.events if e.event == "replanning"]
+    assert "obstacles" in triggers
+    _, states = graph.states()
+    clearance = np.linalg.norm(states[:, :3] - [3.0, 0.0, 0.0], axis=1) - 1.0
+    assert clearance.min() > graph.vehicle.collision_radius_m
