@@ -354,6 +354,8 @@ class PlannerNode(GuardedNode):
         with self._lock:
             deviation = self._tracker.latest
             extra = self._extra_obstacles
+            if self._queued is not None and self._queued.handover is None:
+                return  # a new mission is about to be planned: it replaces this plan anyway
         full = replace(spec, obstacles=spec.obstacles + extra) if extra else spec
         end_s = plan.start_stamp_s + plan.horizon_s
         rest = remaining_mission(full, end_s, takeover, self.replan)
