@@ -66,5 +66,6 @@ node:
   replan_lead_s: 0.3          # a replan takes over this long after its request [s of sim time]
   replan_min_horizon_s: 2.0   # no replan closer than this to the end of the plan
   replan_max_correction_m: 0.15    # bound of the start's position correction toward the vehicle
-  replan_max_correction_mps: 0.1   # bound of its (filtered) velocity correction
+  replan_max_correction_mps: 0.0   # bound of its (filtered) velocity correction; 0: none
+  # (0.1 m/s flew the paper well into the shaft wall: quad_planner.replan)
   replan_velocity_filter_s: 0.5    # time constant of the velocity deviation's average

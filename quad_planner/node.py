@@ -101,7 +101,7 @@ NODE_DEFAULTS: dict[str, Any] = {
     "replan_lead_s": 0.3,
     "replan_min_horizon_s": 2.0,
     "replan_max_correction_m": 0.15,
-    "replan_max_correction_mps": 0.1,
+    "replan_max_correction_mps": 0.0,
     "replan_velocity_filter_s": 0.5,
 }
 

@@ -23,12 +23,16 @@ plan violates (checked on a dense grid). A period or threshold of 0 switches tha
 in sim time, not wall time). It starts from the active plan's reference state at the takeover
 (position, velocity, acceleration and jerk: continuous, the LQR switches without a bump) plus
 a bounded correction toward the vehicle: the measured position deviation (clipped to
-``max_correction_m``) and the *filtered* velocity deviation (an exponential average over
-``velocity_filter_s``, clipped to ``max_correction_mps``). The measured velocity is noisy
-(gusts, rotor noise); predicting a noisy state forward invents accelerations the vehicle
-does not have and made simple hops infeasible, so accelerations and jerks stay the
-reference's. The jump of the reference at the switch is at most the correction bounds, and
-zero when the vehicle tracks exactly.
+``max_correction_m``) and, optionally, the *filtered* velocity deviation (an exponential
+average over ``velocity_filter_s``, clipped to ``max_correction_mps``; default 0: off). The
+measured velocity is noisy (gusts, rotor noise); predicting a noisy state forward invents
+accelerations the vehicle does not have and made simple hops infeasible, so accelerations
+and jerks stay the reference's. Measured on the paper's well (paper gains, drift and gusts,
+seed 0, periodic 1 s): with a velocity correction of up to 0.1 m/s the deviation grew to
+the bound at every replan and the vehicle hit the shaft wall; with none it stayed under
+6 cm and the flight ended 0.121 m from the goal. So by default the reference is exactly
+continuous in velocity (and acceleration, jerk) and jumps in position by at most
+``max_correction_m`` (zero when the vehicle tracks exactly).
 
 **Receding horizon.** A replan keeps the mission's end time: its horizon is what remains of
 the plan in force at the takeover. Closer to the end than ``min_horizon_s`` nothing is
@@ -92,7 +96,7 @@ class ReplanConfig:
     lead_s: float = 0.3
     min_horizon_s: float = 2.0
     max_correction_m: float = 0.15
-    max_correction_mps: float = 0.1
+    max_correction_mps: float = 0.0
     velocity_filter_s: float = 0.5
 
     def __post_init__(self) -> None:
@@ -100,7 +104,11 @@ class ReplanConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"replan {name}: expected a number >= 0, got {value}")
-        for name in ("lead_s", "max_correction_m", "max_correction_mps", "velocity_filter_s"):
+        for name in ("max_correction_m", "max_correction_mps"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"replan {name}: expected a number >= 0, got {value}")
+        for name in ("lead_s", "velocity_filter_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"replan {name}: expected a positive number, got {value}")

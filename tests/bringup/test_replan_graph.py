@@ -27,9 +27,9 @@ def test_goal_change_mid_flight_hands_over_continuously(quad_graph: QuadGraph) -
     assert np.linalg.norm(np.array(end.metrics["pos_w_m"]) - [2.0, 1.0, 4.0]) <= 0.25
     old, new = graph.references[-2:]
     i = round((new.start_stamp_s - old.start_stamp_s) / float(old.t_s[1] - old.t_s[0]))
-    # continuous in position and velocity up to the bounded correction toward the vehicle
+    # continuous in velocity; in position up to the bounded correction toward the vehicle
     assert np.linalg.norm(new.pos_w_m[0] - old.pos_w_m[i]) <= 0.15 + 1e-9
-    assert np.linalg.norm(new.vel_w_mps[0] - old.vel_w_mps[i]) <= 0.1 + 1e-9
+    np.testing.assert_allclose(new.vel_w_mps[0], old.vel_w_mps[i], atol=1e-6)
 
 
 @pytest.mark.quad_graph(seed=0, parameters=REPLAN)

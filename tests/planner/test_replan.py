@@ -68,12 +68,15 @@ def test_handover_without_deviation_is_the_reference(vertical: tuple[Planner, Fl
 def test_handover_correction_is_bounded(vertical: tuple[Planner, FlatPlan]) -> None:
     _, plan = vertical
     dev = Deviation(2.0, np.array([1.0, 0.0, 0.0]), np.array([0.0, 2.0, 0.0]))
-    h = handover_start(plan, 2.3, dev, ON)
+    h = handover_start(plan, 2.3, dev, replace(ON, max_correction_mps=0.1))
     ref = plan.start_at(2.3).pos_derivs
     jump = h.flat.pos_derivs - ref
     assert np.linalg.norm(jump[0]) == pytest.approx(ON.max_correction_m)
-    assert np.linalg.norm(jump[1]) == pytest.approx(ON.max_correction_mps)
+    assert np.linalg.norm(jump[1]) == pytest.approx(0.1)
     np.testing.assert_array_equal(jump[2:], 0.0)  # accelerations and jerk: the reference's
+    # by default the velocity is the reference's: continuous
+    h = handover_start(plan, 2.3, dev, ON)
+    np.testing.assert_array_equal(h.flat.pos_derivs[1:], ref[1:])
 
 
 def test_replan_reference_is_continuous_at_the_switch(vertical: tuple[Planner, FlatPlan]) -> None:
