@@ -51,6 +51,10 @@ def node_parameters(
     }
     if replan is not None:
         params["planner"]["replan"] = replan
+    if clock_mode == "realtime":
+        # a replan takes over this long after its request: realtime must leave the solve
+        # time (lockstep holds the sim instead, so its default lead is short)
+        params["planner"]["replan_lead_s"] = 1.0
     if bag_dir is not None:
         params["recorder"] = {"use_sim_time": True, "bag_dir": str(bag_dir)}
     return params

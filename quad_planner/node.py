@@ -331,6 +331,8 @@ class PlannerNode(GuardedNode):
 
     # --- replanning -------------------------------------------------------------------------
     def _check_triggers(self, state: VehicleState, spec: MissionSpec, plan: FlatPlan) -> None:
+        if state.stamp_s < plan.start_stamp_s:
+            return  # one replan at a time: the last one has not taken over yet
         with self._lock:
             deviation = self._tracker.update(state, plan)
             idle = not self._busy and self._queued is None
