@@ -152,6 +152,12 @@ class PlannerNode(GuardedNode):
         self._extra_obstacles: tuple[Obstacle, ...] = ()
         self._last_request_s = 0.0
         self._busy = False  # the worker is solving
+        # replans of this mission warm-start from the plan in force until extra obstacles
+        # cut it: measured on the obstacle mission with a pop-up sphere, the warm start from
+        # the plans round it ran into IPOPT's CPU limit (9-13 s) at every periodic replan,
+        # while the polyline's regularised solve took 0.2-0.4 s (on the well, 20 seeds, the
+        # warm start is what makes replans quick)
+        self._warm_start_ok = True
 
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
@@ -244,6 +250,7 @@ class PlannerNode(GuardedNode):
         with self._wake:
             flying = self._active is not None and not self._outcome_sent
             self._extra_obstacles = ()  # the extra obstacles were the previous mission's
+            self._warm_start_ok = True
             self._queued = _Job(
                 spec,
                 Trigger.MISSION if flying and self.replan.enabled else None,
@@ -506,15 +513,19 @@ class PlannerNode(GuardedNode):
         assert state is not None
         takeover = job.handover.takeover_s
         wall0 = time.perf_counter()
+        # an obstacle replan: the plan in force runs through the new obstacle, no guess
+        warm = self._warm_start_ok and job.trigger is not Trigger.OBSTACLES
         result = self.planner.plan(
             job.spec,
             state,
             takeover,
             self.backend,
             start_flat=job.handover.flat,
-            warm_start=plan,
+            warm_start=plan if warm else None,
             cancel=self._preempt.is_set,
         )
+        if job.trigger is Trigger.OBSTACLES:
+            self._warm_start_ok = False
         if self._stop:
             return
         metrics = {
@@ -522,6 +533,7 @@ class PlannerNode(GuardedNode):
             "request_stamp_s": job.request_stamp_s,
             "takeover_stamp_s": takeover,
             "latency_wall_s": time.perf_counter() - job.request_wall_s,
+            "warm_start": warm,
         }
         with self._lock:
             now_s = self._state.stamp_s if self._state is not None else state.stamp_s
