@@ -32,7 +32,12 @@ def test_goal_change_mid_flight_hands_over_continuously(quad_graph: QuadGraph) -
     np.testing.assert_allclose(new.vel_w_mps[0], old.vel_w_mps[i], atol=1e-6)
 
 
-@pytest.mark.quad_graph(seed=0, parameters=REPLAN)
+#: the obstacle trigger alone: periodic replans round a close sphere take IPOPT 1-16 s each
+#: on this machine (from the polyline), which only costs wall time in lockstep
+OBSTACLES_ONLY = {"planner": {"replan": True, "replan_period_s": 0.0}}
+
+
+@pytest.mark.quad_graph(seed=0, parameters=OBSTACLES_ONLY)
 def test_popup_obstacle_is_avoided(quad_graph: QuadGraph) -> None:
     """The obstacle mission flown with no obstacle known; the sphere comes 3 s in."""
     graph = quad_graph
