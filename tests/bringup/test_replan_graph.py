@@ -25,7 +25,12 @@ def test_goal_change_mid_flight_hands_over_continuously(quad_graph: QuadGraph) -
     assert announced.metrics["trigger"] == "mission"
     end = graph.wait_for("reached", sim_timeout_s=20.0)
     assert np.linalg.norm(np.array(end.metrics["pos_w_m"]) - [2.0, 1.0, 4.0]) <= 0.25
-    old, new = graph.references[-2:]
+    handover = next(
+        e for e in graph.events if e.event == "planned" and e.metrics.get("trigger") == "mission"
+    )
+    refs = graph.references
+    k = next(i for i, r in enumerate(refs) if r.start_stamp_s == handover.metrics["start_stamp_s"])
+    old, new = refs[k - 1], refs[k]
     i = round((new.start_stamp_s - old.start_stamp_s) / float(old.t_s[1] - old.t_s[0]))
     # continuous in velocity; in position up to the bounded correction toward the vehicle
     assert np.linalg.norm(new.pos_w_m[0] - old.pos_w_m[i]) <= 0.15 + 1e-9
