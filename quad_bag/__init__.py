@@ -24,7 +24,8 @@ bag into a complete one (payload bytes unchanged), as ``ros2 bag reindex`` would
 
 Message definitions come from the ``.msg`` files installed with the message packages
 (``share/<pkg>/msg``), concatenated exactly as rosbag2's ``LocalMessageDefinitionSource``
-does; type hashes (RIHS01) come from the ``.json`` type descriptions next to them.
+does; rosbags parses them and computes the RIHS01 type hashes, the QoS profiles and the
+metadata schema are rosbags' too; mcap writes and reads the storage.
 """
 
 from __future__ import annotations
@@ -67,8 +68,10 @@ from quad_bag.msgdefs import (
 from quad_bag.qos import (
     OfferedQos,
     adapt_request,
+    offered_qos,
     parse_qos_profiles,
     qos_profiles_to_yaml,
+    qos_to_dicts,
     replay_qos,
 )
 from quad_bag.reader import BagMessage, RawMessage, read_bag, read_bag_raw
@@ -106,8 +109,10 @@ __all__ = [
     "find_mcap",
     "mcap_is_complete",
     "message_definition",
+    "offered_qos",
     "parse_qos_profiles",
     "qos_profiles_to_yaml",
+    "qos_to_dicts",
     "read_bag",
     "read_bag_raw",
     "read_recorder_summary",

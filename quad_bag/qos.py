@@ -1,130 +1,119 @@
-"""QoS profiles as rosbag2 stores them in ``metadata.yaml`` and MCAP channel metadata."""
+"""QoS profiles as rosbag2 stores them in ``metadata.yaml`` and MCAP channel metadata.
+
+A profile is rosbags' :class:`rosbags.interfaces.Qos` (policy enums with the rmw values);
+rosbags parses metadata v4-v9 (:func:`rosbags.rosbag2.metadata.parse_qos`) and dumps v9
+(:func:`~rosbags.rosbag2.metadata.dump_qos_v9`). What is ours: building a profile from
+policy names, and the request/replay adaptation rules of rosbag2.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any, Final
+from collections.abc import Sequence
+from typing import Any
 
 import yaml
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2.errors import ReaderError
+from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 
 from quad_bag.layout import INFINITE_NS, BagError
 
-# --- QoS profiles as rosbag2 stores them ---------------------------------------------------
+__all__ = [
+    "OfferedQos",
+    "adapt_request",
+    "offered_qos",
+    "parse_qos_profiles",
+    "qos_profiles_to_yaml",
+    "qos_to_dicts",
+    "replay_qos",
+]
+
+#: One publisher's offered QoS (rosbags' record; ``offered_qos`` builds one from names).
+OfferedQos = Qos
 
 
-@dataclass(frozen=True)
-class OfferedQos:
-    """One publisher's offered QoS, in the vocabulary of rosbag2 metadata version 9.
+def _qos_time(total_ns: int) -> QosTime:
+    return QosTime(*divmod(total_ns, 1_000_000_000))
 
-    Policies are the lowercase rmw names (``keep_last``, ``reliable``, ``transient_local``,
-    ``automatic``, ``unknown`` ...); durations are (sec, nsec), infinite = (9223372036,
-    854775807) as rmw reports it. Fast DDS reports publishers' history as ``unknown`` with
-    depth 0: rosbag2 records exactly that, and so do we.
+
+def offered_qos(
+    *,
+    history: str = "keep_last",
+    depth: int = 10,
+    reliability: str = "reliable",
+    durability: str = "volatile",
+    deadline_ns: int = INFINITE_NS,
+    lifespan_ns: int = INFINITE_NS,
+    liveliness: str = "automatic",
+    liveliness_lease_duration_ns: int = INFINITE_NS,
+    avoid_ros_namespace_conventions: bool = False,
+) -> Qos:
+    """A profile from rmw policy names (``keep_last``, ``transient_local`` ...) and ns.
+
+    Infinite durations are (9223372036, 854775807) as rmw reports them. Fast DDS reports
+    publishers' history as ``unknown`` with depth 0: rosbag2 records exactly that, and so
+    do we.
     """
-
-    history: str = "keep_last"
-    depth: int = 10
-    reliability: str = "reliable"
-    durability: str = "volatile"
-    deadline_ns: int = INFINITE_NS
-    lifespan_ns: int = INFINITE_NS
-    liveliness: str = "automatic"
-    liveliness_lease_duration_ns: int = INFINITE_NS
-    avoid_ros_namespace_conventions: bool = False
-
-    def to_dict(self) -> dict[str, Any]:
-        """The mapping rosbag2 (v9) writes for one profile, keys in rosbag2's order."""
-        return {
-            "history": self.history,
-            "depth": self.depth,
-            "reliability": self.reliability,
-            "durability": self.durability,
-            "deadline": _sec_nsec(self.deadline_ns),
-            "lifespan": _sec_nsec(self.lifespan_ns),
-            "liveliness": self.liveliness,
-            "liveliness_lease_duration": _sec_nsec(self.liveliness_lease_duration_ns),
-            "avoid_ros_namespace_conventions": self.avoid_ros_namespace_conventions,
-        }
-
-    @classmethod
-    def from_dict(cls, item: Mapping[str, Any]) -> OfferedQos:
-        """Parse one profile of metadata v9 (names) or v4-v8 (rmw enum integers)."""
+    policies: list[Any] = []
+    for field, enum, name in (
+        ("history", QosHistory, history),
+        ("reliability", QosReliability, reliability),
+        ("durability", QosDurability, durability),
+        ("liveliness", QosLiveliness, liveliness),
+    ):
         try:
-            return cls(
-                history=_policy_name("history", item["history"]),
-                depth=int(item["depth"]),
-                reliability=_policy_name("reliability", item["reliability"]),
-                durability=_policy_name("durability", item["durability"]),
-                deadline_ns=_ns(item["deadline"]),
-                lifespan_ns=_ns(item["lifespan"]),
-                liveliness=_policy_name("liveliness", item["liveliness"]),
-                liveliness_lease_duration_ns=_ns(item["liveliness_lease_duration"]),
-                avoid_ros_namespace_conventions=bool(item["avoid_ros_namespace_conventions"]),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
+            policies.append(enum[name.upper()])
+        except KeyError:
             raise BagError(
-                f"offered_qos_profiles: expected a rosbag2 QoS mapping, got {item!r}"
-            ) from exc
+                f"{field}: expected one of {[m.name.lower() for m in enum]}, got {name!r}"
+            ) from None
+    return Qos(
+        history=policies[0],
+        depth=depth,
+        reliability=policies[1],
+        durability=policies[2],
+        deadline=_qos_time(deadline_ns),
+        lifespan=_qos_time(lifespan_ns),
+        liveliness=policies[3],
+        liveliness_lease_duration=_qos_time(liveliness_lease_duration_ns),
+        avoid_ros_namespace_conventions=avoid_ros_namespace_conventions,
+    )
 
 
-#: rmw enum values (rmw/types.h) of metadata versions before 9.
-_POLICY_VALUES: Final = {
-    "history": ("system_default", "keep_last", "keep_all", "unknown"),
-    "reliability": ("system_default", "reliable", "best_effort", "unknown", "best_available"),
-    "durability": ("system_default", "transient_local", "volatile", "unknown", "best_available"),
-    "liveliness": (
-        "system_default",
-        "automatic",
-        "manual_by_node",
-        "manual_by_topic",
-        "unknown",
-        "best_available",
-    ),
-}
+def qos_to_dicts(profiles: Sequence[Qos]) -> list[Any]:
+    """The ``offered_qos_profiles`` list of metadata v9 (policy names, rosbag2's key order)."""
+    return list(dump_qos_v9(list(profiles)))
 
 
-def _policy_name(policy: str, value: object) -> str:
-    names = _POLICY_VALUES[policy]
-    if isinstance(value, bool):
-        raise ValueError(f"{policy}: expected a name or an rmw enum value, got {value!r}")
-    if isinstance(value, int):
-        return names[value] if 0 <= value < len(names) else "unknown"
-    name = str(value).lower()
-    return name if name in names else "unknown"
-
-
-def _sec_nsec(total_ns: int) -> dict[str, int]:
-    sec, nsec = divmod(total_ns, 1_000_000_000)
-    return {"sec": sec, "nsec": nsec}
-
-
-def _ns(value: Mapping[str, Any]) -> int:
-    return int(value["sec"]) * 1_000_000_000 + int(value["nsec"])
-
-
-def qos_profiles_to_yaml(profiles: Sequence[OfferedQos]) -> str:
+def qos_profiles_to_yaml(profiles: Sequence[Qos]) -> str:
     """The ``offered_qos_profiles`` channel-metadata string (a YAML sequence, as v9 dumps it)."""
     if not profiles:
         return ""
-    return yaml.safe_dump([p.to_dict() for p in profiles], sort_keys=False).strip()
+    return yaml.safe_dump(qos_to_dicts(profiles), sort_keys=False).strip()
 
 
-def parse_qos_profiles(value: object) -> tuple[OfferedQos, ...]:
+def parse_qos_profiles(value: object) -> tuple[Qos, ...]:
     """Profiles from metadata.yaml (a list in v9, a YAML string before) or channel metadata."""
     if value in (None, "", []):
         return ()
-    if isinstance(value, str):
-        try:
-            value = yaml.safe_load(value)
-        except yaml.YAMLError as exc:
-            raise BagError(f"offered_qos_profiles: expected YAML, got {value!r}") from exc
-    if not isinstance(value, list):
+    if not isinstance(value, str | list):
         raise BagError(f"offered_qos_profiles: expected a list of profiles, got {value!r}")
-    return tuple(OfferedQos.from_dict(item) for item in value)
+    try:
+        return tuple(parse_qos(value))
+    except (ReaderError, KeyError, TypeError, ValueError) as exc:
+        raise BagError(
+            f"offered_qos_profiles: expected rosbag2 QoS mappings, got {value!r} ({exc!r})"
+        ) from exc
 
 
-def adapt_request(offers: Sequence[OfferedQos]) -> tuple[str, str]:
+def adapt_request(offers: Sequence[Qos]) -> tuple[str, str]:
     """(reliability, durability) a recorder should request to match every offer.
 
     rosbag2's ``adapt_request_to_offers``: reliable only if every publisher is reliable,
@@ -133,14 +122,14 @@ def adapt_request(offers: Sequence[OfferedQos]) -> tuple[str, str]:
     """
     if not offers:
         return "reliable", "volatile"
-    reliable = all(p.reliability == "reliable" for p in offers)
-    latched = all(p.durability == "transient_local" for p in offers)
+    reliable = all(p.reliability == QosReliability.RELIABLE for p in offers)
+    latched = all(p.durability == QosDurability.TRANSIENT_LOCAL for p in offers)
     return ("reliable" if reliable else "best_effort"), (
         "transient_local" if latched else "volatile"
     )
 
 
-def replay_qos(offers: Sequence[OfferedQos]) -> tuple[str, str, int]:
+def replay_qos(offers: Sequence[Qos]) -> tuple[str, str, int]:
     """(reliability, durability, depth) for republishing a recorded topic.
 
     Reliability and durability are the recorded ones when all publishers agreed (rosbag2's
@@ -150,7 +139,7 @@ def replay_qos(offers: Sequence[OfferedQos]) -> tuple[str, str, int]:
     and a stream keeps 10 (rmw's default depth).
     """
     reliability, durability = adapt_request(offers)
-    depths = [p.depth for p in offers if p.history == "keep_last" and p.depth > 0]
+    depths = [p.depth for p in offers if p.history == QosHistory.KEEP_LAST and p.depth > 0]
     fallback = 1 if durability == "transient_local" else 10
     depth = max(depths) if depths else fallback
     return reliability, durability, depth

@@ -124,7 +124,7 @@ def default_bag_dir() -> Path:
 
 def offered_qos_from_profile(profile: QoSProfile) -> quad_bag.OfferedQos:
     """rclpy QoSProfile (as a publisher offers it) -> the rosbag2 metadata record."""
-    return quad_bag.OfferedQos(
+    return quad_bag.offered_qos(
         history=profile.history.name.lower(),
         depth=int(profile.depth),
         reliability=profile.reliability.name.lower(),
@@ -273,7 +273,7 @@ class RecorderNode(GuardedNode):
         msgtype = self._types[name]
         msgdef = quad_bag.message_definition(msgtype)
         self._bag.add_topic(name, msgtype, offered_qos=offers, msgdef=msgdef)
-        self._stamped[name] = quad_bag.definition_has_leading_stamp(msgdef)
+        self._stamped[name] = quad_bag.definition_has_leading_stamp(msgdef, msgtype)
 
     def _on_message(self, name: str, data: bytes, info: dict[str, Any]) -> None:
         """Executor callback: record this message and every other one already queued.

@@ -6,10 +6,11 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 import yaml
 from mcap.writer import Writer
+from rosbags.rosbag2.metadata import Metadata
 
 from quad_bag.layout import (
     COMPRESSIONS,
@@ -21,7 +22,9 @@ from quad_bag.layout import (
     BagError,
 )
 from quad_bag.msgdefs import message_definition, type_description_hash
-from quad_bag.qos import OfferedQos, qos_profiles_to_yaml
+from quad_bag.qos import OfferedQos, qos_profiles_to_yaml, qos_to_dicts
+
+__all__ = ["BagWriter", "write_text_atomic"]
 
 # --- writing -------------------------------------------------------------------------------
 
@@ -103,7 +106,7 @@ class BagWriter:
             schema_id = self._writer.register_schema(msgtype, "ros2msg", text.encode("utf-8"))
             self._schemas[msgtype] = schema_id
         if type_hash is None:
-            type_hash = type_description_hash(msgtype)
+            type_hash = type_description_hash(msgtype, msgdef=msgdef)
         channel_id = self._writer.register_channel(
             topic=name,
             message_encoding=serialization_format,
@@ -180,8 +183,9 @@ class BagWriter:
                 f"topic {name}: expected one of the registered topics {sorted(self._topics)}"
             ) from None
 
-    def metadata(self) -> dict[str, Any]:
-        """The ``rosbag2_bagfile_information`` mapping, keys in the order Jazzy writes them."""
+    def metadata(self) -> Metadata:
+        """The ``rosbag2_bagfile_information`` mapping (rosbags' schema of metadata v9), keys in
+        the order Jazzy writes them."""
         start = self._start_ns or 0
         duration = max(0, self._end_ns - start) if self._start_ns is not None else 0
         count = self.message_count
@@ -198,7 +202,7 @@ class BagWriter:
                         "name": t.name,
                         "type": t.msgtype,
                         "serialization_format": t.serialization_format,
-                        "offered_qos_profiles": [p.to_dict() for p in t.offered_qos],
+                        "offered_qos_profiles": qos_to_dicts(t.offered_qos),
                         "type_description_hash": t.type_hash,
                     },
                     "message_count": t.message_count,

@@ -8,8 +8,11 @@ typestore.
 
 from __future__ import annotations
 
+import json
 import shutil
+import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -20,6 +23,7 @@ from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
+from rosbags.interfaces import Nodetype, QosDurability, QosHistory, QosReliability
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosgraph_msgs.msg import Clock
@@ -30,8 +34,8 @@ import quad_bag
 from quad_msgs_py import topics
 from quad_msgs_py.cdr import leading_stamp_ns
 
-LATCHED = quad_bag.OfferedQos(history="unknown", depth=0, durability="transient_local")
-STREAM = quad_bag.OfferedQos(history="unknown", depth=0)
+LATCHED = quad_bag.offered_qos(history="unknown", depth=0, durability="transient_local")
+STREAM = quad_bag.offered_qos(history="unknown", depth=0)
 
 
 def _odom(i: int) -> bytes:
@@ -183,18 +187,62 @@ def test_definitions_are_complete_and_match_rosbags_typestore(msgtype: str) -> N
         assert "\n" + "=" * 80 + "\nMSG: " in text
 
 
+def _installed_msg_files() -> list[Path]:
+    return sorted(Path(sys.prefix).glob("share/*/msg/*.msg"))
+
+
+def test_definitions_and_hashes_are_the_installed_files_byte_for_byte() -> None:
+    """Every installed message type: each block of the definition is its .msg file as is, the
+    blocks are the type's nested types (rosbags' Jazzy store), the hash is the .json's."""
+    files = _installed_msg_files()
+    assert len(files) > 100  # the ROS wheels' share/ is there: the check is not vacuous
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for file in files:
+        msgtype = f"{file.parts[-3]}/msg/{file.stem}"
+        text = quad_bag.message_definition(msgtype)
+        root, *blocks = text.split("\n" + "=" * 80 + "\n")
+        assert root == file.read_text(encoding="utf-8"), msgtype
+        nested = set()
+        for block in blocks:
+            header, body = block.split("\n", 1)
+            pkg, name = header.removeprefix("MSG: ").split("/")
+            assert body == (file.parents[2] / pkg / "msg" / f"{name}.msg").read_text(), header
+            nested.add(f"{pkg}/msg/{name}")
+        if msgtype in store.fielddefs:
+            assert nested == _nested_in_store(store, msgtype), msgtype
+        description = json.loads(file.with_suffix(".json").read_text(encoding="utf-8"))
+        (expected,) = [
+            h["hash_string"] for h in description["type_hashes"] if h["type_name"] == msgtype
+        ]
+        assert quad_bag.type_description_hash(msgtype) == expected, msgtype
+
+
+def _nested_in_store(store: Any, msgtype: str) -> set[str]:
+    out: set[str] = set()
+    todo = [msgtype]
+    while todo:
+        for _, desc in store.fielddefs[todo.pop()][1]:
+            kind, arg = desc[1][0] if desc[0] in (Nodetype.ARRAY, Nodetype.SEQUENCE) else desc
+            if kind == Nodetype.NAME and arg not in out:
+                out.add(arg)
+                todo.append(arg)
+    return out
+
+
 def test_header_stamp_detection() -> None:
     assert quad_bag.definition_has_leading_stamp(
-        quad_bag.message_definition("nav_msgs/msg/Odometry")
+        quad_bag.message_definition("nav_msgs/msg/Odometry"), "nav_msgs/msg/Odometry"
     )
     assert quad_bag.definition_has_leading_stamp(
-        quad_bag.message_definition("rosgraph_msgs/msg/Clock")
+        quad_bag.message_definition("rosgraph_msgs/msg/Clock"), "rosgraph_msgs/msg/Clock"
     )
     assert not quad_bag.definition_has_leading_stamp(
-        quad_bag.message_definition("std_msgs/msg/String")
+        quad_bag.message_definition("std_msgs/msg/String"), "std_msgs/msg/String"
     )
     marker_array = quad_bag.message_definition("visualization_msgs/msg/MarkerArray")
-    assert not quad_bag.definition_has_leading_stamp(marker_array)
+    assert not quad_bag.definition_has_leading_stamp(
+        marker_array, "visualization_msgs/msg/MarkerArray"
+    )
     point = PointStamped()
     point.header.stamp.sec, point.header.stamp.nanosec = 12, 345
     assert leading_stamp_ns(serialize_message(point)) == 12_000_000_345
@@ -203,9 +251,9 @@ def test_header_stamp_detection() -> None:
 
 
 def test_qos_profiles_round_trip_and_adaptation() -> None:
-    profiles = (LATCHED, quad_bag.OfferedQos(depth=5, reliability="best_effort"))
+    profiles = (LATCHED, quad_bag.offered_qos(depth=5, reliability="best_effort"))
     assert quad_bag.parse_qos_profiles(quad_bag.qos_profiles_to_yaml(profiles)) == profiles
-    assert quad_bag.parse_qos_profiles([p.to_dict() for p in profiles]) == profiles
+    assert quad_bag.parse_qos_profiles(quad_bag.qos_to_dicts(profiles)) == profiles
     # Metadata v4-v8 wrote rmw enum integers.
     v8 = (
         "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n  deadline:\n    sec: 0\n"
@@ -215,16 +263,16 @@ def test_qos_profiles_round_trip_and_adaptation() -> None:
     )
     (old,) = quad_bag.parse_qos_profiles(v8)
     assert (old.history, old.reliability, old.durability) == (
-        "unknown",
-        "reliable",
-        "transient_local",
+        QosHistory.UNKNOWN,
+        QosReliability.RELIABLE,
+        QosDurability.TRANSIENT_LOCAL,
     )
     assert quad_bag.adapt_request([LATCHED]) == ("reliable", "transient_local")
     assert quad_bag.adapt_request([LATCHED, STREAM]) == ("reliable", "volatile")
     assert quad_bag.adapt_request(profiles) == ("best_effort", "volatile")
     assert quad_bag.replay_qos([LATCHED]) == ("reliable", "transient_local", 1)
     assert quad_bag.replay_qos([STREAM]) == ("reliable", "volatile", 10)
-    assert quad_bag.replay_qos([quad_bag.OfferedQos(depth=50)]) == ("reliable", "volatile", 50)
+    assert quad_bag.replay_qos([quad_bag.offered_qos(depth=50)]) == ("reliable", "volatile", 50)
     with pytest.raises(quad_bag.BagError, match="offered_qos_profiles"):
         quad_bag.parse_qos_profiles([{"history": "keep_last"}])
 

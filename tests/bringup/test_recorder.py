@@ -174,8 +174,9 @@ def test_records_every_graph_type_byte_for_byte(ros_context: Any, tmp_path: Path
     assert info.types == RECORDED_TYPES
     for name in samples:
         (offer,) = info.topic(name).offered_qos
-        assert offer.durability == ("transient_local" if name in LATCHED else "volatile")
-        assert offer.reliability == "reliable"
+        latched = name in LATCHED
+        assert offer.durability.name == ("TRANSIENT_LOCAL" if latched else "VOLATILE")
+        assert offer.reliability.name == "RELIABLE"
 
     # Reader 1: rosbags (rosbag2 directory reader), raw bytes.
     with Reader(bag_dir) as reader:
