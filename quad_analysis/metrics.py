@@ -13,10 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from quad_msgs_py import attitude
 from quad_msgs_py.mission import MissionSpec, Obstacle, Shaft
 from quad_msgs_py.types import ReferenceTrajectory
-from quad_msgs_py.vehicle import VehicleParams
+from quad_msgs_py.vehicle import VehicleParams, input_from_squared_speeds
 
 FloatArray = NDArray[np.float64]
 
@@ -169,28 +168,16 @@ def tolerance_times_s(
 def inputs_from_squared_speeds(
     vehicle: VehicleParams, squared_speed_rad2_s2: FloatArray, states: FloatArray
 ) -> FloatArray:
-    """The paper's inputs ``[u1, phi_dd, theta_dd, psi_dd]`` (eq. 12) from squared rotor speeds.
-
-    Forward model of the sim's rigid body: the mixer (eqs. 6-9) gives thrust and body
-    torques from the squared speeds, ``u1 = T / m``; Euler's equation gives the body angular
-    acceleration ``J^-1 (tau - omega x J omega)`` and the kinematics of eq. 14 turn it into
-    Euler-angle accelerations at the given (N, 12) states. Drag and voltage noise are left
-    out (nominal model).
-    """
+    """The paper's inputs (eq. 12) from squared rotor speeds at the given (N, 12) states:
+    :func:`quad_msgs_py.vehicle.input_from_squared_speeds` row by row (the LQR's own forward
+    model); rows whose attitude is not finite get only ``u1``."""
     w2 = np.asarray(squared_speed_rad2_s2, dtype=float).reshape(-1, 4)
     x = np.asarray(states, dtype=float).reshape(-1, 12)
-    wrench = (np.asarray(vehicle.mixer) @ w2.T).T  # [T, tau_x, tau_y, tau_z]
-    inertia = np.asarray(vehicle.inertia_kg_m2, dtype=float)
-    inertia_inv = np.linalg.inv(inertia)
     out = np.full((w2.shape[0], 4), np.nan)
-    out[:, 0] = wrench[:, 0] / vehicle.mass_kg
+    out[:, 0] = (np.asarray(vehicle.mixer, dtype=float)[0] @ w2.T) / vehicle.mass_kg
     for k in range(w2.shape[0]):
-        euler, rate = x[k, 6:9], x[k, 9:12]
-        if not (np.all(np.isfinite(euler)) and np.all(np.isfinite(rate))):
-            continue
-        omega = attitude.body_rates_from_euler_rates(euler, rate)
-        omega_dot = inertia_inv @ (wrench[k, 1:4] - np.cross(omega, inertia @ omega))
-        out[k, 1:4] = attitude.euler_acc_from_body_acc(euler, rate, omega_dot)
+        if np.all(np.isfinite(x[k, 6:12])):
+            out[k] = input_from_squared_speeds(vehicle, w2[k], x[k, 6:9], x[k, 9:12])
     return out
 
 

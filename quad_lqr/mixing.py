@@ -20,8 +20,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from quad_msgs_py import attitude
-from quad_msgs_py.vehicle import VehicleParams
+from quad_msgs_py.vehicle import VehicleParams, input_from_squared_speeds
 
 FloatArray = NDArray[np.float64]
 
@@ -120,15 +119,7 @@ class RotorMixer:
     ) -> FloatArray:
         """The eq. 12 input that squared speeds ``w2`` give at this attitude and rate (the
         inverse of :meth:`rotor_speeds`; what saturation actually left of a request)."""
-        wrench = np.asarray(self.vehicle.mixer, dtype=float) @ w2
-        omega = attitude.body_rates_from_euler_rates(euler_rad, euler_rate_rad_s)
-        omega_dot = np.linalg.solve(
-            self.inertia, wrench[1:4] - np.cross(omega, self.inertia @ omega)
-        )
-        out = np.empty(4)
-        out[0] = wrench[0] / self.mass_kg
-        out[1:] = attitude.euler_acc_from_body_acc(euler_rad, euler_rate_rad_s, omega_dot)
-        return out
+        return input_from_squared_speeds(self.vehicle, w2, euler_rad, euler_rate_rad_s)
 
     def rotor_speeds(
         self,

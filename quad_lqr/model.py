@@ -17,8 +17,8 @@ thrust ``u1``: ``A(theta, phi, u1)``, ``B(theta, phi)``, the matrices of the sta
 
 from __future__ import annotations
 
+import control
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from quad_msgs_py.vehicle import GRAVITY_MPS2
@@ -98,13 +98,10 @@ def hover_model(gravity_mps2: float = GRAVITY_MPS2) -> tuple[FloatArray, FloatAr
 
 
 def discretise(a_mat: ArrayLike, b_mat: ArrayLike, dt_s: float) -> tuple[FloatArray, FloatArray]:
-    """Exact zero-order-hold discretisation ``(Ad, Bd)`` (the matrix exponential of
-    ``[[A, B], [0, 0]] dt``), the same as ``control.c2d(..., method="zoh")``."""
+    """Exact zero-order-hold discretisation ``(Ad, Bd)``: ``control.c2d(..., "zoh")``, the
+    matrix exponential of ``[[A, B], [0, 0]] dt`` (the test checks it bit for bit)."""
     a = np.asarray(a_mat, dtype=float)
     b = np.asarray(b_mat, dtype=float)
     nx, nu = b.shape
-    aug = np.zeros((nx + nu, nx + nu))
-    aug[:nx, :nx] = a
-    aug[:nx, nx:] = b
-    phi = scipy.linalg.expm(aug * dt_s)
-    return np.ascontiguousarray(phi[:nx, :nx]), np.ascontiguousarray(phi[:nx, nx:])
+    sysd = control.c2d(control.ss(a, b, np.eye(nx), np.zeros((nx, nu))), dt_s, method="zoh")
+    return np.ascontiguousarray(sysd.A, dtype=float), np.ascontiguousarray(sysd.B, dtype=float)

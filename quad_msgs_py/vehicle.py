@@ -10,7 +10,9 @@ from typing import Any
 
 import numpy as np
 import yaml
+from numpy.typing import ArrayLike, NDArray
 
+from quad_msgs_py import attitude
 from quad_msgs_py.errors import ConfigError
 
 GRAVITY_MPS2 = 9.81
@@ -137,3 +139,28 @@ def load_vehicle(path: Path | str | None = None) -> VehicleParams:
         collision_radius_m=_number(raw, "collision_radius_m", path),
         gravity_mps2=_number(raw, "gravity_mps2", path),
     )
+
+
+def input_from_squared_speeds(
+    vehicle: VehicleParams,
+    squared_speed_rad2_s2: ArrayLike,
+    euler_rad: ArrayLike,
+    euler_rate_rad_s: ArrayLike,
+) -> NDArray[np.float64]:
+    """The eq. 12 input ``[u1, phi_dd, theta_dd, psi_dd]`` that squared rotor speeds give at
+    one attitude and Euler rate: the forward model of the rigid body.
+
+    The mixer (eqs. 6-9) gives thrust and body torques, ``u1 = T / m``; Euler's equation
+    gives ``omega_dot = J^-1 (tau - omega x J omega)`` and the kinematics of eq. 14 turn it
+    into Euler-angle accelerations. Drag and voltage noise are left out (nominal model).
+    The LQR uses it for what saturation left of a request, the analysis for the inputs a
+    run's rotor speeds delivered.
+    """
+    wrench = np.asarray(vehicle.mixer, dtype=float) @ np.asarray(squared_speed_rad2_s2, float)
+    inertia = np.asarray(vehicle.inertia_kg_m2, dtype=float)
+    omega = attitude.body_rates_from_euler_rates(euler_rad, euler_rate_rad_s)
+    omega_dot = np.linalg.solve(inertia, wrench[1:4] - np.cross(omega, inertia @ omega))
+    out = np.empty(4)
+    out[0] = wrench[0] / vehicle.mass_kg
+    out[1:] = attitude.euler_acc_from_body_acc(euler_rad, euler_rate_rad_s, omega_dot)
+    return out

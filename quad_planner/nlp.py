@@ -57,6 +57,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+import scipy.linalg
 from numpy.typing import NDArray
 from scipy import optimize
 
@@ -214,9 +215,7 @@ class TrajectoryNlp:
         self._maps: list[tuple[FloatArray, FloatArray]] = []
         for rows in (rows_pos, rows_pos, rows_pos, rows_yaw):
             cp = rows @ precond
-            _, sing, vt = np.linalg.svd(cp)
-            rank = int(np.sum(sing > sing[0] * 1e-13))
-            null = vt[rank:].T
+            null = scipy.linalg.null_space(cp, rcond=1e-13)
             self._maps.append((precond @ np.linalg.pinv(cp), precond @ null))
         self.n_free = [f.shape[1] for _, f in self._maps]
         self.n_x = int(sum(self.n_free))

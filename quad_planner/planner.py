@@ -30,6 +30,7 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from quad_msgs_py.errors import QuadError
@@ -298,9 +299,7 @@ def _fit_guess(  # noqa: PLR0917
         c_mat = np.array(rows)
         d_vec = np.array(vals)
         particular = np.linalg.lstsq(c_mat, d_vec, rcond=None)[0]
-        _, sing, vt = np.linalg.svd(c_mat)
-        rank = int(np.sum(sing > sing[0] * 1e-12))
-        null = vt[rank:].T
+        null = scipy.linalg.null_space(c_mat, rcond=1e-12)
         if null.shape[1]:
             z = np.linalg.lstsq(mats @ null, target - mats @ particular, rcond=None)[0]
             particular = particular + null @ z

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import casadi as ca
-import control
 import numpy as np
 import pytest
+import scipy.linalg
 
 from quad_lqr.model import discretise, dynamics, hover_model, linearise, thrust_direction
 from quad_msgs_py.attitude import rotation_matrix
@@ -97,9 +97,16 @@ def test_full_rotation_thrust_axis_and_flat_reference() -> None:
     np.testing.assert_allclose(xdot[:, 9:12], traj.euler_acc_rad_s2, atol=1e-12)
 
 
-def test_discretise_matches_control_c2d() -> None:
-    a_mat, b_mat = linearise(0.2, -0.1, 11.0)
-    ad, bd = discretise(a_mat, b_mat, 0.1)
-    sysd = control.c2d(control.ss(a_mat, b_mat, np.eye(12), np.zeros((12, 4))), 0.1, "zoh")
-    np.testing.assert_allclose(ad, sysd.A, atol=1e-12)
-    np.testing.assert_allclose(bd, sysd.B, atol=1e-12)
+def test_discretise_is_the_zoh_matrix_exponential_bit_for_bit() -> None:
+    """control.c2d replaced a hand-written expm of [[A, B], [0, 0]] dt: the same numbers."""
+    for theta, phi, u1, dt in (
+        (0.2, -0.1, 11.0, 0.1),
+        (0.0, 0.0, 9.81, 0.01),
+        (-0.4, 0.3, 7.0, 0.5),
+    ):
+        a_mat, b_mat = linearise(theta, phi, u1)
+        ad, bd = discretise(a_mat, b_mat, dt)
+        aug = np.zeros((16, 16))
+        aug[:12, :12], aug[:12, 12:] = a_mat, b_mat
+        phi_mat = scipy.linalg.expm(aug * dt)
+        assert np.array_equal(ad, phi_mat[:12, :12]) and np.array_equal(bd, phi_mat[:12, 12:])

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 import pytest
+import scipy.linalg
 from numpy.polynomial import laguerre
 
 from quad_msgs_py.mission import Cylinder, Shaft, Sphere
@@ -17,7 +19,7 @@ from quad_planner.geometry import (
     polyline_guess,
     smooth_path,
 )
-from quad_planner.nlp import coefficient_preconditioner
+from quad_planner.nlp import _boundary_rows, coefficient_preconditioner
 
 
 @pytest.mark.parametrize("basis", BASES)
@@ -151,3 +153,18 @@ def test_polyline_guess_clears_obstacles_and_enters_the_shaft_from_above() -> No
     shaft = inflate((Shaft((10.0, 0.0), 2.0, 0.0),), 0.08)
     points = smooth_path(polyline_guess([0, 0, 0], [10, 0, -5], shaft, 0.05, 0.6), 0.5)
     assert clearances(shaft, points)[0][2].min() > 0.0
+
+
+@pytest.mark.parametrize("basis", BASES)
+def test_null_space_of_the_boundary_rows_is_the_hand_written_svd_bit_for_bit(basis: str) -> None:
+    """scipy.linalg.null_space replaced ``vt[rank:].T`` of an SVD with the rank cut at
+    ``rcond * s_max``: the same basis, so the NLP's decision variables did not change."""
+    for order, end_at_rest, scaling in itertools.product(
+        (5, 8, 12), (True, False), ("none", "diagonal", "orthonormal")
+    ):
+        precond = coefficient_preconditioner(basis, order, scaling)
+        for rows in _boundary_rows(basis, order, end_at_rest):
+            cp = rows @ precond
+            _, sing, vt = np.linalg.svd(cp)
+            by_hand = vt[int(np.sum(sing > sing[0] * 1e-13)) :].T
+            assert np.array_equal(scipy.linalg.null_space(cp, rcond=1e-13), by_hand)
