@@ -50,72 +50,22 @@ import re
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-import yaml
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import HistoryPolicy, QoSProfile
 
 import quad_bag
+from quad_bag.recorder_config import RecorderConfig, load_recorder_config, recorder_config
 from quad_msgs_py import topics
 from quad_msgs_py.cdr import leading_stamp_ns
 from quad_msgs_py.convert import TOPIC_QOS
-from quad_msgs_py.errors import ConfigError
 from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode, message_class, qos_policies
-from quad_msgs_py.vehicle import CONFIG_DIR
-
-CONFIG_FILE = CONFIG_DIR / "recorder.yaml"
-
-
-@dataclass(frozen=True)
-class RecorderConfig:
-    """Recorder settings (``config/recorder.yaml``; each is a ROS parameter)."""
-
-    bag_dir: str = ""
-    topics_regex: str = r"^/quad/|^/clock$"
-    compression: str = "zstd"
-    chunk_size_bytes: int = quad_bag.DEFAULT_CHUNK_SIZE_BYTES
-    flush_period_s: float = 0.5
-    summary_period_s: float = 1.0
-    discovery_period_s: float = 0.25
-    queue_depth: int = 10000
-    max_batch: int = 2000
-
-    def __post_init__(self) -> None:
-        if self.compression not in quad_bag.COMPRESSIONS:
-            raise ConfigError(
-                f"compression: expected one of {sorted(quad_bag.COMPRESSIONS)}, "
-                f"got {self.compression!r}"
-            )
-        for name in ("flush_period_s", "summary_period_s", "discovery_period_s"):
-            if not getattr(self, name) > 0.0:
-                raise ConfigError(f"{name}: expected > 0 s, got {getattr(self, name)}")
-        if min(self.chunk_size_bytes, self.queue_depth, self.max_batch) <= 0:
-            raise ConfigError(
-                "chunk_size_bytes, queue_depth, max_batch: expected > 0, got "
-                f"{self.chunk_size_bytes}, {self.queue_depth}, {self.max_batch}"
-            )
-        try:
-            re.compile(self.topics_regex)
-        except re.error as exc:
-            raise ConfigError(f"topics_regex: expected a regular expression: {exc}") from exc
-
-
-def load_recorder_config(path: Path = CONFIG_FILE) -> RecorderConfig:
-    """Defaults from ``config/recorder.yaml`` (built-in ones where the file is silent)."""
-    if not path.is_file():
-        return RecorderConfig()
-    body = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    known = {f.name for f in fields(RecorderConfig)}
-    unknown = set(body) - known
-    if unknown:
-        raise ConfigError(f"{path}: expected keys among {sorted(known)}, got {sorted(unknown)}")
-    return RecorderConfig(**body)
 
 
 def default_bag_dir() -> Path:
@@ -146,8 +96,9 @@ class RecorderNode(GuardedNode):
         defaults = load_recorder_config()
         for f in fields(RecorderConfig):
             self.declare_parameter(f.name, getattr(defaults, f.name))
-        cfg = RecorderConfig(
-            **{f.name: self.get_parameter(f.name).value for f in fields(RecorderConfig)}
+        cfg = recorder_config(
+            {f.name: self.get_parameter(f.name).value for f in fields(RecorderConfig)},
+            "ROS parameters",
         )
         self.config = cfg
         self._regex = re.compile(cfg.topics_regex)

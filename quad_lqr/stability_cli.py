@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from quad_lqr.gains import design_gains, load_profile, profile_names, read_controller_config
+from quad_lqr.gains import design_gains, load_profile, profile_names
+from quad_lqr.profile import ControllerFile, load_controller_config
 from quad_lqr.stability import (
     U1_MIN_MPS2,
     ProfileStability,
@@ -37,13 +38,13 @@ PAPER_RADIUS_DEG = 48.0
 STABILITY_CONFIG = CONFIG_DIR / "stability.yaml"
 
 
-def _settings(raw: dict[str, Any]) -> dict[str, Any]:
-    section = raw.get("stability", {}) or {}
+def _settings(config: ControllerFile) -> dict[str, Any]:
+    stability = config.stability_section()
     return {
-        "u1_max_fraction": float(section.get("u1_max_fraction", 0.8)),
-        "grid_step_deg": float(section.get("grid_step_deg", 2.0)),
-        "u1_samples": int(section.get("u1_samples", 25)),
-        "u1_max_table_mps2": [float(v) for v in section.get("u1_max_table_mps2", [])],
+        "u1_max_fraction": stability.u1_max_fraction,
+        "grid_step_deg": stability.grid_step_deg,
+        "u1_samples": stability.u1_samples,
+        "u1_max_table_mps2": list(stability.u1_max_table_mps2),
     }
 
 
@@ -140,10 +141,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     args = parser.parse_args(list(argv) if argv is not None else None)
     try:
-        raw = read_controller_config(args.config)
-        settings = _settings(raw)
+        config = load_controller_config(args.config)
+        settings = _settings(config)
         vehicle = load_vehicle()
-        rate = float(args.rate_hz if args.rate_hz is not None else raw.get("rate_hz", 10.0))
+        rate = float(args.rate_hz if args.rate_hz is not None else config.rate_hz)
         u1_max = (
             args.u1_max
             if args.u1_max is not None

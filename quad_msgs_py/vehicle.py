@@ -6,14 +6,12 @@ import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import yaml
 from numpy.typing import ArrayLike, NDArray
 
 from quad_msgs_py import attitude
-from quad_msgs_py.errors import ConfigError
+from quad_msgs_py.settings import config_error, from_mapping, read_yaml, require, require_positive
 
 GRAVITY_MPS2 = 9.81
 
@@ -32,6 +30,13 @@ def find_config_dir() -> Path:
 
 
 CONFIG_DIR = find_config_dir()
+
+
+def _matrix(value: object, field: str) -> NDArray[np.float64]:
+    try:
+        return np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise config_error(field, "numbers", value) from None
 
 
 @dataclass(frozen=True)
@@ -57,6 +62,43 @@ class VehicleParams:
     drag_coeff_N_s_per_m: np.ndarray = field(repr=False)
     collision_radius_m: float
     gravity_mps2: float = GRAVITY_MPS2
+
+    def __post_init__(self) -> None:
+        inertia = _matrix(self.inertia_kg_m2, "inertia_kg_m2")
+        symmetric = inertia.shape == (3, 3) and bool(np.allclose(inertia, inertia.T))
+        definite = symmetric and bool(np.all(np.linalg.eigvalsh(inertia) > 0.0))
+        require(definite, "inertia_kg_m2", "a symmetric positive definite 3x3 matrix", inertia)
+        drag = _matrix(self.drag_coeff_N_s_per_m, "drag_coeff_N_s_per_m")
+        ok = drag.shape == (3,) and bool(np.all(np.isfinite(drag)) and np.all(drag >= 0.0))
+        require(ok, "drag_coeff_N_s_per_m", "3 finite numbers >= 0", drag)
+        inertia.setflags(write=False)
+        drag.setflags(write=False)
+        object.__setattr__(self, "inertia_kg_m2", inertia)
+        object.__setattr__(self, "drag_coeff_N_s_per_m", drag)
+        require_positive(
+            self,
+            "mass_kg",
+            "arm_length_m",
+            "thrust_coeff_N_s2_per_rad2",
+            "torque_coeff_Nm_s2_per_rad2",
+            "rotor_speed_max_rad_s",
+            "battery_voltage_V",
+            "motor_speed_per_volt_rad_s_per_V",
+            "gravity_mps2",
+        )
+        require_positive(
+            self,
+            "rotor_speed_min_rad_s",
+            "motor_time_constant_s",
+            "collision_radius_m",
+            allow_zero=True,
+        )
+        require(
+            self.rotor_speed_min_rad_s < self.rotor_speed_max_rad_s,
+            "rotor_speed_min_rad_s",
+            f"less than rotor_speed_max_rad_s ({self.rotor_speed_max_rad_s})",
+            self.rotor_speed_min_rad_s,
+        )
 
     @property
     def max_thrust_N(self) -> float:
@@ -97,48 +139,12 @@ class VehicleParams:
         )
 
 
-def _number(raw: dict[str, Any], key: str, path: Path) -> float:
-    if key not in raw:
-        raise ConfigError(f"{path}: missing key {key!r}")
-    value = raw[key]
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(f"{path}: {key}: expected a finite number, got {value!r}")
-    return float(value)
-
-
 def load_vehicle(path: Path | str | None = None) -> VehicleParams:
-    """Load :class:`VehicleParams` from YAML (default ``config/vehicle.yaml``)."""
+    """Load :class:`VehicleParams` from YAML (default ``config/vehicle.yaml``); ``name``
+    defaults to the file's stem, every other key is required."""
     path = Path(path) if path is not None else CONFIG_DIR / "vehicle.yaml"
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{path}: cannot read vehicle parameters: {exc}") from exc
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{path}: expected a mapping")
-    inertia = np.asarray(raw.get("inertia_kg_m2"), dtype=float)
-    drag = np.asarray(raw.get("drag_coeff_N_s_per_m"), dtype=float)
-    if inertia.shape != (3, 3) or not np.allclose(inertia, inertia.T):
-        raise ConfigError(f"{path}: inertia_kg_m2: expected a symmetric 3x3 matrix")
-    if drag.shape != (3,):
-        raise ConfigError(f"{path}: drag_coeff_N_s_per_m: expected 3 numbers")
-    inertia.setflags(write=False)
-    drag.setflags(write=False)
-    return VehicleParams(
-        name=str(raw.get("name", path.stem)),
-        mass_kg=_number(raw, "mass_kg", path),
-        arm_length_m=_number(raw, "arm_length_m", path),
-        inertia_kg_m2=inertia,
-        thrust_coeff_N_s2_per_rad2=_number(raw, "thrust_coeff_N_s2_per_rad2", path),
-        torque_coeff_Nm_s2_per_rad2=_number(raw, "torque_coeff_Nm_s2_per_rad2", path),
-        rotor_speed_max_rad_s=_number(raw, "rotor_speed_max_rad_s", path),
-        rotor_speed_min_rad_s=_number(raw, "rotor_speed_min_rad_s", path),
-        motor_time_constant_s=_number(raw, "motor_time_constant_s", path),
-        battery_voltage_V=_number(raw, "battery_voltage_V", path),
-        motor_speed_per_volt_rad_s_per_V=_number(raw, "motor_speed_per_volt_rad_s_per_V", path),
-        drag_coeff_N_s_per_m=drag,
-        collision_radius_m=_number(raw, "collision_radius_m", path),
-        gravity_mps2=_number(raw, "gravity_mps2", path),
-    )
+    raw = read_yaml(path, "vehicle parameters")
+    return from_mapping(VehicleParams, {"name": path.stem, **raw}, path)
 
 
 def input_from_squared_speeds(

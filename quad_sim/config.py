@@ -2,15 +2,29 @@
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from quad_msgs_py.errors import ConfigError, QuadError
+from quad_msgs_py.errors import QuadError
+from quad_msgs_py.settings import (
+    from_mapping,
+    read_yaml,
+    require,
+    require_one_of,
+    require_positive,
+)
 from quad_msgs_py.vehicle import CONFIG_DIR
+
+__all__ = [
+    "CLOCK_MODES",
+    "INTEGRATORS",
+    "SimConfig",
+    "SimError",
+    "config_from_mapping",
+    "load_sim_config",
+]
 
 INTEGRATORS = ("rk4", "solve_ivp")
 CLOCK_MODES = ("lockstep", "realtime")
@@ -49,11 +63,10 @@ class SimConfig:
     mission: str = ""
 
     def __post_init__(self) -> None:
-        if self.integrator not in INTEGRATORS:
-            raise ConfigError(f"integrator: expected one of {INTEGRATORS}, got {self.integrator!r}")
-        if self.clock_mode not in CLOCK_MODES:
-            raise ConfigError(f"clock_mode: expected one of {CLOCK_MODES}, got {self.clock_mode!r}")
-        for name in (
+        require_one_of(self, "integrator", INTEGRATORS)
+        require_one_of(self, "clock_mode", CLOCK_MODES)
+        require_positive(
+            self,
             "max_step_s",
             "reference_rtol",
             "reference_atol",
@@ -63,21 +76,15 @@ class SimConfig:
             "paused_republish_period_s",
             "wait_log_period_s",
             "gust_min_airspeed_mps",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ConfigError(f"{name}: expected a positive number, got {value!r}")
-        for name in ("voltage_noise_sigma_V", "shaft_top_tolerance_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ConfigError(f"{name}: expected a non-negative number, got {value!r}")
-        if self.state_rate_hz < self.control_rate_hz:
-            raise ConfigError(
-                f"state_rate_hz: expected at least control_rate_hz ({self.control_rate_hz}), "
-                f"got {self.state_rate_hz}"
-            )
-        if self.seed < 0:
-            raise ConfigError(f"seed: expected a non-negative integer, got {self.seed}")
+        )
+        require_positive(self, "voltage_noise_sigma_V", "shaft_top_tolerance_m", allow_zero=True)
+        require(
+            self.state_rate_hz >= self.control_rate_hz,
+            "state_rate_hz",
+            f"at least control_rate_hz ({self.control_rate_hz})",
+            self.state_rate_hz,
+        )
+        require(self.seed >= 0, "seed", "a non-negative integer", self.seed)
 
     @property
     def control_period_s(self) -> float:
@@ -88,49 +95,12 @@ class SimConfig:
         return replace(self, wind_drift=False, gusts=False, voltage_noise=False)
 
 
-def _coerce(name: str, default: object, value: object, path: Path | str) -> object:
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"{path}: {name}: expected true or false, got {value!r}")
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{path}: {name}: expected an integer, got {value!r}")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{path}: {name}: expected a number, got {value!r}")
-        return float(value)
-    if not isinstance(value, str):
-        raise ConfigError(f"{path}: {name}: expected a string, got {value!r}")
-    return value
-
-
-def config_from_mapping(raw: dict[str, Any], source: Path | str = "<mapping>") -> SimConfig:
+def config_from_mapping(raw: Mapping[str, Any], source: Path | str = "<mapping>") -> SimConfig:
     """Build a :class:`SimConfig` from a mapping of keys (YAML or ROS parameters)."""
-    defaults = SimConfig()
-    known = {f.name for f in fields(SimConfig)}
-    unknown = set(raw) - known
-    if unknown:
-        raise ConfigError(f"{source}: unknown keys {sorted(unknown)}; expected {sorted(known)}")
-    values: dict[str, Any] = {
-        k: _coerce(k, getattr(defaults, k), v, source) for k, v in raw.items()
-    }
-    try:
-        return replace(defaults, **values)
-    except ConfigError as exc:
-        raise ConfigError(f"{source}: {exc}") from exc
+    return from_mapping(SimConfig, raw, source)
 
 
 def load_sim_config(path: Path | str | None = None) -> SimConfig:
     """Load ``config/sim.yaml`` (or ``path``)."""
     path = Path(path) if path is not None else CONFIG_DIR / "sim.yaml"
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{path}: cannot read sim settings: {exc}") from exc
-    if raw is None:
-        raw = {}
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{path}: expected a mapping")
-    return config_from_mapping(raw, path)
+    return config_from_mapping(read_yaml(path, "sim settings"), path)
