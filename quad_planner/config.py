@@ -2,21 +2,77 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from quad_msgs_py.errors import ConfigError
 from quad_msgs_py.mission import Geofence, load_catalog
+from quad_msgs_py.settings import (
+    config_error,
+    from_mapping,
+    read_yaml,
+    require,
+    require_one_of,
+    require_positive,
+    section,
+)
 from quad_msgs_py.vehicle import CONFIG_DIR
 from quad_planner.bases import BASES
 
 #: The paper's tilt disc radius r of eq. 22 [deg], used when ``quad stability`` has not
 #: written ``config/stability.yaml``.
 PAPER_TILT_DISC_DEG = 48.0
+
+__all__ = [
+    "PAPER_TILT_DISC_DEG",
+    "SCALINGS",
+    "PlannerConfig",
+    "load_node_defaults",
+    "load_planner_config",
+    "read_tilt_disc_deg",
+]
+
+
+_NUMBER_KEYS = (
+    "sample_dt_s",
+    "check_dt_s",
+    "tilt_margin_deg",
+    "thrust_max_fraction",
+    "thrust_min_mps2",
+    "thrust_margin_mps2",
+    "obstacle_margin_m",
+    "margin_ramp_s",
+    "guess_clearance_m",
+    "guess_rim_offset_m",
+    "guess_fillet_m",
+    "guess_terminal_fraction",
+    "shaft_rounding_m",
+    "terminal_tolerance_fraction",
+    "speed_smoothing_mps",
+    "smoothness_weight",
+    "energy_weight",
+    "max_cpu_time_s",
+    "ipopt_tol",
+    "slsqp_ftol",
+    "fallback_budget_s",
+    "fallback_smoothness_factor",
+    "fallback_energy_weight",
+)
+_INT_KEYS = (
+    "collocation_points",
+    "obstacle_points",
+    "quadrature_points",
+    "max_iterations",
+    "max_refinements",
+    "max_cached_problems",
+)
+
+
+#: ``coefficient_scaling`` values (see :func:`quad_planner.nlp.coefficient_preconditioner`).
+SCALINGS = ("none", "diagonal", "orthonormal")
+#: Fields the loader sets itself: the tilt's provenance and the catalogue's geofence.
+_DERIVED_KEYS = ("tilt_source", "geofence")
 
 
 @dataclass(frozen=True)
@@ -66,6 +122,23 @@ class PlannerConfig:
     coefficient_scaling: str = "diagonal"
     geofence: Geofence = field(default_factory=Geofence)
 
+    def __post_init__(self) -> None:
+        require_positive(self, *_NUMBER_KEYS, allow_zero=True)
+        for key in _INT_KEYS:
+            require(getattr(self, key) >= 0, key, "an integer >= 0", getattr(self, key))
+        require(
+            set(self.default_order) <= set(BASES),
+            "default_order",
+            f"a mapping over {list(BASES)}",
+            self.default_order,
+        )
+        for basis, order in self.default_order.items():
+            ok = isinstance(order, int) and not isinstance(order, bool) and 4 <= order <= 30
+            require(ok, f"default_order.{basis}", "an integer in 4..30", order)
+        require_one_of(self, "coefficient_scaling", SCALINGS)
+        ok = 0.0 < self.tilt_disc_radius_deg < 90.0
+        require(ok, "tilt_disc_radius_deg", "a number in (0, 90)", self.tilt_disc_radius_deg)
+
     def order_for(self, basis: str, order: int | None) -> int:
         """The mission's order, else this basis' default."""
         if order is not None:
@@ -83,11 +156,7 @@ def read_tilt_disc_deg(path: Path | str | None = None) -> float | None:
     path = Path(path) if path is not None else CONFIG_DIR / "stability.yaml"
     if not path.exists():
         return None
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{path}: cannot read the stability region: {exc}") from exc
-    value = _find_key(raw, "tilt_disc_radius_deg")
+    value = _find_key(read_yaml(path, "the stability region"), "tilt_disc_radius_deg")
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 90:
@@ -109,42 +178,6 @@ def _find_key(raw: object, key: str) -> object:
     return None
 
 
-_NUMBER_KEYS = (
-    "sample_dt_s",
-    "check_dt_s",
-    "tilt_margin_deg",
-    "thrust_max_fraction",
-    "thrust_min_mps2",
-    "thrust_margin_mps2",
-    "obstacle_margin_m",
-    "margin_ramp_s",
-    "guess_clearance_m",
-    "guess_rim_offset_m",
-    "guess_fillet_m",
-    "guess_terminal_fraction",
-    "shaft_rounding_m",
-    "terminal_tolerance_fraction",
-    "speed_smoothing_mps",
-    "smoothness_weight",
-    "energy_weight",
-    "max_cpu_time_s",
-    "ipopt_tol",
-    "slsqp_ftol",
-    "fallback_budget_s",
-    "fallback_smoothness_factor",
-    "fallback_energy_weight",
-)
-_OTHER_KEYS = {"default_order", "cost_weights", "coefficient_scaling", "tilt_disc_radius_deg"}
-_INT_KEYS = (
-    "collocation_points",
-    "obstacle_points",
-    "quadrature_points",
-    "max_iterations",
-    "max_refinements",
-    "max_cached_problems",
-)
-
-
 def load_planner_config(
     path: Path | str | None = None,
     stability_path: Path | str | None = None,
@@ -157,79 +190,29 @@ def load_planner_config(
     ``quad stability``), else the paper's 48 deg. The geofence is the mission catalogue's.
     """
     path = Path(path) if path is not None else CONFIG_DIR / "planner.yaml"
-    try:
-        raw = yaml.safe_load(path.read_text()) if path.exists() else {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{path}: cannot read planner parameters: {exc}") from exc
-    section = (raw or {}).get("planner", {}) or {}
-    if not isinstance(section, dict):
-        raise ConfigError(f"{path}: planner: expected a mapping")
-    changes: dict[str, Any] = {}
-    for key in _NUMBER_KEYS:
-        if key in section:
-            value = section[key]
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ConfigError(f"{path}: planner.{key}: expected a number, got {value!r}")
-            if not math.isfinite(value) or value < 0:
-                raise ConfigError(f"{path}: planner.{key}: expected >= 0, got {value!r}")
-            changes[key] = float(value)
-    for key in _INT_KEYS:
-        if key in section:
-            value = section[key]
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ConfigError(f"{path}: planner.{key}: expected an integer >= 0, got {value!r}")
-            changes[key] = value
-    if "default_order" in section:
-        orders = section["default_order"]
-        if not isinstance(orders, dict) or set(orders) - set(BASES):
-            raise ConfigError(f"{path}: planner.default_order: expected a mapping over {BASES}")
-        merged = dict(PlannerConfig().default_order)
-        for basis, order in orders.items():
-            if isinstance(order, bool) or not isinstance(order, int) or not 4 <= order <= 30:
-                raise ConfigError(
-                    f"{path}: planner.default_order.{basis}: expected 4..30, got {order!r}"
-                )
-            merged[basis] = order
-        changes["default_order"] = merged
-    if "cost_weights" in section:
-        weights = section["cost_weights"]
-        if not isinstance(weights, list) or len(weights) != 3:
-            raise ConfigError(f"{path}: planner.cost_weights: expected 3 numbers, got {weights!r}")
-        changes["cost_weights"] = tuple(float(w) for w in weights)
-    if "coefficient_scaling" in section:
-        scaling = section["coefficient_scaling"]
-        if scaling not in ("none", "diagonal", "orthonormal"):
-            raise ConfigError(
-                f"{path}: planner.coefficient_scaling: expected none, diagonal or orthonormal, "
-                f"got {scaling!r}"
-            )
-        changes["coefficient_scaling"] = scaling
-    unknown = set(section) - set(_NUMBER_KEYS) - set(_INT_KEYS) - _OTHER_KEYS
-    if unknown:
-        raise ConfigError(f"{path}: planner: unknown keys {sorted(unknown)}")
-    explicit_tilt = section.get("tilt_disc_radius_deg")
-    if explicit_tilt is not None:
-        if isinstance(explicit_tilt, bool) or not isinstance(explicit_tilt, int | float):
-            raise ConfigError(f"{path}: planner.tilt_disc_radius_deg: expected a number")
-        changes["tilt_disc_radius_deg"] = float(explicit_tilt)
-        changes["tilt_source"] = str(path.name)
+    raw = read_yaml(path, "planner parameters") if path.exists() else {}
+    body = section(raw, "planner", "")
+    where = f"{path}: planner"
+    for key in _DERIVED_KEYS:
+        if key in body:
+            raise config_error(f"{where}: {key}", "no such key (set by the loader)", body[key])
+    orders = body.get("default_order")
+    if isinstance(orders, dict):  # a partial mapping overrides those bases only
+        body["default_order"] = {**PlannerConfig().default_order, **orders}
+    if body.get("tilt_disc_radius_deg") is not None:
+        body["tilt_source"] = str(path.name)
     else:
+        body.pop("tilt_disc_radius_deg", None)
         from_stability = read_tilt_disc_deg(stability_path)
         if from_stability is not None:
-            changes["tilt_disc_radius_deg"] = from_stability
-            changes["tilt_source"] = "stability.yaml"
-    changes["geofence"] = load_catalog(missions_path).geofence
-    return PlannerConfig(**changes)
+            body["tilt_disc_radius_deg"] = from_stability
+            body["tilt_source"] = "stability.yaml"
+    body["geofence"] = load_catalog(missions_path).geofence
+    return from_mapping(PlannerConfig, body, where)
 
 
 def load_node_defaults(path: Path | str | None = None) -> dict[str, Any]:
     """The ``node:`` section of ``config/planner.yaml`` (ROS parameter defaults)."""
     path = Path(path) if path is not None else CONFIG_DIR / "planner.yaml"
-    try:
-        raw = yaml.safe_load(path.read_text()) if path.exists() else {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{path}: cannot read planner parameters: {exc}") from exc
-    section = (raw or {}).get("node", {}) or {}
-    if not isinstance(section, dict):
-        raise ConfigError(f"{path}: node: expected a mapping")
-    return dict(section)
+    raw = read_yaml(path, "planner parameters") if path.exists() else {}
+    return section(raw, "node", str(path))

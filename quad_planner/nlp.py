@@ -62,10 +62,9 @@ from numpy.typing import NDArray
 from scipy import optimize
 
 from quad_planner.bases import basis_derivs
+from quad_planner.config import SCALINGS
 
 FloatArray = NDArray[np.float64]
-
-SCALINGS = ("none", "diagonal", "orthonormal")
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from quad_lqr.profile import (
 from quad_msgs_py.errors import ConfigError
 from quad_msgs_py.settings import from_mapping, read_yaml
 from quad_msgs_py.vehicle import CONFIG_DIR, load_vehicle
+from quad_planner.config import PlannerConfig, load_planner_config
 from quad_sim.config import SimConfig
 
 
@@ -187,3 +188,35 @@ def test_controller_errors_are_profile_errors_with_the_path(tmp_path: Path) -> N
     path.write_text(yaml.safe_dump(raw))
     with pytest.raises(ProfileError, match=r"controller.yaml: bogus_top: expected one of"):
         load_profile("paper", path)
+
+
+@pytest.mark.parametrize(
+    ("planner", "message"),
+    [
+        ({"collocation_points": -1}, r"planner: collocation_points: expected an integer >= 0"),
+        ({"collocation_points": 2.5}, r"planner: collocation_points: expected an integer, got"),
+        ({"sample_dt_s": -0.01}, r"planner: sample_dt_s: expected a finite number >= 0"),
+        ({"cost_weights": [1.0, 1.0]}, r"planner: cost_weights: expected a list of 3"),
+        ({"coefficient_scaling": "qr"}, r"planner: coefficient_scaling: expected one of"),
+        ({"default_order": {"laguerre": 40}}, r"planner: default_order.laguerre: expected"),
+        ({"default_order": {"fourier": 8}}, r"planner: default_order: expected a mapping over"),
+        ({"tilt_disc_radius_deg": 95.0}, r"planner: tilt_disc_radius_deg: expected .*\(0, 90\)"),
+        ({"tilt_source": "me"}, r"planner: tilt_source: expected no such key"),
+        ({"bogus": 1}, r"planner: bogus: expected one of the keys"),
+    ],
+)
+def test_planner_file_errors(tmp_path: Path, planner: dict[str, Any], message: str) -> None:
+    path = tmp_path / "planner.yaml"
+    path.write_text(yaml.safe_dump({"planner": planner}))
+    with pytest.raises(ConfigError, match=message):
+        load_planner_config(path)
+
+
+def test_planner_file_overrides_part_of_the_orders_and_the_tilt(tmp_path: Path) -> None:
+    path = tmp_path / "planner.yaml"
+    path.write_text(yaml.safe_dump({"planner": {"default_order": {"taylor": 8}}}))
+    config = load_planner_config(path)
+    assert config.default_order == {**PlannerConfig().default_order, "taylor": 8}
+    path.write_text(yaml.safe_dump({"planner": {"tilt_disc_radius_deg": 30}}))
+    config = load_planner_config(path)
+    assert (config.tilt_disc_radius_deg, config.tilt_source) == (30.0, "planner.yaml")
