@@ -40,6 +40,26 @@ from quad_msgs_py.mission import (
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 from quad_msgs_py.vehicle import VehicleParams, load_vehicle
 
+__all__ = [
+    "INPUT_NAMES",
+    "RUN_ENDING_EVENTS",
+    "RunData",
+    "RunMetrics",
+    "Series",
+    "analyse",
+    "command_from_decoded",
+    "compute_metrics",
+    "derive_series",
+    "describe_obstacle",
+    "load_run",
+    "obstacles_of",
+    "shaft_top_tolerance_m",
+    "state_from_decoded",
+    "time_from_decoded",
+    "trajectory_from_decoded",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 

@@ -26,6 +26,17 @@ from quad_analysis.report import fmt
 from quad_bag import BagError
 from quad_msgs_py.vehicle import load_vehicle
 
+__all__ = [
+    "COLUMNS",
+    "compare",
+    "main",
+    "markdown",
+    "markdown_table",
+    "run_labels",
+    "table_rows",
+]
+
+
 #: (column header, metrics key, format, unit)
 COLUMNS: tuple[tuple[str, str, str, str], ...] = (
     ("mission", "mission", "", ""),

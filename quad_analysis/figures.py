@@ -34,6 +34,31 @@ from quad_analysis.analysis import RunData, Series
 from quad_msgs_py.mission import Cylinder, Obstacle, Shaft, Sphere
 from quad_msgs_py.vehicle import VehicleParams
 
+__all__ = [
+    "DPI",
+    "FLOWN",
+    "GOAL",
+    "INPUT_LABELS",
+    "OBSTACLE",
+    "RAW",
+    "REFERENCE",
+    "RUN_COLOURS",
+    "STATE_LABELS",
+    "altitude_compare_figure",
+    "altitude_figure",
+    "compare_figures",
+    "inputs_figure",
+    "path3d_figure",
+    "path_views_figure",
+    "report_figures",
+    "rotors_figure",
+    "save",
+    "states_figure",
+    "tracking_error_figure",
+    "write_all",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 FLOWN = "tab:blue"

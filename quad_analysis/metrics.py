@@ -17,6 +17,25 @@ from quad_msgs_py.mission import MissionSpec, Obstacle, Shaft
 from quad_msgs_py.types import ReferenceTrajectory
 from quad_msgs_py.vehicle import VehicleParams, input_from_squared_speeds
 
+__all__ = [
+    "FlightMetrics",
+    "attitude_errors_rad",
+    "clearance_m",
+    "flight_metrics",
+    "hold_intervals_s",
+    "hold_mean_squared_speeds",
+    "inputs_from_rotor_speeds",
+    "inputs_from_squared_speeds",
+    "reference_at",
+    "reference_in_force",
+    "reference_position_at",
+    "rms",
+    "time_at_limits_s",
+    "tolerance_times_s",
+    "tracking_errors_m",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 

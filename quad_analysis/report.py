@@ -23,6 +23,17 @@ from quad_analysis.analysis import RunMetrics, analyse
 from quad_bag import BagError
 from quad_msgs_py.vehicle import load_vehicle
 
+__all__ = [
+    "INPUT_UNITS",
+    "fmt",
+    "main",
+    "markdown",
+    "metric_rows",
+    "summary_text",
+    "write_report",
+]
+
+
 INPUT_UNITS = {"u1": "m/s^2", "phi_dd": "rad/s^2", "theta_dd": "rad/s^2", "psi_dd": "rad/s^2"}
 
 

@@ -27,6 +27,21 @@ from quad_bag.qos import OfferedQos, parse_qos_profiles
 # --- inspecting ------------------------------------------------------------------------------
 
 
+__all__ = [
+    "BagInfo",
+    "RecorderSummary",
+    "TopicCounts",
+    "TopicInfo",
+    "TopicTally",
+    "bag_info",
+    "count_mismatches",
+    "find_mcap",
+    "mcap_is_complete",
+    "read_recorder_summary",
+    "stream_records",
+]
+
+
 @dataclass(frozen=True)
 class TopicInfo:
     name: str

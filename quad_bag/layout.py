@@ -8,6 +8,24 @@ from mcap.writer import CompressionType
 
 from quad_msgs_py.errors import QuadError
 
+__all__ = [
+    "COMPRESSIONS",
+    "DEFAULT_CHUNK_SIZE_BYTES",
+    "INFINITE_NS",
+    "LOG_TIME_KEY",
+    "MCAP_MAGIC",
+    "METADATA_FILE",
+    "MSGDEF_SEPARATOR",
+    "PARTIAL_KEY",
+    "PARTIAL_REASON_KEY",
+    "ROSBAG2_VERSION",
+    "ROS_DISTRO",
+    "STORAGE_ID",
+    "SUMMARY_FILE",
+    "BagError",
+]
+
+
 ROSBAG2_VERSION: Final = 9
 ROS_DISTRO: Final = "jazzy"
 STORAGE_ID: Final = "mcap"

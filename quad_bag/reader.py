@@ -17,6 +17,14 @@ from quad_bag.layout import BagError
 # --- reading ---------------------------------------------------------------------------------
 
 
+__all__ = [
+    "BagMessage",
+    "RawMessage",
+    "read_bag",
+    "read_bag_raw",
+]
+
+
 class RawMessage(NamedTuple):
     """One recorded message as stored: serialized CDR bytes and both timestamps."""
 

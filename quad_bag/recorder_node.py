@@ -67,6 +67,13 @@ from quad_msgs_py.convert import TOPIC_QOS
 from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode, message_class, qos_policies
 
+__all__ = [
+    "RecorderNode",
+    "default_bag_dir",
+    "main",
+    "offered_qos_from_profile",
+]
+
 
 def default_bag_dir() -> Path:
     return Path("bags") / datetime.now().strftime("quad_%Y%m%d-%H%M%S")

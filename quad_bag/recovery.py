@@ -18,6 +18,11 @@ from quad_bag.writer import BagWriter
 # --- recovering --------------------------------------------------------------------------------
 
 
+__all__ = [
+    "recover_bag",
+]
+
+
 def recover_bag(path: str | os.PathLike[str]) -> BagInfo:
     """Make a partial bag complete: rewrite its readable messages into a finished MCAP file.
 

@@ -25,6 +25,16 @@ from pathlib import Path
 import quad_bag
 from quad_msgs_py import topics
 
+__all__ = [
+    "ReplayItem",
+    "ReplayOptions",
+    "build_parser",
+    "clock_at",
+    "parse_options",
+    "schedule",
+    "selected_topics",
+]
+
 
 @dataclass(frozen=True)
 class ReplayOptions:

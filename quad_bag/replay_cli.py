@@ -11,6 +11,10 @@ from collections.abc import Sequence
 import quad_bag
 from quad_bag import replay
 
+__all__ = [
+    "main",
+]
+
 
 def main(argv: Sequence[str]) -> int:
     try:

@@ -24,6 +24,11 @@ from quad_msgs_py.convert import QOS_STREAM
 from quad_msgs_py.lifecycle import StopSignals, ignore_stop_signals
 from quad_msgs_py.shell import message_class, qos_policies
 
+__all__ = [
+    "ReplayNode",
+    "run",
+]
+
 
 class ReplayNode(Node):
     """Republishes ``chosen`` topics of a bag; :meth:`play` runs the passes."""

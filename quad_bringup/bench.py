@@ -6,6 +6,12 @@ import argparse
 import importlib
 from collections.abc import Callable, Sequence
 
+__all__ = [
+    "BENCHES",
+    "main",
+]
+
+
 BENCHES = {
     "sim": ("quad_sim.bench", "real-time factor of the sim core on the well mission"),
     "control": ("quad_lqr.bench", "time of one control step; node tick jitter"),

@@ -18,6 +18,10 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+__all__ = [
+    "main",
+]
+
 
 def main(argv: Sequence[str]) -> int:
     parser = argparse.ArgumentParser(prog="quad bench run", description=__doc__)

@@ -13,6 +13,14 @@ from collections.abc import Callable, Sequence
 
 from quad_msgs_py.lifecycle import ignore_stop_signals
 
+__all__ = [
+    "COMMANDS",
+    "DEFAULT_ARGV",
+    "entry",
+    "main",
+]
+
+
 #: subcommand -> (module, function, one-line help). Each function takes argv, returns an exit code.
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "run": (

@@ -19,6 +19,18 @@ from typing import IO
 
 from quad_msgs_py.errors import QuadError
 
+__all__ = [
+    "DOMAIN_RANGE",
+    "MAX_DOMAIN_ID",
+    "DomainLock",
+    "acquire_domain",
+    "check_domain_id",
+    "domain_from_env",
+    "graph_env",
+    "try_lock_domain",
+]
+
+
 #: Fast DDS derives UDP ports from the domain id; 0..101 are valid with default settings.
 #: 0 is left alone: it is where a user's own graph (and quad serve by default) lives.
 DOMAIN_RANGE = range(101, 0, -1)

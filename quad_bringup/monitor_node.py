@@ -28,6 +28,15 @@ from quad_msgs_py.admit import admit_trajectory_bytes
 from quad_msgs_py.shell import GuardedNode, message_class
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 
+__all__ = [
+    "WITNESS_DEPTH",
+    "Expectation",
+    "MonitorNode",
+    "MonitorSession",
+    "deep",
+]
+
+
 #: A witness must not drop what a lockstep flight publishes in bursts faster than Python
 #: takes it, so its queues are as deep as the recorder's (KEEP_LAST 10 would overwrite).
 WITNESS_DEPTH = 10000

@@ -43,6 +43,31 @@ from quad_msgs_py.mission import load_catalog, parse_mission
 from quad_msgs_py.types import StatusEvent
 from quad_msgs_py.vehicle import find_config_dir, load_vehicle
 
+__all__ = [
+    "BAGS_DIR",
+    "DISTURBANCES",
+    "END_GRACE_S",
+    "FASTDDS_PROFILES",
+    "GRAPH_PROBE_S",
+    "GRAPH_SETTLE_S",
+    "NODES",
+    "READY_TIMEOUT_S",
+    "REPO_DIR",
+    "RESPAWNED",
+    "RESPAWN_LIMIT",
+    "RESPAWN_WINDOW_S",
+    "SETTLE_MARGIN_S",
+    "STOP_ORDER",
+    "WITNESS_CATCH_UP_S",
+    "DomainBusyError",
+    "RunOptions",
+    "RunResult",
+    "execute",
+    "main_run",
+    "main_serve",
+]
+
+
 REPO_DIR = Path(__file__).resolve().parent.parent
 #: bags/ of the checkout; an installed quad (no checkout around it) writes ./bags
 BAGS_DIR = REPO_DIR / "bags" if (REPO_DIR / "pyproject.toml").is_file() else Path("bags")

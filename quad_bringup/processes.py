@@ -14,6 +14,15 @@ from pathlib import Path
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.lifecycle import stop_signals_blocked
 
+__all__ = [
+    "STOP_SEQUENCE",
+    "Child",
+    "ChildDiedError",
+    "RestartBudget",
+    "wait_any_exit",
+]
+
+
 STOP_SEQUENCE = ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0))
 
 

@@ -35,6 +35,16 @@ from quad_lqr.model import NX, PSI
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
 from quad_msgs_py.vehicle import VehicleParams
 
+__all__ = [
+    "MAX_DEAD_RECKONING_S",
+    "MODES",
+    "STAMP_EPS_S",
+    "HoldTarget",
+    "Source",
+    "TrackingController",
+]
+
+
 FloatArray = NDArray[np.float64]
 #: Two stamps closer than this are the same tick.
 STAMP_EPS_S = 1e-6

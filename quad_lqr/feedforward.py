@@ -37,6 +37,16 @@ from quad_msgs_py import attitude
 from quad_msgs_py.types import ReferenceTrajectory
 from quad_msgs_py.vehicle import VehicleParams
 
+__all__ = [
+    "Feedforward",
+    "HeldModel",
+    "HeldTorqueModel",
+    "HoldFeedforward",
+    "NaiveFeedforward",
+    "build_feedforward",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 

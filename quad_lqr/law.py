@@ -21,6 +21,15 @@ from numpy.typing import NDArray
 
 from quad_lqr.model import PSI
 
+__all__ = [
+    "TWO_PI",
+    "limit_input",
+    "saturate_error",
+    "tracking_error",
+    "tracking_input",
+]
+
+
 FloatArray = NDArray[np.float64]
 TWO_PI = 2.0 * math.pi
 

@@ -22,6 +22,12 @@ from numpy.typing import NDArray
 
 from quad_msgs_py.vehicle import VehicleParams, input_from_squared_speeds
 
+__all__ = [
+    "MotorLagCompensator",
+    "RotorMixer",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 

@@ -23,6 +23,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from quad_msgs_py.vehicle import GRAVITY_MPS2
 
+__all__ = [
+    "NU",
+    "NX",
+    "discretise",
+    "dynamics",
+    "hover_model",
+    "linearise",
+    "thrust_direction",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 NX = 12

@@ -19,6 +19,11 @@ from numpy.typing import ArrayLike, NDArray
 from quad_lqr.model import NU, NX
 from quad_msgs_py.types import ReferenceTrajectory
 
+__all__ = [
+    "ReferenceSampler",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 

@@ -25,6 +25,22 @@ from numpy.typing import ArrayLike, NDArray
 
 from quad_lqr.model import linearise
 
+__all__ = [
+    "U1_MIN_MPS2",
+    "ProfileStability",
+    "StabilityRegion",
+    "analyse_profile",
+    "disc_radius",
+    "max_stable_u1",
+    "radius_versus_u1_max",
+    "spectral_abscissa",
+    "stability_region",
+    "u1_max_for_radius",
+    "u1_samples",
+    "worst_abscissa",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 U1_MIN_MPS2 = 0.5  # eq. 21's lower thrust bound

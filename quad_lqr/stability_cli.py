@@ -34,6 +34,14 @@ from quad_lqr.stability import (
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.vehicle import CONFIG_DIR, load_vehicle
 
+__all__ = [
+    "PAPER_RADIUS_DEG",
+    "STABILITY_CONFIG",
+    "main",
+    "plot_regions",
+]
+
+
 PAPER_RADIUS_DEG = 48.0
 STABILITY_CONFIG = CONFIG_DIR / "stability.yaml"
 

@@ -16,6 +16,22 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+__all__ = [
+    "body_acc_from_euler_acc",
+    "body_rates_from_euler_rates",
+    "euler_acc_from_body_acc",
+    "euler_from_quaternion",
+    "euler_from_rotation",
+    "euler_rate_matrix",
+    "euler_rate_matrix_dot",
+    "euler_rates_from_body_rates",
+    "quaternion_from_euler",
+    "rotation_from_quaternion",
+    "rotation_matrix",
+    "wrap_angle",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 

@@ -15,6 +15,15 @@ from numpy.typing import NDArray
 from quad_msgs_py import attitude, topics
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
 
+__all__ = [
+    "command_from_msg",
+    "state_from_msg",
+    "time_from_msg",
+    "trajectory_from_msg",
+    "vector3",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 

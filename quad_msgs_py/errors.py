@@ -1,5 +1,11 @@
 """Exception root of the quad project (one root, as rosbags does)."""
 
+__all__ = [
+    "ConfigError",
+    "MissionError",
+    "QuadError",
+]
+
 
 class QuadError(Exception):
     """Base class of every error the quad packages raise on purpose."""

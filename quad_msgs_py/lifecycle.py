@@ -32,6 +32,14 @@ from contextlib import contextmanager
 from types import FrameType
 from typing import Any
 
+__all__ = [
+    "STOP_SIGNALS",
+    "StopSignals",
+    "ignore_stop_signals",
+    "stop_signals_blocked",
+]
+
+
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 

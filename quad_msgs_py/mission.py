@@ -30,6 +30,35 @@ from yaml.nodes import Node, ScalarNode
 from quad_msgs_py.errors import ConfigError, MissionError
 from quad_msgs_py.vehicle import CONFIG_DIR
 
+__all__ = [
+    "BASES",
+    "KEYS",
+    "MAX_DEPTH",
+    "MAX_NODES",
+    "MAX_OBSTACLES",
+    "MAX_REQUEST_BYTES",
+    "ORDER_RANGE",
+    "WIND_KEYS",
+    "Cylinder",
+    "Geofence",
+    "MissionCatalog",
+    "MissionLoader",
+    "MissionSpec",
+    "Obstacle",
+    "Shaft",
+    "Sphere",
+    "Vec2",
+    "Vec3",
+    "WindSpec",
+    "build_mission",
+    "flow_depth_exceeds",
+    "load_catalog",
+    "load_yaml",
+    "parse_mission",
+    "with_overrides",
+]
+
+
 BASES = ("polynomial", "laguerre", "chebyshev", "taylor")
 ORDER_RANGE = (4, 30)
 MAX_REQUEST_BYTES = 64 * 1024

@@ -30,6 +30,12 @@ from rclpy.signals import SignalHandlerOptions
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.lifecycle import StopSignals, ignore_stop_signals
 
+__all__ = [
+    "SPIN_STEP_S",
+    "run_node",
+]
+
+
 #: Longest wait of one spin step [s]: the bound on how long a signal waits to be seen
 #: when no callback is ready.
 SPIN_STEP_S = 0.05

@@ -24,6 +24,17 @@ from collections import OrderedDict
 from collections.abc import Mapping
 from typing import Any, Final
 
+__all__ = [
+    "DIGEST_HEX_CHARS",
+    "REQUEST_TEXT_CHARS",
+    "RequestLedger",
+    "SampleKey",
+    "request_digest",
+    "request_fields",
+    "sample_key",
+]
+
+
 REQUEST_TEXT_CHARS: Final = 200
 DIGEST_HEX_CHARS: Final = 16
 

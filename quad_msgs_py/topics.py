@@ -5,6 +5,26 @@ QoS profiles are rclpy objects and therefore live in :mod:`quad_msgs_py.convert`
 
 from typing import Final
 
+__all__ = [
+    "ACTUATOR_CMD",
+    "BODY_FRAME",
+    "CLOCK",
+    "COLLISION",
+    "MARKERS",
+    "MISSION",
+    "MISSION_ACCEPTED",
+    "PLANNED_PATH",
+    "REQUEST_TOPICS",
+    "ROTOR_NAMES",
+    "STATE",
+    "STATUS",
+    "TOPIC_TYPES",
+    "TRAJECTORY",
+    "WIND",
+    "WORLD_FRAME",
+]
+
+
 #: Mission requests (user -> planner). The planner is the ONLY subscriber: ``ros2 topic pub
 #: --once`` publishes as soon as one subscription matched (its ``-w 1``) on a volatile writer, so
 #: any other subscriber could be that first match and the planner would miss the request.

@@ -17,6 +17,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from quad_msgs_py.vehicle import GRAVITY_MPS2
 
+__all__ = [
+    "MAX_STATUS_CHARS",
+    "STATUS_EVENTS",
+    "ActuatorCommand",
+    "ReferenceTrajectory",
+    "StatusEvent",
+    "VehicleState",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 STATUS_EVENTS = (

@@ -13,6 +13,16 @@ from numpy.typing import ArrayLike, NDArray
 from quad_msgs_py import attitude
 from quad_msgs_py.settings import config_error, from_mapping, read_yaml, require, require_positive
 
+__all__ = [
+    "CONFIG_DIR",
+    "GRAVITY_MPS2",
+    "VehicleParams",
+    "find_config_dir",
+    "input_from_squared_speeds",
+    "load_vehicle",
+]
+
+
 GRAVITY_MPS2 = 9.81
 
 

@@ -30,6 +30,14 @@ import numpy as np
 from numpy.polynomial import chebyshev
 from numpy.typing import ArrayLike, NDArray
 
+__all__ = [
+    "BASES",
+    "basis_derivs",
+    "evaluate",
+    "time_scale",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 BASES = ("polynomial", "laguerre", "chebyshev", "taylor")

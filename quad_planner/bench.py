@@ -30,6 +30,18 @@ from quad_planner.planner import BACKENDS, Planner, load_planner_config
 from quad_planner.robustness import Summary, generate, summarise
 from quad_planner.robustness import run as run_requests
 
+__all__ = [
+    "MISSIONS",
+    "PAPER_TABLE_1",
+    "main",
+    "robustness",
+    "robustness_text",
+    "run",
+    "side_by_side",
+    "table",
+]
+
+
 MISSIONS = ("well", "vertical", "obstacle")
 #: Table 1 of the paper: fmincon iterations per basis and mission.
 PAPER_TABLE_1: dict[str, dict[str, int]] = {

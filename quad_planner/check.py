@@ -15,6 +15,18 @@ from quad_msgs_py.mission import Geofence
 from quad_planner.flatness import attitude_from_flat
 from quad_planner.geometry import InflatedObstacles, clearances
 
+__all__ = [
+    "ANGLE_TOL_RAD",
+    "LENGTH_TOL_M",
+    "STATE_TOL",
+    "THRUST_TOL_MPS2",
+    "CheckLimits",
+    "CheckReport",
+    "Violation",
+    "check_plan",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 #: Numerical slack of the exact checks (the constraints are checked as stated, not relaxed).

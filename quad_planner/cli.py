@@ -22,6 +22,12 @@ from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.planner import BACKENDS, Planner, PlanResult, load_planner_config
 
+__all__ = [
+    "main",
+    "start_state",
+    "summary",
+]
+
 
 def _request_text(mission: str, basis: str | None, order: int | None) -> str:
     """YAML of the request: a catalogue name, a YAML file, or inline YAML, plus overrides."""

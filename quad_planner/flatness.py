@@ -33,6 +33,14 @@ from quad_msgs_py.attitude import rotation_matrix
 from quad_msgs_py.types import ReferenceTrajectory, VehicleState
 from quad_msgs_py.vehicle import GRAVITY_MPS2
 
+__all__ = [
+    "attitude_from_flat",
+    "flat_start_from_state",
+    "reference_from_flat",
+    "rest_to_rest_reference",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 #: ``d/dt Rz(-psi) = psi_dot * J @ Rz(-psi)``.

@@ -18,6 +18,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from quad_msgs_py.mission import Cylinder, Obstacle, Shaft, Sphere
 
+__all__ = [
+    "InflatedObstacles",
+    "clearances",
+    "inflate",
+    "path_length_lower_bound",
+    "polyline_guess",
+    "smooth_path",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 

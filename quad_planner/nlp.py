@@ -64,6 +64,18 @@ from scipy import optimize
 from quad_planner.bases import basis_derivs
 from quad_planner.config import SCALINGS
 
+__all__ = [
+    "ROUNDING_DEPTH",
+    "NlpKey",
+    "NlpRequest",
+    "NlpSettings",
+    "NlpSolution",
+    "TrajectoryNlp",
+    "coefficient_preconditioner",
+    "ipopt_options",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 

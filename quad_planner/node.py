@@ -42,6 +42,17 @@ from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.config import load_node_defaults, load_planner_config
 from quad_planner.planner import FlatPlan, Planner, PlanResult, StartFlat, predict_start
 
+__all__ = [
+    "HOLD_SPEED_MPS",
+    "HOLD_TILT_RAD",
+    "NODE_DEFAULTS",
+    "STATE_WAIT_S",
+    "WORKER_JOIN_S",
+    "PlannerNode",
+    "main",
+]
+
+
 STATE_WAIT_S = 10.0
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
 WORKER_JOIN_S = 3.0

@@ -41,6 +41,20 @@ from quad_planner.flatness import _REST_TO_REST, flat_start_from_state
 from quad_planner.geometry import inflate
 from quad_planner.planner import START_BLEND, Planner, PlanResult, StartFlat
 
+__all__ = [
+    "KINDS",
+    "Outcome",
+    "Request",
+    "Summary",
+    "generate",
+    "make_request",
+    "run",
+    "summarise",
+    "witness_derivs",
+    "witness_feasible",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 KINDS = (

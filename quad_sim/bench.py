@@ -26,6 +26,16 @@ from quad_sim.core import SimConfig, Simulation, load_sim_config
 from quad_sim.integrator import cached_segment_function, substeps_for
 from quad_sim.pilot import Reference, aggressive_reference, pilot_command, well_reference
 
+__all__ = [
+    "accuracy_m",
+    "accuracy_mission",
+    "main",
+    "record_flight",
+    "replay",
+    "well_mission",
+]
+
+
 FloatArray = np.ndarray
 
 

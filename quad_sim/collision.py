@@ -18,6 +18,14 @@ from numpy.typing import NDArray
 
 from quad_msgs_py.mission import Cylinder, Obstacle, Shaft, Sphere
 
+__all__ = [
+    "CollisionEvent",
+    "CollisionMonitor",
+    "clearances_m",
+    "obstacle_kind",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 

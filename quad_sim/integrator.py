@@ -37,6 +37,16 @@ from quad_sim.model import (
     steady_rotor_speed,
 )
 
+__all__ = [
+    "GRADING",
+    "IN_SIZE",
+    "ReferenceIntegrator",
+    "SegmentIntegrator",
+    "cached_segment_function",
+    "segment_function",
+    "substeps_for",
+]
+
 
 def substeps_for(duration_s: float, max_step_s: float) -> int:
     """Number of equal RK4 steps so that none is longer than ``max_step_s``."""

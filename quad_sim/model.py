@@ -26,6 +26,21 @@ import numpy as np
 
 from quad_msgs_py.vehicle import VehicleParams
 
+__all__ = [
+    "FULL_STATES",
+    "NO_REGION_Z_M",
+    "RIGID_STATES",
+    "ROTOR",
+    "full_rhs_function",
+    "quat_derivative",
+    "rigid_body_rhs",
+    "rigid_rhs_function",
+    "rotation_from_quat",
+    "steady_rotor_speed",
+    "wind_at",
+]
+
+
 RIGID_STATES = 13
 FULL_STATES = 17
 #: Slices of the rigid-body state vector.

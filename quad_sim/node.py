@@ -65,6 +65,17 @@ from quad_sim.collision import CollisionEvent
 from quad_sim.config import SimConfig, config_from_mapping, load_sim_config
 from quad_sim.core import Simulation, hover_command
 
+__all__ = [
+    "COMMAND_TIMEOUT_PERIODS",
+    "MAX_TICKS_PER_CALLBACK",
+    "PLAN_START_SLACK_TICKS",
+    "SOURCE",
+    "STAMP_TOLERANCE_S",
+    "SimNode",
+    "main",
+]
+
+
 SOURCE = "quad_sim"
 #: Ticks integrated per callback at most, so one callback never holds the executor long.
 MAX_TICKS_PER_CALLBACK = 10

@@ -20,6 +20,17 @@ from quad_msgs_py import attitude
 from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import VehicleParams
 
+__all__ = [
+    "PilotGains",
+    "Reference",
+    "aggressive_reference",
+    "min_jerk",
+    "pilot_command",
+    "rotor_speeds_for_wrench",
+    "well_reference",
+]
+
+
 FloatArray = NDArray[np.float64]
 #: ``t -> (pos_w, vel_w, acc_w, yaw)`` of a reference flight.
 Reference = Callable[[float], tuple[FloatArray, FloatArray, FloatArray, float]]

@@ -33,6 +33,15 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+__all__ = [
+    "DrydenGusts",
+    "along_wind_rotation",
+    "correlation_time_s",
+    "dryden_autocorrelation",
+    "lateral_transition",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 # Lateral/vertical filter in normalised time s = t / T, controllable canonical form of

@@ -18,6 +18,7 @@ import site
 import subprocess
 import sys
 import time
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -47,6 +48,12 @@ def test_wheel_installed_in_a_fresh_venv_runs_a_mission_from_elsewhere(tmp_path:
     )
     (wheel,) = dist.glob("quad-*.whl")
     built_s = time.monotonic() - started
+    with zipfile.ZipFile(wheel) as archive:
+        shipped = set(archive.namelist())
+    packages = sorted(p.parent.name for p in REPO.glob("quad_*/__init__.py"))
+    assert len(packages) == 7
+    for package in packages:  # PEP 561: inline types reach mypy users of the wheel
+        assert f"{package}/py.typed" in shipped, package
 
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
