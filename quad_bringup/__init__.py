@@ -1,1 +1,2 @@
-"""Orchestrator (process wiring instead of launch files), MCAP recorder, replay, report."""
+"""quad_bringup: the integration layer: the `quad` CLI, the orchestrator (process wiring
+instead of launch files), child processes, ROS domains, the witness node and the benches."""
