@@ -41,6 +41,7 @@ __all__ = [
     "ControllerProfile",
     "ErrorLimitsSection",
     "LimitsSection",
+    "LqrNodeSettings",
     "NominalSection",
     "ProfileSection",
     "StabilitySection",
@@ -200,20 +201,31 @@ class StabilitySection:
 
 
 @dataclass(frozen=True)
-class ControllerFile:
-    """The top level of ``config/controller.yaml`` (``profile``, ``rate_hz`` and
-    ``watchdog_periods`` are also the LQR node's ROS parameters)."""
+class LqrNodeSettings:
+    """The top-level settings that are also the LQR node's ROS parameters."""
 
-    profiles: dict[str, Any]
     profile: str = "tuned"
     rate_hz: float = 10.0
     watchdog_periods: float = 3.0
+
+    def __post_init__(self) -> None:
+        require_positive(self, "rate_hz", "watchdog_periods")
+
+
+@dataclass(frozen=True)
+class ControllerFile(LqrNodeSettings):
+    """The top level of ``config/controller.yaml``."""
+
+    profiles: dict[str, Any] = field(default_factory=dict)
     defaults: dict[str, Any] = field(default_factory=dict)
     stability: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         require(bool(self.profiles), "profiles", "a mapping of at least one profile", self.profiles)
-        require_positive(self, "rate_hz", "watchdog_periods")
+
+    def node_settings(self) -> LqrNodeSettings:
+        return LqrNodeSettings(self.profile, self.rate_hz, self.watchdog_periods)
 
     def stability_section(self) -> StabilitySection:
         return from_mapping(StabilitySection, self.stability, "stability")
