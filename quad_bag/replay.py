@@ -30,6 +30,16 @@ import quad_bag
 from quad_bag import relay
 from quad_msgs_py import topics
 
+__all__ = [
+    "ReplayItem",
+    "ReplayOptions",
+    "build_parser",
+    "clock_at",
+    "parse_options",
+    "schedule",
+    "selected_topics",
+]
+
 
 @dataclass(frozen=True)
 class ReplayOptions:

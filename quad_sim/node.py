@@ -77,6 +77,14 @@ from quad_sim.lockstep import (
     integrate_tick,
 )
 
+__all__ = [
+    "MAX_TICKS_PER_CALLBACK",
+    "SOURCE",
+    "SimNode",
+    "main",
+]
+
+
 SOURCE = "quad_sim"
 #: Ticks integrated per callback at most, so one callback never holds the executor long.
 MAX_TICKS_PER_CALLBACK = 10
