@@ -14,7 +14,7 @@ __all__ = [
 
 BENCHES = {
     "sim": ("quad_sim.bench", "real-time factor of the sim core on the well mission"),
-    "control": ("quad_lqr.bench", "time of one control step; node tick jitter"),
+    "control": ("quad_bringup.bench_control", "time of one control step; node tick jitter"),
     "plan": ("quad_planner.bench", "Table 1 side by side: every basis x mission x backend"),
     "run": ("quad_bringup.bench_run", "wall time and flight real-time factor of quad run well"),
     "inprocess": ("quad_bringup.bench_inprocess", "a mission through the in-process test graph"),

@@ -75,7 +75,7 @@ def bench_step(profile_name: str, rate_hz: float, steps: int) -> dict[str, Any]:
 
 def bench_realtime(profile_name: str, rate_hz: float, duration_s: float) -> dict[str, Any]:
     """Tick jitter of the node on the wall clock (rclpy lives in the node module)."""
-    from quad_lqr.node import measure_tick_jitter
+    from quad_bringup.jitter_node import measure_tick_jitter
 
     result: dict[str, Any] = measure_tick_jitter(profile_name, rate_hz, duration_s)
     return result
