@@ -28,6 +28,12 @@ voltage_noise: true          # Gaussian noise on the motor voltages
 # roll/pitch acceleration, so open loop the vehicle tumbles within a couple of seconds and
 # the attitude loop must reject it.
 voltage_noise_sigma_V: 0.01
+# per_motor: an independent sample on each motor (a sum of four independent disturbances of
+# roll, pitch and yaw); common: one sample of the supply voltage on all four motors (the
+# paper's "random noise is also added to the voltage input into the model", singular,
+# section 6.1): it moves the thrust only, not the attitude. config/disturbances.yaml names
+# the presets that `quad run --disturbances` and `quad campaign` apply.
+voltage_noise_mode: per_motor
 # Dryden correlation time T = L / max(airspeed, V_min) (quad_sim/wind.py).
 gust_min_airspeed_mps: 1.0
 

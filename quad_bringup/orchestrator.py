@@ -42,6 +42,7 @@ from quad_msgs_py.lifecycle import StopSignals
 from quad_msgs_py.mission import load_catalog, parse_mission
 from quad_msgs_py.types import StatusEvent
 from quad_msgs_py.vehicle import find_config_dir, load_vehicle
+from quad_sim.disturbances import load_presets
 
 REPO_DIR = Path(__file__).resolve().parent.parent
 #: bags/ of the checkout; an installed quad (no checkout around it) writes ./bags
@@ -73,7 +74,6 @@ RESPAWNED = ("lqr", "planner")
 #: restarts of one child within a window before quad serve gives up and stops
 RESPAWN_LIMIT = 3
 RESPAWN_WINDOW_S = 60.0
-DISTURBANCES = ("all", "wind", "noise", "none")
 
 
 @dataclass(frozen=True)
@@ -87,8 +87,8 @@ class RunOptions:
     bag: Path | None = None
     wall_timeout_s: float = 300.0
     serve: bool = False
-    #: which of the paper's disturbances the sim applies: all = drift + gusts + voltage noise
-    disturbances: str = "all"
+    #: the disturbance preset the sim applies (config/disturbances.yaml)
+    disturbances: str = "realistic"
     #: /quad/state rate; every message costs each Python subscriber, and in lockstep the
     #: flight runs as fast as the slowest of them, so the default is the sim's config
     state_rate_hz: float = 50.0
@@ -106,7 +106,7 @@ class RunResult:
     bag: str | None
     wall_time_s: float
     flight_wall_time_s: float = math.nan
-    disturbances: str = "all"
+    disturbances: str = "realistic"
     end_stamp_s: float = math.inf
     metrics: dict[str, Any] = field(default_factory=dict)
     message_counts: dict[str, dict[str, int | None]] = field(default_factory=dict)
@@ -148,9 +148,7 @@ def _children(
             "rate_factor": opts.rate_factor,
             "seed": opts.seed,
             "mission": "" if opts.serve else mission_text,
-            "wind_drift": opts.disturbances in ("all", "wind"),
-            "gusts": opts.disturbances in ("all", "wind"),
-            "voltage_noise": opts.disturbances in ("all", "noise"),
+            **load_presets().get(opts.disturbances).sim_parameters(),
             "state_rate_hz": opts.state_rate_hz,
         },
         "lqr": {"use_sim_time": True, "profile": opts.profile},
@@ -537,12 +535,14 @@ def _parser(serve: bool) -> argparse.ArgumentParser:
         default=50.0,
         help="state publication rate [Hz], a multiple of the 10 Hz control rate",
     )
+    presets = load_presets()
     p.add_argument(
         "--disturbances",
-        choices=DISTURBANCES,
-        default="all",
-        help="all: drift, gusts and voltage noise (the paper's); wind: drift and gusts only; "
-        "noise: voltage noise only; none",
+        choices=sorted(presets.presets),
+        default=presets.default,
+        help=f"disturbance preset of config/disturbances.yaml (default {presets.default}): "
+        "realistic = drift, gusts, 0.01 V per-motor voltage noise; paper = drift, gusts, "
+        "0.01 V common-mode (supply) noise; wind, noise, none",
     )
     p.add_argument(
         "--domain",

@@ -14,6 +14,10 @@ from quad_msgs_py.vehicle import CONFIG_DIR
 
 INTEGRATORS = ("rk4", "solve_ivp")
 CLOCK_MODES = ("lockstep", "realtime")
+#: per_motor: an independent sample on each motor's voltage; common: one sample of the supply
+#: voltage shared by all four (the paper's "random noise ... added to the voltage input into
+#: the model", singular, section 6.1).
+NOISE_MODES = ("per_motor", "common")
 
 
 class SimError(QuadError):
@@ -44,6 +48,7 @@ class SimConfig:
     gusts: bool = True
     voltage_noise: bool = True
     voltage_noise_sigma_V: float = 0.01
+    voltage_noise_mode: str = "per_motor"
     gust_min_airspeed_mps: float = 1.0
     shaft_top_tolerance_m: float = 0.08
     mission: str = ""
@@ -51,6 +56,11 @@ class SimConfig:
     def __post_init__(self) -> None:
         if self.integrator not in INTEGRATORS:
             raise ConfigError(f"integrator: expected one of {INTEGRATORS}, got {self.integrator!r}")
+        if self.voltage_noise_mode not in NOISE_MODES:
+            raise ConfigError(
+                f"voltage_noise_mode: expected one of {NOISE_MODES}, "
+                f"got {self.voltage_noise_mode!r}"
+            )
         if self.clock_mode not in CLOCK_MODES:
             raise ConfigError(f"clock_mode: expected one of {CLOCK_MODES}, got {self.clock_mode!r}")
         for name in (

@@ -3,7 +3,9 @@
 One :class:`Simulation` flies one vehicle. :meth:`Simulation.advance` holds a rotor-speed
 command (zero-order hold) for a duration. The motor chain (paper section 6.1, "random noise
 on the motor voltages"): the ESC converts each commanded speed to a voltage
-``V = w_cmd / k_v``, adds seeded Gaussian noise, clips to ``[0, V_battery]``; the motor then
+``V = w_cmd / k_v``, adds seeded Gaussian noise (one sample per motor, or with
+``voltage_noise_mode: common`` one supply-voltage sample shared by all four), clips
+to ``[0, V_battery]``; the motor then
 follows ``wdot = (k_v V - w) / tau_motor`` within the speed limits (:mod:`quad_sim.model`).
 
 **Tick grid.** Disturbances are sampled on the control-tick grid ``t_k = k / control_rate``,
@@ -237,7 +239,11 @@ class Simulation:
         while self._tick < k:
             self._tick += 1
             if self.config.voltage_noise and self.config.voltage_noise_sigma_V > 0.0:
-                self._noise_V = self._noise_rng.normal(0.0, self.config.voltage_noise_sigma_V, 4)
+                sigma = self.config.voltage_noise_sigma_V
+                if self.config.voltage_noise_mode == "common":
+                    self._noise_V = np.full(4, self._noise_rng.normal(0.0, sigma))
+                else:
+                    self._noise_V = self._noise_rng.normal(0.0, sigma, 4)
             # Gust at t_k: the end value of the previous interval (the initial draw at k = 0).
             self._gust_a = self._gust_b if self._tick > 0 else self._gusts.normalised_wind
             if self.config.gusts:

@@ -152,7 +152,8 @@ class SimNode(GuardedNode):
             f"{self.cfg.control_rate_hz:g} Hz, state {self.cfg.state_rate_hz:g} Hz, "
             f"seed {self.cfg.seed}, disturbances "
             f"drift={self.cfg.wind_drift} gusts={self.cfg.gusts} "
-            f"voltage_noise={self.cfg.voltage_noise} (sigma {self.cfg.voltage_noise_sigma_V} V)"
+            f"voltage_noise={self.cfg.voltage_noise} (sigma {self.cfg.voltage_noise_sigma_V} V, "
+            f"{self.cfg.voltage_noise_mode})"
             + (f", mission {initial_mission.name}" if initial_mission else "")
         )
         self._publish_now()

@@ -63,7 +63,7 @@ def runs(
     (test_paper_gains_drift_downwind_on_the_well).
     """
     out = {}
-    for profile, disturbances in (("tuned", "all"), ("paper", "wind")):
+    for profile, disturbances in (("tuned", "realistic"), ("paper", "wind")):
         for mission in ("vertical", "obstacle", "well"):
             bag = tmp_path_factory.mktemp("bags") / f"{mission}-{profile}"
             code, summary, _ = quad_run(
@@ -184,7 +184,9 @@ def test_paper_gains_drift_downwind_on_the_well(runs: dict) -> None:  # type: ig
 def test_paper_gains_do_not_survive_voltage_noise() -> None:
     # a measured finding, not a wish: eqs. 19-20 give attitude gains of ~1e-3 and below, so
     # the paper's controller cannot hold attitude against motor noise on this airframe
-    code, s, _ = quad_run("vertical", "--profile", "paper", "--disturbances", "all", "--no-record")
+    code, s, _ = quad_run(
+        "vertical", "--profile", "paper", "--disturbances", "realistic", "--no-record"
+    )
     assert code == 1 and not s["success"]
     assert s["terminal_error_m"] > 10.0
 

@@ -8,10 +8,11 @@ import math
 import numpy as np
 import pytest
 
+from quad_msgs_py.errors import ConfigError
 from quad_msgs_py.mission import MissionCatalog, WindSpec, parse_mission, with_overrides
 from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import VehicleParams
-from quad_sim.core import SimConfig, Simulation, hover_command
+from quad_sim.core import SimConfig, Simulation, hover_command, load_sim_config
 from quad_sim.wind import DrydenGusts, along_wind_rotation, dryden_autocorrelation
 
 
@@ -104,6 +105,50 @@ def test_voltage_noise_has_configured_sigma_and_is_held_per_tick(
     np.testing.assert_allclose(lag1, 0.0, atol=0.06)
     corr = np.corrcoef(noise.T)
     np.testing.assert_allclose(corr - np.eye(4), 0.0, atol=0.06)
+
+
+def test_common_mode_noise_is_one_supply_sample_on_all_four_motors(
+    vehicle: VehicleParams, config: SimConfig
+) -> None:
+    sigma = 0.05
+    cfg = dataclasses.replace(
+        config,
+        voltage_noise_sigma_V=sigma,
+        voltage_noise_mode="common",
+        gusts=False,
+        wind_drift=False,
+    )
+    sim = Simulation(vehicle, cfg, seed=4, initial=VehicleState.hover((0, 0, 100)))
+    cmd = hover_command(vehicle)
+    n = 2000
+    noise = np.empty((n, 4))
+    for k in range(n):
+        noise[k] = sim.voltage_noise_V
+        sim.advance(cmd, 0.1)
+    # the same sample on every motor, resampled each tick with the configured sigma
+    np.testing.assert_array_equal(noise, np.repeat(noise[:, :1], 4, axis=1))
+    np.testing.assert_allclose(noise[:, 0].std(), sigma, rtol=0.06)
+    assert abs(autocorrelation(noise[:, :1], np.array([1]))[0]) < 0.06
+    # a thrust disturbance only: equal rotors stay equal, so the attitude is untouched
+    np.testing.assert_allclose(sim.state.euler_rad, 0.0, atol=1e-9)
+
+
+def test_presets_give_the_sim_settings() -> None:
+    from quad_sim.disturbances import load_presets
+
+    presets = load_presets()
+    assert presets.default == "realistic"
+    paper, realistic = presets.get("paper"), presets.get("realistic")
+    base = load_sim_config()
+    assert realistic.sim_config(base) == base  # the default preset is config/sim.yaml's
+    cfg = paper.sim_config(base)
+    assert cfg.voltage_noise and cfg.voltage_noise_mode == "common"
+    assert cfg.voltage_noise_sigma_V == 0.01 and cfg.wind_drift and cfg.gusts
+    assert not presets.get("wind").sim_config(base).voltage_noise
+    with pytest.raises(ConfigError, match=r"voltage_noise\.mode: expected one of"):
+        paper.with_value("voltage_noise.mode", "both")
+    with pytest.raises(ConfigError, match="disturbances: expected one of"):
+        presets.get("calm")
 
 
 def test_voltage_noise_off_gives_exact_commands(vehicle: VehicleParams, calm: SimConfig) -> None:
