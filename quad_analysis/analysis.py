@@ -499,10 +499,18 @@ def compute_metrics(
     criteria["reached"] = None
     passed: bool | None = None
     if spec is not None:
-        criteria["no_collision"] = not collisions and not min_clear < 0.0
-        criteria["within_tolerance"] = bool(terminal_error <= spec.tolerance_m)
-        criteria["reached"] = event_counts.get("reached", 0) > 0
-        passed = all(bool(v) for v in criteria.values())
+        # the criteria of quad run and quad campaign (quad_analysis.metrics), the default set
+        facts = m.criteria_facts(
+            spec,
+            collided=bool(collisions),
+            min_clearance_m=min_clear,
+            terminal_error_m=terminal_error,
+            reached=event_counts.get("reached", 0) > 0,
+            terminal_pos_w_m=pos[-1].tolist() if n else None,
+        )
+        judge = m.load_criteria()
+        held, passed = judge.judge(judge.default, spec.name, facts)
+        criteria = dict(held)
     topics_seen = sorted(set(run.read_counts) | set(run.recorded_counts or {}))
     messages: dict[str, dict[str, int | None]] = {
         t: {

@@ -270,3 +270,98 @@ def rms(values: FloatArray, axis: int | None = None) -> FloatArray:
     total = np.where(finite, v**2, 0.0).sum(axis=axis)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.asarray(np.sqrt(total / count), dtype=float)
+
+
+# --- pass criteria (config/criteria.yaml), shared by quad report, quad run, quad campaign ----
+
+CRITERIA = ("no_collision", "within_tolerance", "reached", "down_the_shaft")
+
+
+def criteria_facts(
+    mission: MissionSpec,
+    *,
+    collided: bool,
+    min_clearance_m: float,
+    terminal_error_m: float,
+    reached: bool,
+    terminal_pos_w_m: Sequence[float] | None,
+) -> dict[str, bool | None]:
+    """Each criterion of :data:`CRITERIA` for one flight (None: does not apply)."""
+    shafts = [o for o in mission.obstacles if isinstance(o, Shaft)]
+    down: bool | None = None
+    if shafts:
+        p = terminal_pos_w_m
+        down = p is not None and any(
+            p[2] < s.top_z_m
+            and math.hypot(p[0] - s.center_xy_w_m[0], p[1] - s.center_xy_w_m[1]) < s.radius_m
+            for s in shafts
+        )
+    return {
+        "no_collision": not collided and not min_clearance_m < 0.0,
+        "within_tolerance": bool(terminal_error_m <= mission.tolerance_m),
+        "reached": bool(reached),
+        "down_the_shaft": down,
+    }
+
+
+@dataclass(frozen=True)
+class CriteriaConfig:
+    """``config/criteria.yaml``: named sets of required criteria, and who is judged by which."""
+
+    sets: dict[str, dict[str, tuple[str, ...]]]
+    default: str
+    judged_by: dict[str, dict[str, str]]
+
+    def set_for(self, profile: str, preset: str) -> str:
+        """The set a profile is judged by under a disturbance preset."""
+        return self.judged_by.get(profile, {}).get(preset, self.default)
+
+    def required(self, set_name: str, mission_name: str) -> tuple[str, ...]:
+        chosen = self.sets[set_name]
+        return chosen.get(mission_name, chosen["default"])
+
+    def judge(
+        self, set_name: str, mission_name: str, facts: dict[str, bool | None]
+    ) -> tuple[dict[str, bool], bool]:
+        """(the required criteria with their values, whether all of them held)."""
+        held = {name: bool(facts.get(name)) for name in self.required(set_name, mission_name)}
+        return held, all(held.values())
+
+
+def load_criteria(path: str | None = None) -> CriteriaConfig:
+    """Read ``config/criteria.yaml`` (or ``path``); every criterion named must be known."""
+    from pathlib import Path
+
+    import yaml
+
+    from quad_msgs_py.errors import ConfigError
+    from quad_msgs_py.vehicle import CONFIG_DIR
+
+    file = Path(path) if path is not None else CONFIG_DIR / "criteria.yaml"
+    try:
+        raw = yaml.safe_load(file.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{file}: cannot read the pass criteria: {exc}") from exc
+    if not isinstance(raw, dict) or not isinstance(raw.get("sets"), dict):
+        raise ConfigError(f"{file}: expected a mapping with 'sets'")
+    sets: dict[str, dict[str, tuple[str, ...]]] = {}
+    for name, body in raw["sets"].items():
+        if not isinstance(body, dict) or "default" not in body:
+            raise ConfigError(f"{file}: sets.{name}: expected a mapping with 'default'")
+        sets[str(name)] = {}
+        for mission, names in body.items():
+            if not isinstance(names, list) or not set(names) <= set(CRITERIA):
+                raise ConfigError(
+                    f"{file}: sets.{name}.{mission}: expected a list of {list(CRITERIA)}, "
+                    f"got {names!r}"
+                )
+            sets[str(name)][str(mission)] = tuple(names)
+    default = str(raw.get("default", "full"))
+    judged = {
+        str(p): {str(k): str(v) for k, v in (m or {}).items()}
+        for p, m in (raw.get("judged_by") or {}).items()
+    }
+    for name in [default, *(v for m in judged.values() for v in m.values())]:
+        if name not in sets:
+            raise ConfigError(f"{file}: criteria set: expected one of {sorted(sets)}, got {name!r}")
+    return CriteriaConfig(sets, default, judged)

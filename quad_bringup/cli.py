@@ -31,10 +31,15 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "main",
         "stability region of eq. 21 and the tilt disc r",
     ),
+    "campaign": (
+        "quad_campaign.cli",
+        "main",
+        "Monte Carlo runs of the closed loop on Dask: pass rates with intervals",
+    ),
     "report": ("quad_analysis.report", "main", "metrics and figures of a recorded bag"),
     "replay": ("quad_bag.replay_cli", "main", "republish a recorded bag with its timing"),
     "compare": ("quad_analysis.compare", "main", "compare several recorded runs"),
-    "bench": ("quad_bringup.bench", "main", "benchmarks: sim, control, plan, run"),
+    "bench": ("quad_bringup.bench", "main", "benchmarks: sim, control, plan, run, campaign"),
 }
 DEFAULT_ARGV = ("run", "well", "--report")
 

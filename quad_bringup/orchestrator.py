@@ -408,15 +408,41 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
             "sim_time_s": fm.sim_time_s,
             "tolerance_m": spec.tolerance_m,
         }
+        result.metrics["terminal_pos_w_m"] = pos[-1].tolist() if len(pos) else None
         if bag_dir is not None:
             _metrics_from_bag(result, bag_dir)
-        if result.success and not result.metrics["terminal_error_m"] <= spec.tolerance_m:
-            result.success = False
-            error = result.metrics["terminal_error_m"]
-            result.outcome = f"terminal error {error:.3f} m above tolerance"
+        _judge(result, spec, opts)
     result.message_counts = _compare_counts(counts, bag_dir)
     result.metrics["run_dir"] = str(run_dir)
     return result
+
+
+#: outcomes that end a flight the criteria can judge (anything else: the run broke down)
+FLIGHT_OUTCOMES = ("reached", "collision", "failed: not reached", "timeout: not reached")
+
+
+def _judge(result: RunResult, spec: Any, opts: RunOptions) -> None:
+    """Success = the criteria of config/criteria.yaml for this profile and preset
+    (quad_analysis.metrics, as quad report and quad campaign judge)."""
+    from quad_analysis.metrics import criteria_facts, load_criteria
+
+    m = result.metrics
+    judge = load_criteria()
+    set_name = judge.set_for(opts.profile, opts.disturbances)
+    facts = criteria_facts(
+        spec,
+        collided=result.outcome.startswith("collision"),
+        min_clearance_m=m["min_clearance_m"],
+        terminal_error_m=m["terminal_error_m"],
+        reached=result.outcome == "reached",
+        terminal_pos_w_m=m.get("terminal_pos_w_m"),
+    )
+    held, passed = judge.judge(set_name, spec.name, facts)
+    m["criteria_set"] = set_name
+    m["criteria"] = held
+    result.success = passed and result.outcome.startswith(FLIGHT_OUTCOMES)
+    if result.outcome == "reached" and not held.get("within_tolerance", True):
+        result.outcome = f"terminal error {m['terminal_error_m']:.3f} m above tolerance"
 
 
 def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
@@ -439,6 +465,7 @@ def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
         rms_tracking_error_m=m.rms_tracking_error_m,
         min_clearance_m=m.min_clearance_m,
         sim_time_s=m.sim_time_s,
+        terminal_pos_w_m=m.terminal_pos_w_m,
         metrics_source="bag",
     )
 
@@ -489,7 +516,14 @@ def _print_summary(result: RunResult) -> None:
         )
 
     verdict = "SUCCESS" if result.success else "FAILURE"
-    print(f"\n{verdict}: {result.mission} ({result.profile}, seed {result.seed}): {result.outcome}")
+    print(
+        f"\n{verdict}: {result.mission} ({result.profile}, {result.disturbances}, seed "
+        f"{result.seed}): {result.outcome}"
+    )
+    held = m.get("criteria") or {}
+    if held:
+        shown = ", ".join(f"{k} {'PASS' if v else 'FAIL'}" for k, v in held.items())
+        print(f"  criteria         {m.get('criteria_set')}: {shown}")
     tol = fmt("tolerance_m", " m", ".2f")
     print(f"  terminal error   {fmt('terminal_error_m', ' m')} (tolerance {tol})")
     rms = fmt("rms_tracking_error_m", " m")

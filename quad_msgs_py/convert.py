@@ -19,8 +19,6 @@ The only module of quad_msgs_py that imports rclpy and message packages. Convent
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Quaternion, Transform, Twist, Vector3
@@ -31,7 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from quad_msgs_py import attitude, topics
+from quad_msgs_py import attitude, encode, topics
 
 # One implementation of every message -> record conversion, for live and bag-decoded
 # messages alike (re-exported here as the conversion API).
@@ -122,15 +120,13 @@ TOPIC_QOS = {
 
 def time_to_msg(stamp_s: float) -> Time:
     """Seconds -> builtin_interfaces/Time (nanosecond rounding, non-negative)."""
-    if not math.isfinite(stamp_s) or stamp_s < 0.0:
-        raise ValueError(f"stamp: expected a finite non-negative time in s, got {stamp_s}")
-    total_ns = round(stamp_s * 1e9)
-    return Time(sec=total_ns // 1_000_000_000, nanosec=total_ns % 1_000_000_000)
+    sec, nanosec = encode.time_parts(stamp_s)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def duration_to_msg(duration_s: float) -> Duration:
-    total_ns = round(duration_s * 1e9)
-    return Duration(sec=total_ns // 1_000_000_000, nanosec=total_ns % 1_000_000_000)
+    sec, nanosec = encode.duration_parts(duration_s)
+    return Duration(sec=sec, nanosec=nanosec)
 
 
 def clock_to_msg(stamp_s: float) -> Clock:
@@ -142,6 +138,10 @@ def clock_from_msg(msg: Clock) -> float:
 
 
 # --- geometry helpers -------------------------------------------------------------------
+
+
+def _v(values: tuple[float, float, float]) -> Vector3:
+    return Vector3(x=values[0], y=values[1], z=values[2])
 
 
 def _vec3(values: np.ndarray) -> Vector3:
@@ -163,18 +163,17 @@ def quaternion_msg(euler_rad: np.ndarray) -> Quaternion:
 
 def state_to_msg(state: VehicleState) -> Odometry:
     """VehicleState -> Odometry (pose in world, twist in base_link; REP 105/147)."""
-    rot = attitude.rotation_matrix(state.euler_rad)
+    f = encode.state_fields(state)
     msg = Odometry()
-    msg.header.stamp = time_to_msg(state.stamp_s)
+    msg.header.stamp = Time(sec=f.stamp[0], nanosec=f.stamp[1])
     msg.header.frame_id = topics.WORLD_FRAME
     msg.child_frame_id = topics.BODY_FRAME
-    p = state.pos_w_m
-    msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z = map(float, p)
-    msg.pose.pose.orientation = _quat(state.euler_rad)
-    msg.twist.twist.linear = _vec3(rot.T @ state.vel_w_mps)
-    msg.twist.twist.angular = _vec3(
-        attitude.body_rates_from_euler_rates(state.euler_rad, state.euler_rate_rad_s)
-    )
+    p = msg.pose.pose.position
+    p.x, p.y, p.z = f.position
+    x, y, z, w = f.orientation
+    msg.pose.pose.orientation = Quaternion(x=x, y=y, z=z, w=w)
+    msg.twist.twist.linear = _v(f.linear_b)
+    msg.twist.twist.angular = _v(f.angular_b)
     return msg
 
 
@@ -188,22 +187,18 @@ def trajectory_to_msg(traj: ReferenceTrajectory) -> MultiDOFJointTrajectory:
     msg.joint_names = [topics.BODY_FRAME]
     points = []
     for i in range(traj.num_samples):
-        euler, rate = traj.euler_rad[i], traj.euler_rate_rad_s[i]
-        pose = Transform(translation=_vec3(traj.pos_w_m[i]), rotation=_quat(euler))
-        vel = Twist(
-            linear=_vec3(traj.vel_w_mps[i]),
-            angular=_vec3(attitude.body_rates_from_euler_rates(euler, rate)),
-        )
-        acc = Twist(
-            linear=_vec3(traj.acc_w_mps2[i]),
-            angular=_vec3(attitude.body_acc_from_euler_acc(euler, rate, traj.euler_acc_rad_s2[i])),
-        )
+        f = encode.trajectory_point_fields(traj, i)
+        qx, qy, qz, qw = f.rotation
+        pose = Transform(translation=_v(f.translation), rotation=Quaternion(x=qx, y=qy, z=qz, w=qw))
+        vel = Twist(linear=_v(f.linear_vel), angular=_v(f.angular_vel_b))
+        acc = Twist(linear=_v(f.linear_acc), angular=_v(f.angular_acc_b))
+        sec, nanosec = f.time_from_start
         points.append(
             MultiDOFJointTrajectoryPoint(
                 transforms=[pose],
                 velocities=[vel],
                 accelerations=[acc],
-                time_from_start=duration_to_msg(float(traj.t_s[i])),
+                time_from_start=Duration(sec=sec, nanosec=nanosec),
             )
         )
     msg.points = points

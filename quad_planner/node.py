@@ -40,7 +40,8 @@ from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.config import load_node_defaults, load_planner_config
-from quad_planner.planner import FlatPlan, Planner, PlanResult, StartFlat, predict_start
+from quad_planner.planner import FlatPlan, Planner, PlanResult, predict_start
+from quad_planner.start import first_plan_start
 
 STATE_WAIT_S = 10.0
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
@@ -55,16 +56,6 @@ NODE_DEFAULTS: dict[str, Any] = {
     "vehicle_file": "",
     "planner_config": "",
 }
-
-
-#: "Holding": slower than this and tilted less than this (the LQR's position hold).
-HOLD_SPEED_MPS = 0.3
-HOLD_TILT_RAD = 0.2
-
-
-def _holding(state: VehicleState) -> bool:
-    tilt = float(np.hypot(state.euler_rad[0], state.euler_rad[1]))
-    return float(np.linalg.norm(state.vel_w_mps)) < HOLD_SPEED_MPS and tilt < HOLD_TILT_RAD
 
 
 class PlannerNode(GuardedNode):
@@ -258,15 +249,9 @@ class PlannerNode(GuardedNode):
                 thrust = float(
                     np.linalg.norm(ref.pos_derivs[2] + [0.0, 0.0, self.vehicle.gravity_mps2])
                 )
-        if start_flat is None and active is None and _holding(state):
-            # No plan yet and the LQR holds the vehicle in place: it will still be holding at
-            # the start time, so plan from hover there. Predicting the noisy measured state
-            # (rates include motor noise) forward by the start delay invents accelerations
-            # the vehicle does not have and can make a simple hop infeasible.
-            start_flat = StartFlat(
-                np.vstack([state.pos_w_m, np.zeros((3, 3))]),
-                np.array([state.euler_rad[2], 0.0]),
-            )
+        if start_flat is None and active is None:
+            # No plan yet: hover where the LQR holds the vehicle (quad_planner.start)
+            start_flat = first_plan_start(state, self.start_delay_s, self.vehicle.gravity_mps2)
         if start_flat is None:
             start_flat = predict_start(
                 state, self.start_delay_s, thrust, gravity_mps2=self.vehicle.gravity_mps2

@@ -153,6 +153,11 @@ class Simulation:
         return VehicleState(self._time_s, self._x[0:3], self._x[3:6], euler, rates)
 
     @property
+    def pos_w_m(self) -> FloatArray:
+        """World position [m] now (the state's, without working out the attitude)."""
+        return self._x[0:3].copy()
+
+    @property
     def rotor_speed_rad_s(self) -> FloatArray:
         return self._rotor.copy()
 

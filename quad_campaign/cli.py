@@ -1,0 +1,305 @@
+"""``quad campaign``: Monte Carlo runs of the graph's closed loop, pass rates with intervals.
+
+``quad campaign [--missions vertical,obstacle,well] [--profiles tuned,paper]
+[--disturbances paper,realistic] [--seeds N | --seed-range A:B] [--sweep KEY=V1,V2,...]...
+[--workers N] [--scheduler ADDRESS] [--out DIR] [--resume] [--json]``
+
+Every mission x profile x preset x sweep combination (a cell) is flown with every seed; one
+run is the closed loop ``quad run`` flies, in-process (:mod:`quad_campaign.runner`). Runs go
+to a Dask ``LocalCluster`` of ``--workers`` process workers (one thread each), or to the
+cluster of ``--scheduler tcp://HOST:PORT`` (its workers need this package installed), or with
+``--workers 0`` run here one by one. Output in ``--out``: ``runs.csv``, ``summary.json`` and
+figures. Exit status: 0 when every run ran (whatever the verdicts, which are the output),
+1 when some run raised (its row has ``error``), 2 for a bad request, 130 on Ctrl-C (the rows
+so far stay in ``runs.csv``; ``--resume`` continues).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from quad_analysis.metrics import load_criteria
+from quad_campaign.execute import Progress, row_columns, run_id, stream_rows
+from quad_campaign.factors import (
+    SWEEP_KEYS,
+    CampaignError,
+    Cell,
+    parse_seeds,
+    parse_sweep,
+    resolve_cells,
+    runs_of,
+)
+from quad_campaign.outputs import (
+    RunsFile,
+    read_runs,
+    rewrite_runs,
+    summarise,
+    write_error_figures,
+    write_figures,
+    write_summary,
+)
+from quad_campaign.plans import SharedPlan, make_plan, plan_key
+from quad_msgs_py.errors import QuadError
+
+__all__ = ["Campaign", "main", "prepare", "run_campaign"]
+
+#: lockstep quad run: the planner's start delay (quad_bringup.orchestrator)
+START_DELAY_S = 0.1
+
+
+def _names(text: str) -> list[str]:
+    return [n.strip() for n in text.split(",") if n.strip()]
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="quad campaign",
+        description="Monte Carlo campaign of in-process closed-loop runs (pass rates, Wilson "
+        "95 %% intervals, error quantiles) on Dask",
+    )
+    p.add_argument("--missions", default="vertical,obstacle,well", help="catalogue missions")
+    p.add_argument("--profiles", default="tuned,paper", help="controller profiles")
+    p.add_argument(
+        "--disturbances", default="paper,realistic", help="presets of config/disturbances.yaml"
+    )
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 (default 10)")
+    seeds.add_argument("--seed-range", default=None, metavar="A:B", help="seeds A..B-1")
+    p.add_argument(
+        "--sweep",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="vary one parameter (repeatable; cartesian product). Keys: " + ", ".join(SWEEP_KEYS),
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="process workers of the local Dask cluster (default: the CPU count); 0 = run "
+        "in this process without Dask",
+    )
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="tcp://HOST:PORT")
+    p.add_argument("--out", type=Path, default=None, help="output directory")
+    p.add_argument("--resume", action="store_true", help="skip the runs already in runs.csv")
+    p.add_argument("--json", action="store_true", help="print summary.json on stdout")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    return p
+
+
+class Campaign:
+    """A checked campaign: its cells, runs, columns and plans."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        from quad_msgs_py.mission import load_catalog
+        from quad_msgs_py.vehicle import load_vehicle
+        from quad_sim.config import load_sim_config
+        from quad_sim.disturbances import load_presets
+
+        if args.workers < 0:
+            raise CampaignError(f"--workers: expected 0 or more, got {args.workers}")
+        self.args = args
+        self.sweeps = [parse_sweep(s) for s in args.sweep]
+        self.seeds = parse_seeds(args.seeds, args.seed_range)
+        vehicle = load_vehicle()
+        criteria = load_criteria()
+        self.base_sim = load_sim_config()
+        self.cells: list[Cell] = resolve_cells(
+            _names(args.missions),
+            _names(args.profiles),
+            _names(args.disturbances),
+            self.sweeps,
+            catalog=load_catalog(),
+            preset_catalog=load_presets(),
+            base_sim=self.base_sim,
+            clearance_m=vehicle.collision_radius_m,
+            judged_set=criteria.set_for,
+        )
+        self.vehicle = vehicle
+        self.runs = runs_of(self.cells, self.seeds)
+        self.sweep_keys = [s.key for s in self.sweeps]
+        self.columns = row_columns(self.sweep_keys)
+        self.factor_columns = ["mission", "profile", "disturbances", *self.sweep_keys]
+        self.keys = [plan_key(c.mission, "ipopt", START_DELAY_S) for c in self.cells]
+
+    def plans(self, log: Callable[[str], None]) -> dict[str, SharedPlan]:
+        """One plan per distinct key, made here (planning is deterministic)."""
+        from quad_planner.config import load_planner_config
+
+        config = load_planner_config()
+        out: dict[str, SharedPlan] = {}
+        for cell, key in zip(self.cells, self.keys, strict=True):
+            if key in out:
+                continue
+            plan = make_plan(
+                self.vehicle,
+                config,
+                self.base_sim,
+                cell.mission,
+                backend="ipopt",
+                start_delay_s=START_DELAY_S,
+            )
+            out[key] = plan
+            what = f"{plan.iterations} iterations" if plan.ok else f"FAILED ({plan.reason})"
+            log(f"[campaign] plan {cell.mission_name}: {what}, {plan.wall_time_s:.2f} s")
+        return out
+
+
+def prepare(argv: Sequence[str]) -> Campaign:
+    """Parse and check everything (factors, keys, values, seeds) before any run."""
+    return Campaign(parser().parse_args(list(argv)))
+
+
+def run_campaign(
+    campaign: Campaign, out: Path, log: Callable[[str], None] = print
+) -> tuple[dict[str, Any], int]:
+    """Run (or resume) the campaign into ``out``; returns (summary, exit code)."""
+    args = campaign.args
+    out.mkdir(parents=True, exist_ok=True)
+    runs_path = out / "runs.csv"
+    previous: list[dict[str, Any]] = []
+    if runs_path.exists() and runs_path.stat().st_size > 0:
+        if not args.resume:
+            raise CampaignError(
+                f"--out: {runs_path} exists: expected --resume or a new directory, got neither"
+            )
+        previous = read_runs(runs_path, campaign.columns)
+    done = {r["run_id"] for r in previous}
+    todo = [r for r in campaign.runs if run_id(campaign.cells[r.cell], r.seed) not in done]
+    log(
+        f"[campaign] {len(campaign.cells)} cells x {len(campaign.seeds)} seeds = "
+        f"{len(campaign.runs)} runs; {len(campaign.runs) - len(todo)} already in {runs_path}"
+    )
+    started = time.monotonic()
+    plans = campaign.plans(log) if todo else {}
+    rows = list(previous)
+    file = RunsFile(runs_path, campaign.columns)
+    progress = Progress(len(todo), enabled=not args.no_progress)
+    interrupted = False
+    runs_started = time.monotonic()
+    try:
+        for batch in stream_rows(
+            campaign.cells,
+            todo,
+            plans,
+            campaign.keys,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            log=log,
+        ):
+            for row in batch:
+                file.append(row)
+                rows.append(row)
+            progress.add(len(batch))
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        file.close()
+        progress.close()
+    runs_wall = time.monotonic() - runs_started
+    order = {run_id(campaign.cells[r.cell], r.seed): i for i, r in enumerate(campaign.runs)}
+    rows.sort(key=lambda r: order.get(r["run_id"], math.inf))
+    if not interrupted:
+        rewrite_runs(runs_path, campaign.columns, rows)
+    new = len(rows) - len(previous)
+    meta = {
+        "command": "quad campaign " + " ".join(_argv(args)),
+        "complete": not interrupted and len(rows) >= len(campaign.runs),
+        "missions": _names(args.missions),
+        "profiles": _names(args.profiles),
+        "disturbances": _names(args.disturbances),
+        "seeds": [campaign.seeds[0], campaign.seeds[-1] + 1],
+        "sweeps": {s.key: list(s.values) for s in campaign.sweeps},
+        "workers": args.workers if args.scheduler is None else None,
+        "scheduler": args.scheduler,
+        "plans": {
+            c.mission_name: {"ok": p.ok, "iterations": p.iterations, "solve_time_s": p.solve_time_s}
+            for c, k in zip(campaign.cells, campaign.keys, strict=True)
+            if (p := plans.get(k)) is not None
+        },
+        "new_runs": new,
+        "wall_time_s": time.monotonic() - started,
+        "runs_wall_time_s": runs_wall,
+        "runs_per_s": new / runs_wall if runs_wall > 0 else None,
+    }
+    summary = summarise(rows, campaign.factor_columns, meta)
+    write_summary(out / "summary.json", summary)
+    if not args.no_figures and rows:
+        write_figures(out, summary, campaign.sweep_keys)
+        write_error_figures(out, rows, campaign.factor_columns)
+    if interrupted:
+        log(
+            f"[campaign] interrupted: {len(rows)} of {len(campaign.runs)} runs in {runs_path} "
+            "(valid; --resume continues)"
+        )
+        return summary, 130
+    return summary, 1 if summary["errors"] else 0
+
+
+def _argv(args: argparse.Namespace) -> list[str]:
+    parts = [
+        f"--missions {args.missions}",
+        f"--profiles {args.profiles}",
+        f"--disturbances {args.disturbances}",
+        f"--seed-range {args.seed_range}" if args.seed_range else f"--seeds {args.seeds or 10}",
+        *(f"--sweep {s}" for s in args.sweep),
+    ]
+    return parts
+
+
+def table(summary: dict[str, Any]) -> str:
+    """The summary as a terminal table, one line per cell."""
+    lines = [
+        f"{'cell':48s} {'set':6s} {'pass':>6s} {'95 % interval':>15s} {'n':>5s} "
+        f"{'term p50':>9s} {'term p95':>9s} {'track p95':>9s}"
+    ]
+    for c in summary["cells"]:
+        label = " ".join(str(v) for v in c["factors"].values())
+        rate = c["pass_rate"]
+        ci = c["wilson95"]
+        term, track = c["terminal_error_m"], c["max_tracking_error_m"]
+
+        def num(v: float | None) -> str:
+            return "n/a" if v is None else f"{v:.3f}"
+
+        lines.append(
+            f"{label[:48]:48s} {c['criteria_set'] or '':6s} "
+            f"{'n/a' if rate is None else f'{rate:.3f}':>6s} "
+            f"{'' if ci is None else f'[{ci[0]:.3f}, {ci[1]:.3f}]':>15s} {c['n']:5d} "
+            f"{num(term['p50']):>9s} {num(term['p95']):>9s} {num(track['p95']):>9s}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str]) -> int:
+    try:
+        campaign = prepare(argv)
+    except (CampaignError, QuadError) as exc:
+        print(f"quad campaign: {exc}", file=sys.stderr)
+        return 2
+    args = campaign.args
+    out = args.out or Path("campaigns") / time.strftime("campaign-%Y%m%d-%H%M%S")
+
+    def log(text: str) -> None:
+        print(text, file=sys.stderr if args.json else sys.stdout, flush=True)
+
+    try:
+        summary, code = run_campaign(campaign, out, log)
+    except (CampaignError, QuadError) as exc:
+        print(f"quad campaign: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(summary, sort_keys=False, default=str))
+    else:
+        print(table(summary))
+        print(f"[campaign] {out / 'runs.csv'}, {out / 'summary.json'}")
+    return code
