@@ -59,10 +59,17 @@ class Sweep:
 
 
 def _scalar(text: str) -> Any:
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
+    """A sweep value: an integer, a number (1e-3 too, which YAML 1.1 leaves a string),
+    true/false, or the text itself (a mode)."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    lowered = text.lower()
+    if lowered in ("true", "false"):
+        return lowered == "true"
+    return text
 
 
 def parse_sweep(text: str) -> Sweep:

@@ -154,7 +154,7 @@ def fly(
             cmd = ctrl.failsafe_step(t_k)
         else:
             cmd = ctrl.step(state)
-        cmd_stamps.append(t_k)
+        cmd_stamps.append(stamp_as_received(t_k))
         cmds.append(np.asarray(cmd.rotor_speed_cmd_rad_s, dtype=float))
         return cmds[-1]
 
@@ -235,13 +235,14 @@ def fly(
                 outcome = f"timeout: not reached {end_sim_s:.1f} s after start"
                 end_stamp = stamp
                 break
+        # the state stamped t_k is the last chunk's: the LQR commands tick k from it (also
+        # when that state ended the run: the LQR answers it before the graph stops)
+        t_k = _tick_stamp_s(tick + 1, period_ns)
+        if state.stamp_s == stamp and state.stamp_s >= t_k - STAMP_EPS_S:
+            held = command(tick + 1, state)
         if outcome:
             break
         tick += 1
-        # the state stamped t_k is the last chunk's: the LQR commands tick k from it
-        t_k = _tick_stamp_s(tick, period_ns)
-        if state.stamp_s >= t_k - STAMP_EPS_S:
-            held = command(tick, state)
 
     stamp_arr = np.asarray(stamps, dtype=float)
     keep = stamp_arr <= end_stamp
