@@ -1,4 +1,4 @@
-"""``quad bench {sim,control,plan,run}``: dispatch to each package's benchmark."""
+"""``quad bench {sim,control,plan,run,campaign}``: dispatch to each package's benchmark."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ BENCHES = {
     "control": ("quad_lqr.bench", "time of one control step; node tick jitter"),
     "plan": ("quad_planner.bench", "Table 1 side by side: every basis x mission x backend"),
     "run": ("quad_bringup.bench_run", "wall time and flight real-time factor of quad run well"),
+    "campaign": ("quad_campaign.bench", "quad campaign runs/s with 1 and 2 Dask workers"),
 }
 
 
