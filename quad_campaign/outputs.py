@@ -247,7 +247,8 @@ def write_error_figures(
         ax.boxplot(data, whis=(5, 95))
         ax.set_yscale("log")
         ax.set_xticks(range(1, len(keys) + 1), labels, rotation=75, ha="right", fontsize=7)
-        ax.set_ylabel(f"{metric} (box: quartiles, whiskers: p5-p95)")
+        ax.set_ylabel(metric)
+        ax.set_title(f"{metric} per cell (box: quartiles, whiskers: p5-p95)", fontsize=9)
         ax.grid(True, axis="y", alpha=0.3)
         fig.tight_layout()
         path = out / f"{metric}.png"
