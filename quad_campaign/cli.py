@@ -63,7 +63,7 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="quad campaign",
         description="Monte Carlo campaign of in-process closed-loop runs (pass rates, Wilson "
-        "95 %% intervals, error quantiles) on Dask",
+        "95 % intervals, error quantiles) on Dask",
     )
     p.add_argument("--missions", default="vertical,obstacle,well", help="catalogue missions")
     p.add_argument("--profiles", default="tuned,paper", help="controller profiles")
