@@ -43,10 +43,14 @@ def _parse(column: str, text: str) -> Any:
         return text == "True"
     if column in INT_COLUMNS:
         return int(text)
-    try:
-        return float(text)
-    except ValueError:
-        return text  # a categorical sweep value (voltage_noise.mode)
+    if text in ("True", "False"):  # a swept switch (wind_drift, gusts)
+        return text == "True"
+    for kind in (int, float):  # a swept number, as the sweep parsed it
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text  # a categorical sweep value (voltage_noise.mode)
 
 
 class RunsFile:

@@ -185,3 +185,35 @@ def test_campaign_files_resume_and_interrupt(
         assert r["success"] == "True" and r["outcome"] == "reached" and not r["error"]
     assert cli.main([*argv, "--resume"]) == 0  # nothing left to run
     assert len(_rows(out / "runs.csv")) == 3
+
+
+def test_runs_csv_reads_back_what_was_written(tmp_path: Path) -> None:
+    from quad_campaign.outputs import RunsFile, read_runs
+
+    columns = execute.row_columns(["gusts", "voltage_noise.sigma_V", "voltage_noise.mode"])
+    row = {c: None for c in columns} | {
+        "run_id": "well/paper/paper gusts=False seed=4",
+        "mission": "well",
+        "profile": "paper",
+        "disturbances": "paper",
+        "gusts": False,
+        "voltage_noise.sigma_V": 1e-05,
+        "voltage_noise.mode": "common",
+        "seed": 4,
+        "criteria_set": "paper",
+        "success": True,
+        "no_collision": True,
+        "down_the_shaft": True,
+        "outcome": "failed: not reached: 0.563 m from the goal",
+        "terminal_error_m": 0.563,
+        "min_clearance_m": float("inf"),
+        "plan_iterations": 12,
+        "error": "",
+    }
+    runs = RunsFile(tmp_path / "runs.csv", columns)
+    runs.append(row)
+    runs.close()
+    (back,) = read_runs(tmp_path / "runs.csv", columns)
+    assert back == row
+    with pytest.raises(CampaignError, match="expected the columns"):
+        read_runs(tmp_path / "runs.csv", columns[:-1])
