@@ -1,4 +1,4 @@
-"""``quad bench {sim,control,plan,run,campaign}``: dispatch to each package's benchmark."""
+"""``quad bench NAME``: dispatch to each package's benchmark (names in BENCHES)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,11 @@ BENCHES = {
     "plan": ("quad_planner.bench", "Table 1 side by side: every basis x mission x backend"),
     "run": ("quad_bringup.bench_run", "wall time and flight real-time factor of quad run well"),
     "campaign": ("quad_campaign.bench", "quad campaign runs/s with 1 and 2 Dask workers"),
+    "inprocess": ("quad_bringup.bench_inprocess", "a mission through the in-process test graph"),
+    "foxglove": (
+        "quad_bringup.bench_foxglove",
+        "live Foxglove bridge: flight RTF without/with a (reading or stalled) client, msg/s",
+    ),
 }
 
 

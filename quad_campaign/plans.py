@@ -9,6 +9,7 @@ handed to the workers together with its decoded copy.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -18,7 +19,7 @@ from quad_msgs_py.types import ReferenceTrajectory
 from quad_msgs_py.vehicle import VehicleParams
 from quad_planner.config import PlannerConfig
 from quad_planner.planner import Planner
-from quad_planner.start import first_plan_start
+from quad_planner.protocol import choose_start
 from quad_sim.config import SimConfig
 from quad_sim.core import Simulation
 
@@ -55,11 +56,16 @@ def make_plan(
 ) -> SharedPlan:
     """Plan ``mission`` as the planner node does at the start of ``quad run``."""
     state0 = state_as_received(Simulation(vehicle, sim_config, mission).state)
-    start_stamp = state0.stamp_s + start_delay_s
-    start = first_plan_start(state0, start_delay_s, vehicle.gravity_mps2)
+    start = choose_start(
+        state0,
+        None,
+        start_delay_s=start_delay_s,
+        replan_from_reference_m=math.inf,  # no active plan to continue
+        gravity_mps2=vehicle.gravity_mps2,
+    )
     wall0 = time.perf_counter()
     result = Planner(vehicle, planner_config).plan(
-        mission, state0, start_stamp, backend, start_flat=start
+        mission, state0, start.stamp_s, backend, start_flat=start.flat
     )
     wall = time.perf_counter() - wall0
     key = plan_key(mission, backend, start_delay_s)

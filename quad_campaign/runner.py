@@ -1,22 +1,23 @@
 """One run of the graph's closed loop, in-process from the pure cores (no DDS).
 
-:func:`fly` replays exactly what ``quad run MISSION`` does in lockstep (the nodes'
-callbacks in the order the graph runs them), with the messages' conversions applied where the
-graph applies them (:mod:`quad_msgs_py.encode`), so a campaign run and a recorded
-``quad run`` of the same mission, profile, preset and seed give the same states
-(``tests/campaign/test_equivalence.py``):
+:func:`fly` drives the cores the graph's nodes are shells of, in the order the lockstep graph
+runs them (the recipe of :mod:`quad_lqr.ticks`, "Closed loop without DDS"), with every
+message's conversion applied where the graph applies it (:mod:`quad_msgs_py.encode`), so a
+campaign run and a recorded ``quad run`` of the same mission, profile, preset and seed give
+the same states, bit for bit (``tests/campaign/test_graph.py``):
 
-1. The sim starts paused at t = 0 with the mission's wind and obstacles; its state(0) reaches
-   the LQR, which commands tick 0 at once from it (holding the first position: no plan yet).
-2. The planner plans from state(0) (hover: :func:`quad_planner.start.first_plan_start`),
-   starting ``start_delay_s`` later; the LQR takes the trajectory as decoded from its message;
-   the sim applies the mission again when the plan arrives (a new collision record).
-3. Each tick the sim holds the command for one control period in ``state_rate / control_rate``
-   chunks (as the sim node publishes states); the LQR commands tick k from the state stamped
-   t_k (the node's tick rule: never a stale state, one command per tick, failsafe on a
-   non-finite state); the planner watches every state after the plan's end for ``reached``
-   (inside the tolerance and slower than ``reached_speed_mps``) or ``failed`` (not reached
-   ``not_reached_after_s`` after the end).
+1. The sim (:class:`~quad_sim.core.Simulation` behind the node's
+   :class:`~quad_sim.lockstep.LockstepGate`) starts paused at t = 0 with the mission's wind
+   and obstacles; its state(0) reaches the LQR (:class:`~quad_lqr.ticks.TickCore`), which
+   commands tick 0 at once from it (holding the first position: no plan yet).
+2. The plan (made from state(0) as the planner node makes it, :mod:`quad_campaign.plans`)
+   reaches the LQR as decoded from its message and ends the sim's planning pause; the sim
+   applies the mission again (a new collision record).
+3. Each tick the gate hands over the tick's command and the sim integrates it in
+   ``state_rate / control_rate`` chunks (:func:`~quad_sim.lockstep.integrate_tick`); after
+   each chunk ``/clock(t)`` (the LQR core's timer on the tick grid) then ``state(t)`` (the
+   core's state callback); its commands go through their message to the gate. The planner
+   judges every state after the plan's end (:func:`quad_planner.protocol.judge_arrival`).
 4. The run ends as the orchestrator ends it: at the first reached, failed or collision event,
    or when sim time passes the horizon + ``SETTLE_MARGIN_S`` + 5 s; states after that stamp
    are not part of the flight. Metrics are :mod:`quad_analysis.metrics`' on those states.
@@ -35,12 +36,16 @@ from numpy.typing import NDArray
 from quad_analysis.metrics import FlightMetrics, flight_metrics
 from quad_lqr.controller import TrackingController
 from quad_lqr.gains import ControllerProfile
+from quad_lqr.ticks import CommandKind, TickActions, TickCore
+from quad_msgs_py.admit import admit_command
 from quad_msgs_py.encode import stamp_as_received, state_as_received
 from quad_msgs_py.mission import MissionSpec
-from quad_msgs_py.types import ReferenceTrajectory, VehicleState
+from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
 from quad_msgs_py.vehicle import VehicleParams
+from quad_planner.protocol import Outcome, judge_arrival
 from quad_sim.config import SimConfig
 from quad_sim.core import Simulation
+from quad_sim.lockstep import LockstepGate, LockstepTick, integrate_tick
 
 __all__ = ["SETTLE_MARGIN_S", "Flight", "LoopSettings", "fly"]
 
@@ -51,7 +56,7 @@ FloatArray = NDArray[np.float64]
 SETTLE_MARGIN_S = 15.0
 #: Controllers after tick 0 kept per process (one per plan and profile).
 MAX_TEMPLATES = 16
-_TEMPLATES: dict[tuple[str, str, float, bytes], tuple[TrackingController, FloatArray]] = {}
+_TEMPLATES: dict[tuple[str, str, float, float, bytes], tuple[TickCore, tuple[Any, ...]]] = {}
 #: The LQR node's tolerance of a state stamped just before a tick (quad_lqr.node.STAMP_EPS_S).
 STAMP_EPS_S = 1e-6
 
@@ -61,6 +66,7 @@ class LoopSettings:
     """The nodes' parameters that shape the loop (config/controller.yaml, planner.yaml)."""
 
     control_rate_hz: float = 10.0
+    watchdog_periods: float = 3.0
     reached_speed_mps: float = 0.1
     not_reached_after_s: float = 10.0
 
@@ -82,11 +88,6 @@ class Flight:
     events: list[dict[str, Any]] = field(default_factory=list)
 
 
-def _tick_stamp_s(k: int, period_ns: int) -> float:
-    """The LQR node's stamp of tick k (its period is whole nanoseconds)."""
-    return k * period_ns * 1e-9
-
-
 def fly(
     vehicle: VehicleParams,
     mission: MissionSpec,
@@ -106,152 +107,144 @@ def fly(
     same as the LQR decodes it from ``/quad/trajectory`` (:func:`trajectory_as_received`);
     the plan must have been made from hover at the origin at t = 0, starting at
     ``trajectory.start_stamp_s`` (:mod:`quad_campaign.plans`). With ``cache_key`` (the
-    plan's key) the controller after tick 0 is kept per process and copied for later runs.
+    plan's key) the LQR core after tick 0 is kept per process and copied for later runs.
     ``stop_at_s`` ends the flight at that sim time instead (the end of a recorded run, to
     compare the same stretch of flight).
     """
     settings = settings or LoopSettings()
     sim = Simulation(vehicle, sim_config, mission, seed=seed)
-    period_ns = round(1e9 / settings.control_rate_hz)
+    gate = LockstepGate(sim_config.control_rate_hz, start_paused=sim_config.start_paused)
     chunks = max(1, round(sim_config.state_rate_hz / sim_config.control_rate_hz))
-    chunk_s = sim_config.control_period_s / chunks
-    goal = np.asarray(mission.goal_w_m, dtype=float)
+    goal = mission.goal_w_m
     end_sim_s = mission.horizon_s + SETTLE_MARGIN_S + 5.0
+    w_max = vehicle.rotor_speed_max_rad_s
 
     stamps: list[float] = []
-    positions: list[FloatArray] = []
-    full: dict[int, FloatArray] = {}  # index -> the whole decoded state, where one was needed
+    rows: list[FloatArray] = []
     cmd_stamps: list[float] = []
     cmds: list[FloatArray] = []
+    failsafe = False
+    core: TickCore
+
+    def deliver(actions: TickActions) -> None:
+        """The LQR's commands, through their message, to the sim's gate (as the graph)."""
+        nonlocal failsafe
+        for action in actions.commands:
+            if action.kind is CommandKind.FAILSAFE:
+                failsafe = True
+            if action.kind is CommandKind.REPEAT:
+                continue  # the same command again: the gate keeps the first
+            cmd = ActuatorCommand(
+                stamp_as_received(action.command.stamp_s), action.command.rotor_speed_cmd_rad_s
+            )
+            admit_command(cmd, w_max)
+            gate.on_command(cmd)
+            cmd_stamps.append(cmd.stamp_s)
+            cmds.append(np.asarray(cmd.rotor_speed_cmd_rad_s, dtype=float))
 
     def publish() -> VehicleState:
-        """The state as its subscribers decode it (positions and stamps pass exactly)."""
+        """``/clock(t)`` then ``state(t)``: the LQR core's timer on the grid, then the state."""
         state = state_as_received(sim.state)
-        full[len(stamps)] = state.as_vector()
+        now_ns = round(sim.time_s * 1e9)
         stamps.append(state.stamp_s)
-        positions.append(state.pos_w_m)
+        rows.append(state.as_vector())
+        if now_ns % core.period_ns == 0 and stamps[:-1]:
+            deliver(core.on_timer(now_ns))
+        deliver(core.on_state(state, now_ns))
         return state
 
-    def publish_position() -> tuple[float, FloatArray]:
-        """A state only the recorder reads: its stamp and position, the same numbers."""
-        stamp = stamp_as_received(sim.time_s)
-        pos = sim.pos_w_m
-        stamps.append(stamp)
-        positions.append(pos)
-        return stamp, pos
-
-    # t = 0: the sim's state(0), the LQR's tick-0 command from it (no plan yet: hold)
-    state = publish()
-    failsafe = False
-
-    ctrl: TrackingController
-
-    def command(k: int, state: VehicleState) -> FloatArray:
-        nonlocal failsafe
-        t_k = _tick_stamp_s(k, period_ns)
-        if not state.is_finite():
-            failsafe = True
-            cmd = ctrl.failsafe_step(t_k)
-        else:
-            cmd = ctrl.step(state)
-        cmd_stamps.append(stamp_as_received(t_k))
-        cmds.append(np.asarray(cmd.rotor_speed_cmd_rad_s, dtype=float))
-        return cmds[-1]
-
+    # t = 0: state(0); the LQR commands tick 0 from it at once (no plan yet: it holds)
     template_key = None
+    state0 = state_as_received(sim.state)
     if cache_key is not None:
         template_key = (
             cache_key,
             repr(profile),
             settings.control_rate_hz,
-            state.as_vector().tobytes(),
+            settings.watchdog_periods,
+            state0.as_vector().tobytes(),
         )
     template = _TEMPLATES.get(template_key) if template_key is not None else None
     if template is not None:
         # The LQR after tick 0 and the plan is the same for every seed (state(0) carries no
         # noise yet): a copy of it, instead of designing the gains and the feedforward again.
-        ctrl = copy.deepcopy(template[0])
-        cmd_stamps.append(0.0)
-        cmds.append(template[1].copy())
+        core = copy.deepcopy(template[0])
+        stamps.append(state0.stamp_s)
+        rows.append(state0.as_vector())
+        deliver(TickActions(template[1]))
     else:
-        ctrl = TrackingController(vehicle, profile, settings.control_rate_hz)
-        command(0, state)
-        # the plan arrives: the LQR schedules it
-        ctrl.set_trajectory(received)
+        core = TickCore(
+            TrackingController(vehicle, profile, settings.control_rate_hz),
+            settings.watchdog_periods,
+        )
+        stamps.append(state0.stamp_s)
+        rows.append(state0.as_vector())
+        first = core.on_state(state0, round(sim.time_s * 1e9))
+        deliver(first)
+        # the plan arrives: the LQR schedules it (the sim is paused for planning meanwhile)
+        core.on_trajectory(received)
         if template_key is not None:
             if len(_TEMPLATES) >= MAX_TEMPLATES:
                 _TEMPLATES.pop(next(iter(_TEMPLATES)))
-            _TEMPLATES[template_key] = (copy.deepcopy(ctrl), cmds[-1].copy())
-    held = cmds[-1]
-    # ... and the sim applies the mission again
-    sim.set_mission(mission)
+            _TEMPLATES[template_key] = (copy.deepcopy(core), first.actions)
+    gate.on_mission(mission, sim.time_s)
+    flown = gate.on_trajectory(stamp_as_received(received.start_stamp_s))
+    sim.set_mission(flown if flown is not None else mission)
     plan_end_s = trajectory.end_stamp_s
 
     outcome = ""
     end_stamp = math.inf
     reached = False
     seen_collisions = len(sim.collisions)
-    tick = 0
     while not outcome:
-        t_next = (tick + 1) * sim_config.control_period_s
-        for i in range(chunks):
-            if i == chunks - 1:
-                sim.advance(held, t_next - sim.time_s)  # land on the grid, as the node does
-            else:
-                sim.advance(held, chunk_s)
-            last = i == chunks - 1
-            if last or sim.time_s >= plan_end_s - STAMP_EPS_S:
-                state = publish()  # the LQR's state of the next tick; the planner's check
-                stamp = state.stamp_s
-            else:
-                stamp, _ = publish_position()
+        step = gate.take_tick()
+        if not isinstance(step, LockstepTick):
+            outcome, end_stamp = f"error: the sim's gate is blocked ({step.name})", sim.time_s
+            break
+        for _ in integrate_tick(sim, step, chunks):
+            state = publish()
             events = sim.collisions
             if len(events) > seen_collisions:
-                first = events[seen_collisions]
-                outcome = f"collision: touched obstacle {first.obstacle_index} ({first.kind})"
-                end_stamp = first.time_s
+                first_hit = events[seen_collisions]
+                outcome = (
+                    f"collision: touched obstacle {first_hit.obstacle_index} ({first_hit.kind})"
+                )
+                end_stamp = first_hit.time_s
                 break
             if stop_at_s is not None:
-                if stamp >= stop_at_s - STAMP_EPS_S:
-                    outcome, end_stamp = "stopped", stamp
+                if state.stamp_s >= stop_at_s - STAMP_EPS_S:
+                    outcome, end_stamp = "stopped", state.stamp_s
                     break
                 continue
             # the planner's verdict on each state after the plan's end (finite states only)
-            elapsed = stamp - plan_end_s
-            if elapsed >= 0.0 and state.stamp_s == stamp and state.is_finite():
-                error = float(np.linalg.norm(state.pos_w_m - goal))
-                speed = float(np.linalg.norm(state.vel_w_mps))
-                if error <= mission.tolerance_m and speed < settings.reached_speed_mps:
+            if state.is_finite():
+                arrival = judge_arrival(
+                    state,
+                    goal,
+                    mission.tolerance_m,
+                    plan_end_s,
+                    reached_speed_mps=settings.reached_speed_mps,
+                    not_reached_after_s=settings.not_reached_after_s,
+                )
+                if arrival is not None and arrival.outcome is Outcome.REACHED:
                     outcome, end_stamp, reached = "reached", state.stamp_s, True
                     break
-                if elapsed > settings.not_reached_after_s:
+                if arrival is not None:
                     outcome = (
-                        f"failed: not reached: {error:.3f} m from the goal {elapsed:.1f} s "
-                        "after the horizon"
+                        f"failed: not reached: {arrival.error_m:.3f} m from the goal "
+                        f"{arrival.late_s:.1f} s after the horizon"
                     )
                     end_stamp = state.stamp_s
                     break
-            if stamp > end_sim_s:
+            if state.stamp_s > end_sim_s:
                 outcome = f"timeout: not reached {end_sim_s:.1f} s after start"
-                end_stamp = stamp
+                end_stamp = state.stamp_s
                 break
-        # the state stamped t_k is the last chunk's: the LQR commands tick k from it (also
-        # when that state ended the run: the LQR answers it before the graph stops)
-        t_k = _tick_stamp_s(tick + 1, period_ns)
-        if state.stamp_s == stamp and state.stamp_s >= t_k - STAMP_EPS_S:
-            held = command(tick + 1, state)
-        if outcome:
-            break
-        tick += 1
 
     stamp_arr = np.asarray(stamps, dtype=float)
     keep = stamp_arr <= end_stamp
-    pos_arr = np.asarray(positions, dtype=float).reshape(-1, 3)[keep]
-    states = np.full((stamp_arr.size, 12), np.nan)
-    for index, row in full.items():
-        states[index] = row
-    states[:, 0:3] = np.asarray(positions, dtype=float).reshape(-1, 3)
-    stamp_arr, state_arr = stamp_arr[keep], states[keep]
+    state_arr = np.asarray(rows, dtype=float).reshape(-1, 12)[keep]
+    stamp_arr = stamp_arr[keep]
     cmd_arr = np.asarray(cmd_stamps, dtype=float)
     cmd_rows = np.asarray(cmds, dtype=float).reshape(-1, 4)
     ckeep = cmd_arr <= end_stamp
@@ -259,7 +252,7 @@ def fly(
         mission,
         [received],
         stamp_arr,
-        pos_arr,
+        state_arr[:, 0:3],
         vehicle.collision_radius_m,
         shaft_top_tolerance_m=sim_config.shaft_top_tolerance_m,
     )
