@@ -17,6 +17,7 @@ BENCHES = {
     "control": ("quad_bringup.bench_control", "time of one control step; node tick jitter"),
     "plan": ("quad_planner.bench", "Table 1 side by side: every basis x mission x backend"),
     "run": ("quad_bringup.bench_run", "wall time and flight real-time factor of quad run well"),
+    "campaign": ("quad_campaign.bench", "quad campaign runs/s with 1 and 2 Dask workers"),
     "inprocess": ("quad_bringup.bench_inprocess", "a mission through the in-process test graph"),
     "foxglove": (
         "quad_bringup.bench_foxglove",

@@ -36,7 +36,7 @@ from quad_bringup.domain import (
     graph_env,
     try_lock_domain,
 )
-from quad_bringup.parameters import DISTURBANCES, node_parameters
+from quad_bringup.parameters import node_parameters
 from quad_bringup.processes import Child, ChildDiedError, RestartBudget
 from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError, QuadError
@@ -44,10 +44,10 @@ from quad_msgs_py.lifecycle import StopSignals
 from quad_msgs_py.mission import load_catalog, parse_mission
 from quad_msgs_py.types import StatusEvent
 from quad_msgs_py.vehicle import find_config_dir, load_vehicle
+from quad_sim.disturbances import load_presets
 
 __all__ = [
     "BAGS_DIR",
-    "DISTURBANCES",
     "END_GRACE_S",
     "FASTDDS_PROFILES",
     "GRAPH_PROBE_S",
@@ -114,8 +114,8 @@ class RunOptions:
     bag: Path | None = None
     wall_timeout_s: float = 300.0
     serve: bool = False
-    #: which of the paper's disturbances the sim applies: all = drift + gusts + voltage noise
-    disturbances: str = "all"
+    #: the disturbance preset the sim applies (config/disturbances.yaml)
+    disturbances: str = "realistic"
     #: /quad/state rate; every message costs each Python subscriber, and in lockstep the
     #: flight runs as fast as the slowest of them, so the default is the sim's config
     state_rate_hz: float = 50.0
@@ -135,7 +135,7 @@ class RunResult:
     bag: str | None
     wall_time_s: float
     flight_wall_time_s: float = math.nan
-    disturbances: str = "all"
+    disturbances: str = "realistic"
     end_stamp_s: float = math.inf
     metrics: dict[str, Any] = field(default_factory=dict)
     message_counts: dict[str, dict[str, int | None]] = field(default_factory=dict)
@@ -431,15 +431,41 @@ def execute(opts: RunOptions, log: Any = print) -> RunResult:
             "sim_time_s": fm.sim_time_s,
             "tolerance_m": spec.tolerance_m,
         }
+        result.metrics["terminal_pos_w_m"] = pos[-1].tolist() if len(pos) else None
         if bag_dir is not None:
             _metrics_from_bag(result, bag_dir)
-        if result.success and not result.metrics["terminal_error_m"] <= spec.tolerance_m:
-            result.success = False
-            error = result.metrics["terminal_error_m"]
-            result.outcome = f"terminal error {error:.3f} m above tolerance"
+        _judge(result, spec, opts)
     result.message_counts = _compare_counts(counts, bag_dir)
     result.metrics["run_dir"] = str(run_dir)
     return result
+
+
+#: outcomes that end a flight the criteria can judge (anything else: the run broke down)
+FLIGHT_OUTCOMES = ("reached", "collision", "failed: not reached", "timeout: not reached")
+
+
+def _judge(result: RunResult, spec: Any, opts: RunOptions) -> None:
+    """Success = the criteria of config/criteria.yaml for this profile and preset
+    (quad_analysis.metrics, as quad report and quad campaign judge)."""
+    from quad_analysis.metrics import criteria_facts, load_criteria
+
+    m = result.metrics
+    judge = load_criteria()
+    set_name = judge.set_for(opts.profile, opts.disturbances)
+    facts = criteria_facts(
+        spec,
+        collided=result.outcome.startswith("collision"),
+        min_clearance_m=m["min_clearance_m"],
+        terminal_error_m=m["terminal_error_m"],
+        reached=result.outcome == "reached",
+        terminal_pos_w_m=m.get("terminal_pos_w_m"),
+    )
+    held, passed = judge.judge(set_name, spec.name, facts)
+    m["criteria_set"] = set_name
+    m["criteria"] = held
+    result.success = passed and result.outcome.startswith(FLIGHT_OUTCOMES)
+    if result.outcome == "reached" and not held.get("within_tolerance", True):
+        result.outcome = f"terminal error {m['terminal_error_m']:.3f} m above tolerance"
 
 
 def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
@@ -462,6 +488,7 @@ def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
         rms_tracking_error_m=m.rms_tracking_error_m,
         min_clearance_m=m.min_clearance_m,
         sim_time_s=m.sim_time_s,
+        terminal_pos_w_m=m.terminal_pos_w_m,
         metrics_source="bag",
     )
 
@@ -512,7 +539,14 @@ def _print_summary(result: RunResult) -> None:
         )
 
     verdict = "SUCCESS" if result.success else "FAILURE"
-    print(f"\n{verdict}: {result.mission} ({result.profile}, seed {result.seed}): {result.outcome}")
+    print(
+        f"\n{verdict}: {result.mission} ({result.profile}, {result.disturbances}, seed "
+        f"{result.seed}): {result.outcome}"
+    )
+    held = m.get("criteria") or {}
+    if held:
+        shown = ", ".join(f"{k} {'PASS' if v else 'FAIL'}" for k, v in held.items())
+        print(f"  criteria         {m.get('criteria_set')}: {shown}")
     tol = fmt("tolerance_m", " m", ".2f")
     print(f"  terminal error   {fmt('terminal_error_m', ' m')} (tolerance {tol})")
     rms = fmt("rms_tracking_error_m", " m")
@@ -558,12 +592,14 @@ def _parser(serve: bool) -> argparse.ArgumentParser:
         default=50.0,
         help="state publication rate [Hz], a multiple of the 10 Hz control rate",
     )
+    presets = load_presets()
     p.add_argument(
         "--disturbances",
-        choices=DISTURBANCES,
-        default="all",
-        help="all: drift, gusts and voltage noise (the paper's); wind: drift and gusts only; "
-        "noise: voltage noise only; none",
+        choices=sorted(presets.presets),
+        default=presets.default,
+        help=f"disturbance preset of config/disturbances.yaml (default {presets.default}): "
+        "realistic = drift, gusts, 0.01 V per-motor voltage noise; paper = drift, gusts, "
+        "0.01 V common-mode (supply) noise; wind, noise, none",
     )
     p.add_argument(
         "--domain",

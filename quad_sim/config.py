@@ -28,6 +28,10 @@ __all__ = [
 
 INTEGRATORS = ("rk4", "solve_ivp")
 CLOCK_MODES = ("lockstep", "realtime")
+#: per_motor: an independent sample on each motor's voltage; common: one sample of the supply
+#: voltage shared by all four (the paper's "random noise ... added to the voltage input into
+#: the model", singular, section 6.1).
+NOISE_MODES = ("per_motor", "common")
 
 
 class SimError(QuadError):
@@ -58,12 +62,14 @@ class SimConfig:
     gusts: bool = True
     voltage_noise: bool = True
     voltage_noise_sigma_V: float = 0.01
+    voltage_noise_mode: str = "per_motor"
     gust_min_airspeed_mps: float = 1.0
     shaft_top_tolerance_m: float = 0.08
     mission: str = ""
 
     def __post_init__(self) -> None:
         require_one_of(self, "integrator", INTEGRATORS)
+        require_one_of(self, "voltage_noise_mode", NOISE_MODES)
         require_one_of(self, "clock_mode", CLOCK_MODES)
         require_positive(
             self,
