@@ -56,7 +56,6 @@ if TYPE_CHECKING:
 
 __all__ = [
     "ENDING_EVENTS",
-    "PRESET_PARAMETER",
     "Flight",
     "GraphExpectationError",
     "QuadGraph",
@@ -64,8 +63,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-#: the sim parameter a disturbance preset name is passed to
-PRESET_PARAMETER = "disturbance_preset"
 #: sim seconds after the horizon before :meth:`QuadGraph.fly` gives up (as ``quad run``)
 SETTLE_MARGIN_S = 20.0
 #: events quoted in a failure message
@@ -81,9 +78,8 @@ class QuadGraph:
 
     Options: ``seed`` (gusts and voltage noise), ``profile`` (LQR gains: ``tuned`` or
     ``paper``), ``disturbances`` (a preset of config/disturbances.yaml, as ``quad run
-    --disturbances``), ``preset`` (a disturbance preset name, passed to the sim's
-    :data:`PRESET_PARAMETER`), ``state_rate_hz``, ``parameters`` (role -> ROS parameter ->
-    value for ``sim``, ``lqr``, ``planner``, ``recorder``: applied last; a name the node does
+    --disturbances``: ``realistic``, ``paper``, ...), ``state_rate_hz``, ``parameters``
+    (role -> ROS parameter -> value for ``sim``, ``lqr``, ``planner``, ``recorder``: applied last; a name the node does
     not declare is an error), ``record`` (a bag of every topic in ``bag_dir``, or in a
     temporary directory removed on close), ``domain_id`` (default: a free private one,
     locked like ``quad run``'s; discovery on localhost unless ``ROS_AUTOMATIC_DISCOVERY_RANGE``
@@ -96,7 +92,6 @@ class QuadGraph:
         seed: int = 0,
         profile: str = "tuned",
         disturbances: str = "realistic",
-        preset: str | None = None,
         state_rate_hz: float = 50.0,
         parameters: Mapping[str, Mapping[str, Any]] | None = None,
         record: bool = False,
@@ -112,8 +107,6 @@ class QuadGraph:
         params = node_parameters(
             profile=profile, seed=seed, disturbances=disturbances, state_rate_hz=state_rate_hz
         )
-        if preset is not None:
-            params["sim"][PRESET_PARAMETER] = preset
         for role, values in (parameters or {}).items():
             if role not in ("sim", "lqr", "planner", "recorder"):
                 raise ValueError(
