@@ -78,10 +78,10 @@ class QuadGraph:
 
     Options: ``seed`` (gusts and voltage noise), ``profile`` (LQR gains: ``tuned`` or
     ``paper``), ``disturbances`` (a preset of config/disturbances.yaml, as ``quad run
-    --disturbances``: ``realistic``, ``paper``, ...), ``state_rate_hz``, ``parameters``
-    (role -> ROS parameter -> value for ``sim``, ``lqr``, ``planner``, ``recorder``: applied
-    last; a name the node does not declare is an error), ``record`` (a bag of every topic in ``bag_dir``, or in a
-    temporary directory removed on close), ``domain_id`` (default: a free private one,
+    --disturbances``: ``realistic``, ``paper``, ...), ``state_rate_hz``, ``parameters`` (role ->
+    ROS parameter -> value for ``sim``, ``lqr``, ``planner``, ``recorder``: applied last; a name
+    the node does not declare is an error), ``record`` (a bag of every topic in ``bag_dir``, or
+    in a temporary directory removed on close), ``domain_id`` (default: a free private one,
     locked like ``quad run``'s; discovery on localhost unless ``ROS_AUTOMATIC_DISCOVERY_RANGE``
     is set), ``ready_timeout_s`` (wall seconds for the nodes to find each other).
     """
