@@ -27,9 +27,10 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -q -p no:cacheprovider
 
-# The tier to run while you work: pure cores only (no DDS, no processes), under a minute.
+# The tier to run while you work: pure cores only (no DDS, no processes), under a minute,
+# spread over the machine's cores (pytest-xdist): pure tests share nothing.
 test-fast: $(STAMP)
-	QUAD_TEST_TIER=fast $(BIN)/python -m pytest -q -p no:cacheprovider -m "not ros and not slow"
+	QUAD_TEST_TIER=fast $(BIN)/python -m pytest -q -p no:cacheprovider -n auto -m "not ros and not slow"
 
 clean:
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache
