@@ -48,7 +48,7 @@ def ring_request(centre_xy: tuple[float, float], goal_z_m: float, horizon_s: flo
 
 
 INFEASIBLE_REQUESTS: tuple[str, ...] = (
-    *(f"{{name: vertical, horizon: {h}}}" for h in (1.42, 1.45, 1.5, 1.6, 1.7)),
+    *(f"{{name: vertical, horizon: {h}}}" for h in (1.42, 1.45, 1.5, 1.55, 1.6)),
     ring_request((5.0, 0.0), 1.0, 10.0),
     ring_request((5.0, 0.0), 0.0, 20.0),
     ring_request((-4.0, 3.0), 2.0, 12.0),

@@ -49,6 +49,7 @@ from quad_planner.geometry import (
     polyline_guess,
     smooth_path,
 )
+from quad_planner.necessary import enclosed_reason, projected_motion_reason
 from quad_planner.nlp import (
     NlpKey,
     NlpRequest,
@@ -73,6 +74,9 @@ __all__ = [
 ]
 
 BACKENDS = ("ipopt", "slsqp")
+#: ``solver_status`` of a request a necessary condition (:mod:`quad_planner.necessary`)
+#: proved infeasible before any solve.
+PROVEN_INFEASIBLE = "proven infeasible"
 
 
 class PlannerError(QuadError):
@@ -588,6 +592,10 @@ class Planner:
         reason = self._precheck(mission, start_flat, inflated_w, lower - tol_plan)
         if reason is not None:
             return replace(base, reason=reason, solver_status="not attempted")
+        t_check = np.linspace(0.0, horizon, max(math.ceil(horizon / cfg.check_dt_s), 1) + 1)
+        reason = self._necessary(mission, start_flat, inflated_w, order, t_check, tol_plan)
+        if reason is not None:
+            return replace(base, reason=reason, solver_status=PROVEN_INFEASIBLE)
 
         # From here on every position is relative to the start: the NLP, its initial guess
         # and the dense check see the same numbers wherever the request is in the world
@@ -642,7 +650,7 @@ class Planner:
                 gravity_mps2=self.vehicle.gravity_mps2,
             ),
             l_ref=max(float(np.linalg.norm(goal)), 1.0),
-            t_check=np.linspace(0.0, horizon, max(math.ceil(horizon / cfg.check_dt_s), 1) + 1),
+            t_check=t_check,
             cancel=cancel,
         )
         guess = _fit_guess(
@@ -935,6 +943,52 @@ class Planner:
                 f"at least {need:.3g} s are needed"
             )
         return None
+
+    def _necessary(  # noqa: PLR0917
+        self,
+        mission: MissionSpec,
+        start: StartFlat,
+        inflated: InflatedObstacles,
+        order: int,
+        t_check: FloatArray,
+        tol_plan: float,
+    ) -> str | None:
+        """A reason from the necessary conditions of :mod:`quad_planner.necessary`, or None.
+
+        Run after the pre-checks, before any NLP is built or solved (about a millisecond):
+        the projected-motion LP and the ring of columns round the goal.
+        """
+        cfg = self.config
+        pos = start.pos_derivs[0]
+        goal = np.array(mission.goal_w_m, dtype=float)
+        rel = np.vstack([np.zeros(3), start.pos_derivs[1:]])
+        reason = projected_motion_reason(
+            order,
+            mission.horizon_s,
+            t_check,
+            rel,
+            goal - pos,
+            tol_plan,
+            mission.end_at_rest,
+            self.tilt_max_rad,
+            cfg.thrust_min_mps2,
+            self.thrust_max_mps2,
+            self.vehicle.gravity_mps2,
+        )
+        if reason is not None or not len(inflated.cylinders):
+            return reason
+        # The farthest the plan moves horizontally between two check points: its horizontal
+        # acceleration is at most u1_max sin r, so |v_xy(t)| <= |v0_xy| + a t, and when it
+        # ends at rest also <= a (T - t): at most (|v0_xy| + a T) / 2 then.
+        speed = float(np.linalg.norm(start.pos_derivs[1, :2]))
+        accel = self.thrust_max_mps2 * math.sin(min(self.tilt_max_rad, math.pi / 2))
+        peak = speed + accel * mission.horizon_s
+        if mission.end_at_rest:
+            peak = 0.5 * peak
+        step = peak * float(np.max(np.diff(t_check)))
+        return enclosed_reason(
+            inflated.cylinders, inflated.index_cylinders, pos[:2], goal[:2], tol_plan, step
+        )
 
     def minimum_horizon_s(self, mission: MissionSpec, start: StartFlat) -> float:
         """The pre-check's necessary horizon [s]: no plan exists with a shorter ``T``.
