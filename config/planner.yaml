@@ -5,9 +5,14 @@ planner:
   # that flies the well without lofting: with 4 initial and 3 terminal conditions per output,
   # M = 10 leaves 4 free coefficients and the only feasible paths climb metres over the rim.
   default_order: {laguerre: 12, chebyshev: 12, polynomial: 12, taylor: 12}
-  collocation_points: 50      # tilt and thrust constraints, uniform on (0, T]
-  obstacle_points: 200        # obstacle/geofence constraints: finer, so no corner is jumped
-  quadrature_points: 40       # Gauss-Legendre nodes of the cost integral (eq. 29)
+  # Sampling of the NLP (the dense 1 ms check after every solve catches what falls between
+  # points and enlarges that margin). Fewer points make every IPOPT iteration cheaper: the
+  # exact Hessian (a dense n x n sum over every point) was 44 % of a solve; 50/200/40 ->
+  # 30/60/20 cut the Laguerre solve's CPU time 57 -> 27 ms (well), 11 -> 8 (vertical),
+  # 47 -> 20 (obstacle) with no refinement on any paper mission (issue 14).
+  collocation_points: 30      # tilt and thrust constraints, uniform on (0, T]
+  obstacle_points: 60         # obstacle/geofence constraints
+  quadrature_points: 20       # Gauss-Legendre nodes of the cost integral (eq. 29)
   sample_dt_s: 0.01           # spacing of the published reference
   check_dt_s: 0.001           # dense-grid check of every constraint after each solve
   # Tilt disc r of eq. 22: from config/stability.yaml (`quad stability`) when it exists, else

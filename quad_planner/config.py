@@ -31,9 +31,9 @@ class PlannerConfig:
     default_order: dict[str, int] = field(
         default_factory=lambda: {"laguerre": 12, "chebyshev": 12, "polynomial": 12, "taylor": 12}
     )
-    collocation_points: int = 50
-    obstacle_points: int = 200
-    quadrature_points: int = 40
+    collocation_points: int = 30
+    obstacle_points: int = 60
+    quadrature_points: int = 20
     sample_dt_s: float = 0.01
     check_dt_s: float = 0.001
     tilt_disc_radius_deg: float = PAPER_TILT_DISC_DEG

@@ -1,13 +1,18 @@
-"""Requests that pass the pre-checks but have no plan, and how long the planner takes to fail.
+"""Requests that pass the horizon and obstacle pre-checks but have no plan, and how long the
+planner takes to answer ``failed``.
 
-Two kinds, each infeasible for a reason the pre-checks do not see:
+Two kinds, each infeasible for a reason the horizon and obstacle pre-checks do not see, and
+each proven so by a necessary condition of :mod:`quad_planner.necessary` before any NLP:
 
-* ``vertical`` in 1.42-1.7 s: above the bang-bang minimum of the thrust band (1.40 s, the
-  pre-check), but no degree-12 plan from hover to hover with zero jerk at both ends meets
-  the thrust band in so little time (the planner finds one at 1.8 s);
+* ``vertical`` in 1.42-1.6 s: above the bang-bang minimum of the thrust band (1.40 s, the
+  horizon pre-check), but no degree-12 plan from hover to hover with zero jerk at both ends
+  climbs 5 m within the thrust band in so little time (the projected-motion LP: none below
+  1.64 s). A 1.7 s climb was in this set before; it is feasible (the LP's climb at 1.7 s
+  passes the dense check), IPOPT fails it from the polyline guess;
 * a goal inside a ring of eight columns that overlap once inflated by the vehicle radius:
   no path at all reaches it (columns are infinite), yet the goal itself is clear and every
-  single column's geodesic is short, so the path-length bound and the horizon pass.
+  single column's geodesic is short, so the path-length bound and the horizon pass (the
+  ring's winding-number test proves it).
 
 ``quad bench plan --infeasible`` plans each from hover at the origin and reports the time to
 the ``failed`` answer (median and max); the tests hold the same requests.
