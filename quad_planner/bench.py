@@ -3,7 +3,8 @@
 Every basis x paper mission x backend is planned from hover at the origin: one warm-up solve
 (it builds the CasADi structure), then ``--repeats`` timed solves. Printed per cell: the
 paper's fmincon iteration count, our iterations, the median solve time, the status, the
-cost of eq. 29 and cost / lower bound. Timings are wall-clock medians on this machine.
+cost of eq. 29 and cost / lower bound. Timings are medians on this machine: wall clock, and
+the process CPU time of the solves (``cpu ms``), which a loaded machine inflates far less.
 
 ``--robustness N``: instead, N seeded requests of :mod:`quad_planner.robustness` (feasible by
 construction, or proven infeasible by the pre-checks) from starts all over the world, hover
@@ -72,10 +73,12 @@ def run(
                 first = planner.plan(spec, VehicleState.hover(), 0.0, backend)
                 first_wall = time.perf_counter() - wall0
                 times = []
+                cpu = []
                 result = first
                 for _ in range(max(repeats, 1)):
                     result = planner.plan(spec, VehicleState.hover(), 0.0, backend)
                     times.append(result.solve_time_s)
+                    cpu.append(result.solve_cpu_s)
                 rows.append(
                     {
                         "backend": backend,
@@ -85,6 +88,7 @@ def run(
                         "paper_iterations": PAPER_TABLE_1[basis][name],
                         "iterations": result.iterations,
                         "solve_time_s": statistics.median(times),
+                        "solve_cpu_s": statistics.median(cpu),
                         "first_solve_time_s": first.solve_time_s,
                         # the first plan of a structure: building it (CasADi, IPOPT) + solving
                         "first_plan_wall_s": first_wall,
@@ -109,14 +113,15 @@ def _fmt(value: float, spec: str) -> str:
 def table(rows: list[dict[str, Any]]) -> str:
     lines = [
         f"{'backend':7s} {'basis':10s} {'mission':8s} {'M':>2s} {'paper':>5s} {'iter':>4s} "
-        f"{'median ms':>9s} {'first ms':>8s} {'status':6s} {'cost m/s':>8s} {'cost/bound':>10s} "
-        f"{'cost/best':>9s}"
+        f"{'median ms':>9s} {'cpu ms':>6s} {'first ms':>8s} {'status':6s} {'cost m/s':>8s} "
+        f"{'cost/bound':>10s} {'cost/best':>9s}"
     ]
     for r in rows:
         lines.append(
             f"{r['backend']:7s} {r['basis']:10s} {r['mission']:8s} {r['order']:2d} "
             f"{r['paper_iterations']:5d} {r['iterations']:4d} "
-            f"{_fmt(r['solve_time_s'] * 1e3, '9.1f')} {_fmt(r['first_plan_wall_s'] * 1e3, '8.0f')} "
+            f"{_fmt(r['solve_time_s'] * 1e3, '9.1f')} {_fmt(r['solve_cpu_s'] * 1e3, '6.1f')} "
+            f"{_fmt(r['first_plan_wall_s'] * 1e3, '8.0f')} "
             f"{r['status']:6s} {_fmt(r['cost'], '8.4f')} {_fmt(r['cost_ratio'], '10.4f')} "
             f"{_fmt(r['cost_best_known'], '9.4f')}"
         )
@@ -231,7 +236,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print()
         print(side_by_side(rows, backend))
     print(
-        "\n(timings are wall-clock medians on this machine, after one warm-up solve; first ms:"
+        "\n(timings are medians on this machine after one warm-up solve, wall clock and cpu ms"
+        " (process CPU time of the solves); first ms:"
         " the first plan of each structure, building it included; cost/best: against the"
         " best-known optimum of config/best_known.yaml)"
     )

@@ -129,6 +129,7 @@ class NlpSolution:
     iterations: int
     solve_time_s: float
     objective: float
+    solve_cpu_s: float = 0.0  # process CPU time of the solve (wall time inflates under load)
 
 
 def coefficient_preconditioner(basis: str, order: int, scaling: str) -> FloatArray:
@@ -476,6 +477,7 @@ class TrajectoryNlp:
         limit is fixed when the problem is built). ``should_stop`` is polled once per
         iteration by either solver; when it returns true the solve stops, unsuccessful.
         """
+        cpu0 = time.process_time()
         p = self._params(req)
         x0 = self._to_x(guess, p)
         lbg, ubg = self._bounds(req)
@@ -499,6 +501,7 @@ class TrajectoryNlp:
             iterations=iterations,
             solve_time_s=elapsed,
             objective=fval,
+            solve_cpu_s=time.process_time() - cpu0,
         )
 
     def _solve_ipopt(

@@ -179,6 +179,9 @@ class PlanResult:
     trajectory: ReferenceTrajectory | None = None
     plan: FlatPlan | None = None
     solve_time_s: float = 0.0
+    solve_cpu_s: float = (
+        0.0  # process CPU time of the solves (what a loaded machine does not inflate)
+    )
     iterations: int = 0
     solver_status: str = ""
     cost: float = math.nan  # eq. 29 [m/s], on the dense grid
@@ -468,6 +471,7 @@ class _Outcome:
     refinements: int
     solve_time_s: float
     iterations: int
+    solve_cpu_s: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -681,6 +685,7 @@ class Planner:
             backend=used_backend,
             plan=plan,
             solve_time_s=sum(o.solve_time_s for _, _, o in outcomes),
+            solve_cpu_s=sum(o.solve_cpu_s for _, _, o in outcomes),
             iterations=sum(o.iterations for _, _, o in outcomes),
             solver_status=solution.status,
             cost=report.cost_mps,
@@ -807,6 +812,7 @@ class Planner:
         fence_margin = cfg.obstacle_margin_m
         terminal_margin = _TERMINAL_MARGIN
         total_time = 0.0
+        total_cpu = 0.0
         total_iter = 0
         report: CheckReport | None = None
         solution: NlpSolution | None = None
@@ -839,6 +845,7 @@ class Planner:
             left = None if deadline is None else max(deadline - time.perf_counter(), 0.0)
             solution = problem.nlp.solve(req, guess, backend, left, problem.cancel)
             total_time += solution.solve_time_s
+            total_cpu += solution.solve_cpu_s
             total_iter += solution.iterations
             derivs = bases.evaluate(
                 problem.key.basis,
@@ -886,7 +893,7 @@ class Planner:
                     else:
                         shaft_margin[inflated.index_shafts.index(idx)] += grow + 0.005
         assert solution is not None and report is not None
-        return _Outcome(solution, report, refinements, total_time, total_iter)
+        return _Outcome(solution, report, refinements, total_time, total_iter, total_cpu)
 
     def _near_geofence(self, waypoints: FloatArray, fence: Geofence) -> bool:
         """Whether the geofence can matter: the guess' box, grown by half its size (>= 5 m)."""
