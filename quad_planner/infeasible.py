@@ -38,12 +38,16 @@ __all__ = [
 ]
 
 
-def ring_request(centre_xy: tuple[float, float], goal_z_m: float, horizon_s: float) -> str:
-    """A goal at ``centre_xy`` enclosed by eight columns of radius 0.45 m on a 1 m circle."""
+def ring_request(
+    centre_xy: tuple[float, float], goal_z_m: float, horizon_s: float, radius_m: float = 0.45
+) -> str:
+    """A goal at ``centre_xy`` enclosed by eight columns of radius ``radius_m`` on a 1 m
+    circle (neighbours 0.765 m apart: they overlap once inflated when the inflated radius
+    exceeds 0.383 m)."""
     cx, cy = centre_xy
     columns = ", ".join(
         f"{{cylinder: {{center: [{cx + math.cos(k * math.pi / 4):.4f}, "
-        f"{cy + math.sin(k * math.pi / 4):.4f}], radius: 0.45}}}}"
+        f"{cy + math.sin(k * math.pi / 4):.4f}], radius: {radius_m}}}}}"
         for k in range(8)
     )
     return (

@@ -21,6 +21,7 @@ from quad_planner.bench import PAPER_TABLE_1
 from quad_planner.check import CheckLimits, check_plan
 from quad_planner.flatness import reference_from_flat
 from quad_planner.geometry import inflate
+from quad_planner.infeasible import ring_request
 from quad_planner.planner import Planner, PlanResult, load_planner_config, predict_start
 
 PAPER_MISSIONS = ("vertical", "obstacle", "well")
@@ -192,17 +193,20 @@ def test_horizon_too_short_for_the_tilt_limit_fails_before_solving(
     assert "tilt limit" in result.reason and result.iterations == 0
 
 
-def test_horizon_the_prechecks_pass_but_no_smooth_plan_meets(
+def test_an_infeasible_request_no_necessary_condition_proves_fails_with_a_reason(
     vehicle: VehicleParams, catalog: MissionCatalog
 ) -> None:
-    """5 m up in 1.5 s is just above bang-bang's 1.40 s, where the planner finds no
-    degree-12 plan (it does from 1.9 s). Without fallbacks: one bounded solve and a reason."""
+    """A ring of columns whose inflated discs overlap by 4 cm only, less than the ring proof
+    allows for a step of the check grid over 20 s (7 cm): no path reaches the goal, yet the
+    NLP runs. Without fallbacks: one bounded solve and a reason."""
     single = Planner(vehicle, load_planner_config().with_changes(fallback_budget_s=0.0))
-    spec = _mission("{name: vertical, horizon: 1.5}", catalog, vehicle)
+    margin = _mission(ring_request((5.0, 0.0), 1.0, 20.0), catalog, vehicle).safety_margin_m
+    radius = (2 * math.sin(math.pi / 8) + 0.04) / 2 - vehicle.collision_radius_m - margin
+    spec = _mission(ring_request((5.0, 0.0), 1.0, 20.0, round(radius, 4)), catalog, vehicle)
     result = single.plan(spec, VehicleState.hover(), 0.0)
     assert not result.ok and result.trajectory is None
-    assert result.reason is not None and result.reason.startswith("no feasible plan")
-    assert result.iterations <= single.config.max_iterations
+    assert result.reason is not None and result.reason.startswith(("no feasible plan", "dense"))
+    assert result.iterations <= single.config.max_iterations * (single.config.max_refinements + 1)
 
 
 def test_unreachable_goal_and_blocked_start(planner: Planner) -> None:

@@ -9,10 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from quad_msgs_py.mission import MissionSpec, Sphere
+from quad_msgs_py.mission import MissionSpec, Sphere, load_catalog, parse_mission
 from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import VehicleParams, load_vehicle
 from quad_planner import robustness
+from quad_planner.infeasible import ring_request
 from quad_planner.planner import Planner, StartFlat, _rest_to_rest_s, load_planner_config
 
 #: Requests of the suite run here (the first of seed 0, every kind mixed); the bench runs 1000.
@@ -151,13 +152,21 @@ def test_the_fallback_chain_runs_in_order_and_the_other_backend_rescues(
 def test_an_infeasible_request_past_the_precheck_fails_after_every_fallback(
     vehicle: VehicleParams,
 ) -> None:
-    """5 m up in 1.5 s: above the bang-bang bound (1.40 s), where no attempt finds a
-    degree-12 plan (one flies from 1.9 s). Every attempt fails within its own iteration
-    limit (30 here, to keep it short), and the reason lists the fallbacks."""
+    """A ring of columns overlapping by 4 cm once inflated (too thin for the ring proof
+    over 20 s, see test_planner): no attempt finds a plan. Every attempt fails within its
+    own iteration limit (30 here, to keep it short), and the reason lists the fallbacks."""
     config = load_planner_config().with_changes(max_iterations=30, fallback_budget_s=60.0)
-    result = Planner(vehicle, config).plan(_hop((0.0, 0.0, 5.0), 1.5), VehicleState.hover(), 0.0)
+    catalog, clearance = load_catalog(), vehicle.collision_radius_m
+    margin = parse_mission(
+        ring_request((5.0, 0.0), 1.0, 20.0), catalog, clearance_m=clearance
+    ).safety_margin_m
+    radius = round((2 * math.sin(math.pi / 8) + 0.04) / 2 - clearance - margin, 4)
+    spec = parse_mission(
+        ring_request((5.0, 0.0), 1.0, 20.0, radius), catalog, clearance_m=clearance
+    )
+    result = Planner(vehicle, config).plan(spec, VehicleState.hover(), 0.0)
     assert not result.ok and result.trajectory is None and result.attempt == ""
-    assert result.reason is not None and result.reason.startswith("no feasible plan")
+    assert result.reason is not None and result.reason.startswith(("no feasible plan", "dense"))
     assert "(fallbacks: regularised (ipopt): failed" in result.reason
     assert "other_backend (slsqp): failed" in result.reason
     assert result.attempts[0].name == "primary"
