@@ -21,6 +21,7 @@ from visualization_msgs.msg import MarkerArray
 
 from quad_msgs_py import convert, requests, topics
 from quad_msgs_py.types import VehicleState
+from quad_planner.infeasible import ring_request
 from quad_planner.node import PlannerNode
 
 
@@ -153,8 +154,9 @@ def test_infeasible_request_fails_with_a_reason(ros_context: Any) -> None:
 
 @pytest.mark.slow
 def test_a_new_mission_preempts_a_running_solve(ros_context: Any) -> None:
-    """5 m up in 1.5 s has no plan (the solver runs to its iteration limits, seconds); a
-    mission sent meanwhile stops it at the next iteration and is planned."""
+    """A goal in a ring of columns overlapping too thinly for the ring proof has no plan
+    (the solver runs to infeasibility or its limits, seconds); a mission sent meanwhile
+    stops it at the next iteration and is planned."""
     planner = PlannerNode(context=ros_context)
     harness = Harness(context=ros_context)
     executor = MultiThreadedExecutor(num_threads=3, context=ros_context)
@@ -163,7 +165,9 @@ def test_a_new_mission_preempts_a_running_solve(ros_context: Any) -> None:
     try:
         assert _spin_until(executor, lambda: harness.mission_pub.get_subscription_count() > 0, 10)
         harness.state_pub.publish(convert.state_to_msg(VehicleState.hover()))
-        harness.mission_pub.publish(convert.mission_to_msg("{name: vertical, horizon: 1.5}"))
+        # 4 cm overlaps once inflated (vehicle 0.08 m + default safety margin 0.05 m)
+        thin_ring = ring_request((5.0, 0.0), 1.0, 20.0, 0.2727)
+        harness.mission_pub.publish(convert.mission_to_msg(thin_ring))
         assert _spin_until(executor, lambda: "accepted" in harness.kinds(), 10), harness.events
         _spin_until(executor, lambda: False, 0.3)
         harness.mission_pub.publish(convert.mission_to_msg("{name: vertical}"))
