@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from scipy.optimize import linprog
 
 from quad_planner.bases import basis_derivs
+from quad_planner.check import LENGTH_TOL_M
 
 FloatArray = NDArray[np.float64]
 
@@ -88,7 +89,7 @@ def projected_motion_reason(  # noqa: PLR0917 (the numbers of one request)
     tolerance the dense check applies.
     """
     dist = float(np.linalg.norm(goal_rel_m))
-    reach = dist - tolerance_m
+    reach = dist - tolerance_m - LENGTH_TOL_M  # the dense check's own slack on the ball
     if reach <= 0.0:
         return None
     u = np.asarray(goal_rel_m, dtype=float) / dist
