@@ -13,10 +13,28 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from quad_msgs_py import attitude
 from quad_msgs_py.mission import MissionSpec, Obstacle, Shaft
 from quad_msgs_py.types import ReferenceTrajectory
-from quad_msgs_py.vehicle import VehicleParams
+from quad_msgs_py.vehicle import VehicleParams, input_from_squared_speeds
+
+__all__ = [
+    "FlightMetrics",
+    "attitude_errors_rad",
+    "clearance_m",
+    "flight_metrics",
+    "hold_intervals_s",
+    "hold_mean_squared_speeds",
+    "inputs_from_rotor_speeds",
+    "inputs_from_squared_speeds",
+    "reference_at",
+    "reference_in_force",
+    "reference_position_at",
+    "rms",
+    "time_at_limits_s",
+    "tolerance_times_s",
+    "tracking_errors_m",
+]
+
 
 FloatArray = NDArray[np.float64]
 
@@ -169,28 +187,16 @@ def tolerance_times_s(
 def inputs_from_squared_speeds(
     vehicle: VehicleParams, squared_speed_rad2_s2: FloatArray, states: FloatArray
 ) -> FloatArray:
-    """The paper's inputs ``[u1, phi_dd, theta_dd, psi_dd]`` (eq. 12) from squared rotor speeds.
-
-    Forward model of the sim's rigid body: the mixer (eqs. 6-9) gives thrust and body
-    torques from the squared speeds, ``u1 = T / m``; Euler's equation gives the body angular
-    acceleration ``J^-1 (tau - omega x J omega)`` and the kinematics of eq. 14 turn it into
-    Euler-angle accelerations at the given (N, 12) states. Drag and voltage noise are left
-    out (nominal model).
-    """
+    """The paper's inputs (eq. 12) from squared rotor speeds at the given (N, 12) states:
+    :func:`quad_msgs_py.vehicle.input_from_squared_speeds` row by row (the LQR's own forward
+    model); rows whose attitude is not finite get only ``u1``."""
     w2 = np.asarray(squared_speed_rad2_s2, dtype=float).reshape(-1, 4)
     x = np.asarray(states, dtype=float).reshape(-1, 12)
-    wrench = (np.asarray(vehicle.mixer) @ w2.T).T  # [T, tau_x, tau_y, tau_z]
-    inertia = np.asarray(vehicle.inertia_kg_m2, dtype=float)
-    inertia_inv = np.linalg.inv(inertia)
     out = np.full((w2.shape[0], 4), np.nan)
-    out[:, 0] = wrench[:, 0] / vehicle.mass_kg
+    out[:, 0] = (np.asarray(vehicle.mixer, dtype=float)[0] @ w2.T) / vehicle.mass_kg
     for k in range(w2.shape[0]):
-        euler, rate = x[k, 6:9], x[k, 9:12]
-        if not (np.all(np.isfinite(euler)) and np.all(np.isfinite(rate))):
-            continue
-        omega = attitude.body_rates_from_euler_rates(euler, rate)
-        omega_dot = inertia_inv @ (wrench[k, 1:4] - np.cross(omega, inertia @ omega))
-        out[k, 1:4] = attitude.euler_acc_from_body_acc(euler, rate, omega_dot)
+        if np.all(np.isfinite(x[k, 6:12])):
+            out[k] = input_from_squared_speeds(vehicle, w2[k], x[k, 6:9], x[k, 9:12])
     return out
 
 
@@ -270,3 +276,98 @@ def rms(values: FloatArray, axis: int | None = None) -> FloatArray:
     total = np.where(finite, v**2, 0.0).sum(axis=axis)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.asarray(np.sqrt(total / count), dtype=float)
+
+
+# --- pass criteria (config/criteria.yaml), shared by quad report, quad run, quad campaign ----
+
+CRITERIA = ("no_collision", "within_tolerance", "reached", "down_the_shaft")
+
+
+def criteria_facts(
+    mission: MissionSpec,
+    *,
+    collided: bool,
+    min_clearance_m: float,
+    terminal_error_m: float,
+    reached: bool,
+    terminal_pos_w_m: Sequence[float] | None,
+) -> dict[str, bool | None]:
+    """Each criterion of :data:`CRITERIA` for one flight (None: does not apply)."""
+    shafts = [o for o in mission.obstacles if isinstance(o, Shaft)]
+    down: bool | None = None
+    if shafts:
+        p = terminal_pos_w_m
+        down = p is not None and any(
+            p[2] < s.top_z_m
+            and math.hypot(p[0] - s.center_xy_w_m[0], p[1] - s.center_xy_w_m[1]) < s.radius_m
+            for s in shafts
+        )
+    return {
+        "no_collision": not collided and not min_clearance_m < 0.0,
+        "within_tolerance": bool(terminal_error_m <= mission.tolerance_m),
+        "reached": bool(reached),
+        "down_the_shaft": down,
+    }
+
+
+@dataclass(frozen=True)
+class CriteriaConfig:
+    """``config/criteria.yaml``: named sets of required criteria, and who is judged by which."""
+
+    sets: dict[str, dict[str, tuple[str, ...]]]
+    default: str
+    judged_by: dict[str, dict[str, str]]
+
+    def set_for(self, profile: str, preset: str) -> str:
+        """The set a profile is judged by under a disturbance preset."""
+        return self.judged_by.get(profile, {}).get(preset, self.default)
+
+    def required(self, set_name: str, mission_name: str) -> tuple[str, ...]:
+        chosen = self.sets[set_name]
+        return chosen.get(mission_name, chosen["default"])
+
+    def judge(
+        self, set_name: str, mission_name: str, facts: dict[str, bool | None]
+    ) -> tuple[dict[str, bool], bool]:
+        """(the required criteria with their values, whether all of them held)."""
+        held = {name: bool(facts.get(name)) for name in self.required(set_name, mission_name)}
+        return held, all(held.values())
+
+
+def load_criteria(path: str | None = None) -> CriteriaConfig:
+    """Read ``config/criteria.yaml`` (or ``path``); every criterion named must be known."""
+    from pathlib import Path
+
+    import yaml
+
+    from quad_msgs_py.errors import ConfigError
+    from quad_msgs_py.vehicle import CONFIG_DIR
+
+    file = Path(path) if path is not None else CONFIG_DIR / "criteria.yaml"
+    try:
+        raw = yaml.safe_load(file.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{file}: cannot read the pass criteria: {exc}") from exc
+    if not isinstance(raw, dict) or not isinstance(raw.get("sets"), dict):
+        raise ConfigError(f"{file}: expected a mapping with 'sets'")
+    sets: dict[str, dict[str, tuple[str, ...]]] = {}
+    for name, body in raw["sets"].items():
+        if not isinstance(body, dict) or "default" not in body:
+            raise ConfigError(f"{file}: sets.{name}: expected a mapping with 'default'")
+        sets[str(name)] = {}
+        for mission, names in body.items():
+            if not isinstance(names, list) or not set(names) <= set(CRITERIA):
+                raise ConfigError(
+                    f"{file}: sets.{name}.{mission}: expected a list of {list(CRITERIA)}, "
+                    f"got {names!r}"
+                )
+            sets[str(name)][str(mission)] = tuple(names)
+    default = str(raw.get("default", "full"))
+    judged = {
+        str(p): {str(k): str(v) for k, v in (m or {}).items()}
+        for p, m in (raw.get("judged_by") or {}).items()
+    }
+    for name in [default, *(v for m in judged.values() for v in m.values())]:
+        if name not in sets:
+            raise ConfigError(f"{file}: criteria set: expected one of {sorted(sets)}, got {name!r}")
+    return CriteriaConfig(sets, default, judged)

@@ -10,17 +10,19 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from quad_sim.disturbances import load_presets
+
 __all__ = ["DISTURBANCES", "node_parameters"]
 
-#: which of the paper's disturbances the sim applies: all = drift + gusts + voltage noise
-DISTURBANCES = ("all", "wind", "noise", "none")
+#: the disturbance presets of config/disturbances.yaml (realistic, paper, wind, noise, none)
+DISTURBANCES = tuple(sorted(load_presets().presets))
 
 
 def node_parameters(
     *,
     profile: str = "tuned",
     seed: int = 0,
-    disturbances: str = "all",
+    disturbances: str = "realistic",
     state_rate_hz: float = 50.0,
     clock_mode: str = "lockstep",
     rate_factor: float = 1.0,
@@ -36,9 +38,7 @@ def node_parameters(
             "rate_factor": rate_factor,
             "seed": seed,
             "mission": mission_text,
-            "wind_drift": disturbances in ("all", "wind"),
-            "gusts": disturbances in ("all", "wind"),
-            "voltage_noise": disturbances in ("all", "noise"),
+            **load_presets().get(disturbances).sim_parameters(),
             "state_rate_hz": state_rate_hz,
         },
         "lqr": {"use_sim_time": True, "profile": profile},

@@ -80,7 +80,7 @@ class QuadGraph:
     """The quad graph in this process (see the module docstring); a context manager.
 
     Options: ``seed`` (gusts and voltage noise), ``profile`` (LQR gains: ``tuned`` or
-    ``paper``), ``disturbances`` (``all``, ``wind``, ``noise``, ``none``, as ``quad run
+    ``paper``), ``disturbances`` (a preset of config/disturbances.yaml, as ``quad run
     --disturbances``), ``preset`` (a disturbance preset name, passed to the sim's
     :data:`PRESET_PARAMETER`), ``state_rate_hz``, ``parameters`` (role -> ROS parameter ->
     value for ``sim``, ``lqr``, ``planner``, ``recorder``: applied last; a name the node does
@@ -95,7 +95,7 @@ class QuadGraph:
         *,
         seed: int = 0,
         profile: str = "tuned",
-        disturbances: str = "all",
+        disturbances: str = "realistic",
         preset: str | None = None,
         state_rate_hz: float = 50.0,
         parameters: Mapping[str, Mapping[str, Any]] | None = None,

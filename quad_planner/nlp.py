@@ -58,14 +58,26 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+import scipy.linalg
 from numpy.typing import NDArray
 from scipy import optimize
 
 from quad_planner.bases import basis_derivs
+from quad_planner.config import SCALINGS
+
+__all__ = [
+    "ROUNDING_DEPTH",
+    "NlpKey",
+    "NlpRequest",
+    "NlpSettings",
+    "NlpSolution",
+    "TrajectoryNlp",
+    "coefficient_preconditioner",
+    "ipopt_options",
+]
+
 
 FloatArray = NDArray[np.float64]
-
-SCALINGS = ("none", "diagonal", "orthonormal")
 
 
 @dataclass(frozen=True)
@@ -276,9 +288,7 @@ class TrajectoryNlp:
         self._maps: list[tuple[FloatArray, FloatArray]] = []
         for rows in (rows_pos, rows_pos, rows_pos, rows_yaw):
             cp = rows @ precond
-            _, sing, vt = np.linalg.svd(cp)
-            rank = int(np.sum(sing > sing[0] * 1e-13))
-            null = vt[rank:].T
+            null = scipy.linalg.null_space(cp, rcond=1e-13)
             self._maps.append((precond @ np.linalg.pinv(cp), precond @ null))
         self.n_free = [f.shape[1] for _, f in self._maps]
         self.n_x = int(sum(self.n_free))

@@ -45,6 +45,15 @@ from quad_planner.config import load_node_defaults, load_planner_config
 from quad_planner.planner import FlatPlan, Planner, PlanResult
 from quad_planner.protocol import Outcome, choose_start, judge_arrival
 
+__all__ = [
+    "NODE_DEFAULTS",
+    "STATE_WAIT_S",
+    "WORKER_JOIN_S",
+    "PlannerNode",
+    "main",
+]
+
+
 STATE_WAIT_S = 10.0
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
 WORKER_JOIN_S = 3.0

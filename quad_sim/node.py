@@ -77,6 +77,14 @@ from quad_sim.lockstep import (
     integrate_tick,
 )
 
+__all__ = [
+    "MAX_TICKS_PER_CALLBACK",
+    "SOURCE",
+    "SimNode",
+    "main",
+]
+
+
 SOURCE = "quad_sim"
 #: Ticks integrated per callback at most, so one callback never holds the executor long.
 MAX_TICKS_PER_CALLBACK = 10
@@ -150,7 +158,8 @@ class SimNode(GuardedNode):
             f"{self.cfg.control_rate_hz:g} Hz, state {self.cfg.state_rate_hz:g} Hz, "
             f"seed {self.cfg.seed}, disturbances "
             f"drift={self.cfg.wind_drift} gusts={self.cfg.gusts} "
-            f"voltage_noise={self.cfg.voltage_noise} (sigma {self.cfg.voltage_noise_sigma_V} V)"
+            f"voltage_noise={self.cfg.voltage_noise} (sigma {self.cfg.voltage_noise_sigma_V} V, "
+            f"{self.cfg.voltage_noise_mode})"
             + (f", mission {initial_mission.name}" if initial_mission else "")
         )
         self._publish_now()

@@ -1,0 +1,270 @@
+"""One run of the graph's closed loop, in-process from the pure cores (no DDS).
+
+:func:`fly` drives the cores the graph's nodes are shells of, in the order the lockstep graph
+runs them (the recipe of :mod:`quad_lqr.ticks`, "Closed loop without DDS"), with every
+message's conversion applied where the graph applies it (:mod:`quad_msgs_py.encode`), so a
+campaign run and a recorded ``quad run`` of the same mission, profile, preset and seed give
+the same states, bit for bit (``tests/campaign/test_graph.py``):
+
+1. The sim (:class:`~quad_sim.core.Simulation` behind the node's
+   :class:`~quad_sim.lockstep.LockstepGate`) starts paused at t = 0 with the mission's wind
+   and obstacles; its state(0) reaches the LQR (:class:`~quad_lqr.ticks.TickCore`), which
+   commands tick 0 at once from it (holding the first position: no plan yet).
+2. The plan (made from state(0) as the planner node makes it, :mod:`quad_campaign.plans`)
+   reaches the LQR as decoded from its message and ends the sim's planning pause; the sim
+   applies the mission again (a new collision record).
+3. Each tick the gate hands over the tick's command and the sim integrates it in
+   ``state_rate / control_rate`` chunks (:func:`~quad_sim.lockstep.integrate_tick`); after
+   each chunk ``/clock(t)`` (the LQR core's timer on the tick grid) then ``state(t)`` (the
+   core's state callback); its commands go through their message to the gate. The planner
+   judges every state after the plan's end (:func:`quad_planner.protocol.judge_arrival`).
+4. The run ends as the orchestrator ends it: at the first reached, failed or collision event,
+   or when sim time passes the horizon + ``SETTLE_MARGIN_S`` + 5 s; states after that stamp
+   are not part of the flight. Metrics are :mod:`quad_analysis.metrics`' on those states.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from quad_analysis.metrics import FlightMetrics, flight_metrics
+from quad_lqr.controller import TrackingController
+from quad_lqr.gains import ControllerProfile
+from quad_lqr.ticks import CommandKind, TickActions, TickCore
+from quad_msgs_py.admit import admit_command
+from quad_msgs_py.encode import stamp_as_received, state_as_received
+from quad_msgs_py.mission import MissionSpec
+from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
+from quad_msgs_py.vehicle import VehicleParams
+from quad_planner.protocol import Outcome, judge_arrival
+from quad_sim.config import SimConfig
+from quad_sim.core import Simulation
+from quad_sim.lockstep import LockstepGate, LockstepTick, integrate_tick
+
+__all__ = ["SETTLE_MARGIN_S", "Flight", "LoopSettings", "fly"]
+
+FloatArray = NDArray[np.float64]
+
+#: The orchestrator's stop rule (quad_bringup.orchestrator.SETTLE_MARGIN_S): a run that has
+#: not ended is stopped this long + 5 s after the horizon, in sim time.
+SETTLE_MARGIN_S = 15.0
+#: Controllers after tick 0 kept per process (one per plan and profile).
+MAX_TEMPLATES = 16
+_TEMPLATES: dict[tuple[str, str, float, float, bytes], tuple[TickCore, tuple[Any, ...]]] = {}
+#: The LQR node's tolerance of a state stamped just before a tick (quad_lqr.node.STAMP_EPS_S).
+STAMP_EPS_S = 1e-6
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """The nodes' parameters that shape the loop (config/controller.yaml, planner.yaml)."""
+
+    control_rate_hz: float = 10.0
+    watchdog_periods: float = 3.0
+    reached_speed_mps: float = 0.1
+    not_reached_after_s: float = 10.0
+
+
+@dataclass
+class Flight:
+    """What one run produced, as the bag of the same ``quad run`` records it."""
+
+    outcome: str  # reached | failed: ... | collision: ... | timeout: ...
+    end_stamp_s: float
+    stamps_s: FloatArray  # (N,) every published state up to the end
+    states: FloatArray  # (N, 12) as decoded by a subscriber; only positions between ticks
+    command_stamps_s: FloatArray  # (M,)
+    commands: FloatArray  # (M, 4) rotor speed commands [rad/s]
+    metrics: FlightMetrics
+    collisions: int
+    failsafe: bool
+    reached: bool
+    events: list[dict[str, Any]] = field(default_factory=list)
+
+
+def fly(
+    vehicle: VehicleParams,
+    mission: MissionSpec,
+    *,
+    trajectory: ReferenceTrajectory,
+    received: ReferenceTrajectory,
+    profile: ControllerProfile,
+    sim_config: SimConfig,
+    seed: int,
+    settings: LoopSettings | None = None,
+    cache_key: str | None = None,
+    stop_at_s: float | None = None,
+) -> Flight:
+    """Fly ``mission`` along its plan (see the module docstring).
+
+    ``trajectory`` is the planner's plan (its end times the reached check), ``received`` the
+    same as the LQR decodes it from ``/quad/trajectory`` (:func:`trajectory_as_received`);
+    the plan must have been made from hover at the origin at t = 0, starting at
+    ``trajectory.start_stamp_s`` (:mod:`quad_campaign.plans`). With ``cache_key`` (the
+    plan's key) the LQR core after tick 0 is kept per process and copied for later runs.
+    ``stop_at_s`` ends the flight at that sim time instead (the end of a recorded run, to
+    compare the same stretch of flight).
+    """
+    settings = settings or LoopSettings()
+    sim = Simulation(vehicle, sim_config, mission, seed=seed)
+    gate = LockstepGate(sim_config.control_rate_hz, start_paused=sim_config.start_paused)
+    chunks = max(1, round(sim_config.state_rate_hz / sim_config.control_rate_hz))
+    goal = mission.goal_w_m
+    end_sim_s = mission.horizon_s + SETTLE_MARGIN_S + 5.0
+    w_max = vehicle.rotor_speed_max_rad_s
+
+    stamps: list[float] = []
+    rows: list[FloatArray] = []
+    cmd_stamps: list[float] = []
+    cmds: list[FloatArray] = []
+    failsafe = False
+    core: TickCore
+
+    def deliver(actions: TickActions) -> None:
+        """The LQR's commands, through their message, to the sim's gate (as the graph)."""
+        nonlocal failsafe
+        for action in actions.commands:
+            if action.kind is CommandKind.FAILSAFE:
+                failsafe = True
+            if action.kind is CommandKind.REPEAT:
+                continue  # the same command again: the gate keeps the first
+            cmd = ActuatorCommand(
+                stamp_as_received(action.command.stamp_s), action.command.rotor_speed_cmd_rad_s
+            )
+            admit_command(cmd, w_max)
+            gate.on_command(cmd)
+            cmd_stamps.append(cmd.stamp_s)
+            cmds.append(np.asarray(cmd.rotor_speed_cmd_rad_s, dtype=float))
+
+    def publish() -> VehicleState:
+        """``/clock(t)`` then ``state(t)``: the LQR core's timer on the grid, then the state."""
+        state = state_as_received(sim.state)
+        now_ns = round(sim.time_s * 1e9)
+        stamps.append(state.stamp_s)
+        rows.append(state.as_vector())
+        if now_ns % core.period_ns == 0 and stamps[:-1]:
+            deliver(core.on_timer(now_ns))
+        deliver(core.on_state(state, now_ns))
+        return state
+
+    # t = 0: state(0); the LQR commands tick 0 from it at once (no plan yet: it holds)
+    template_key = None
+    state0 = state_as_received(sim.state)
+    if cache_key is not None:
+        template_key = (
+            cache_key,
+            repr(profile),
+            settings.control_rate_hz,
+            settings.watchdog_periods,
+            state0.as_vector().tobytes(),
+        )
+    template = _TEMPLATES.get(template_key) if template_key is not None else None
+    if template is not None:
+        # The LQR after tick 0 and the plan is the same for every seed (state(0) carries no
+        # noise yet): a copy of it, instead of designing the gains and the feedforward again.
+        core = copy.deepcopy(template[0])
+        stamps.append(state0.stamp_s)
+        rows.append(state0.as_vector())
+        deliver(TickActions(template[1]))
+    else:
+        core = TickCore(
+            TrackingController(vehicle, profile, settings.control_rate_hz),
+            settings.watchdog_periods,
+        )
+        stamps.append(state0.stamp_s)
+        rows.append(state0.as_vector())
+        first = core.on_state(state0, round(sim.time_s * 1e9))
+        deliver(first)
+        # the plan arrives: the LQR schedules it (the sim is paused for planning meanwhile)
+        core.on_trajectory(received)
+        if template_key is not None:
+            if len(_TEMPLATES) >= MAX_TEMPLATES:
+                _TEMPLATES.pop(next(iter(_TEMPLATES)))
+            _TEMPLATES[template_key] = (copy.deepcopy(core), first.actions)
+    gate.on_mission(mission, sim.time_s)
+    flown = gate.on_trajectory(stamp_as_received(received.start_stamp_s))
+    sim.set_mission(flown if flown is not None else mission)
+    plan_end_s = trajectory.end_stamp_s
+
+    outcome = ""
+    end_stamp = math.inf
+    reached = False
+    seen_collisions = len(sim.collisions)
+    while not outcome:
+        step = gate.take_tick()
+        if not isinstance(step, LockstepTick):
+            outcome, end_stamp = f"error: the sim's gate is blocked ({step.name})", sim.time_s
+            break
+        for _ in integrate_tick(sim, step, chunks):
+            state = publish()
+            events = sim.collisions
+            if len(events) > seen_collisions:
+                first_hit = events[seen_collisions]
+                outcome = (
+                    f"collision: touched obstacle {first_hit.obstacle_index} ({first_hit.kind})"
+                )
+                end_stamp = first_hit.time_s
+                break
+            if stop_at_s is not None:
+                if state.stamp_s >= stop_at_s - STAMP_EPS_S:
+                    outcome, end_stamp = "stopped", state.stamp_s
+                    break
+                continue
+            # the planner's verdict on each state after the plan's end (finite states only)
+            if state.is_finite():
+                arrival = judge_arrival(
+                    state,
+                    goal,
+                    mission.tolerance_m,
+                    plan_end_s,
+                    reached_speed_mps=settings.reached_speed_mps,
+                    not_reached_after_s=settings.not_reached_after_s,
+                )
+                if arrival is not None and arrival.outcome is Outcome.REACHED:
+                    outcome, end_stamp, reached = "reached", state.stamp_s, True
+                    break
+                if arrival is not None:
+                    outcome = (
+                        f"failed: not reached: {arrival.error_m:.3f} m from the goal "
+                        f"{arrival.late_s:.1f} s after the horizon"
+                    )
+                    end_stamp = state.stamp_s
+                    break
+            if state.stamp_s > end_sim_s:
+                outcome = f"timeout: not reached {end_sim_s:.1f} s after start"
+                end_stamp = state.stamp_s
+                break
+
+    stamp_arr = np.asarray(stamps, dtype=float)
+    keep = stamp_arr <= end_stamp
+    state_arr = np.asarray(rows, dtype=float).reshape(-1, 12)[keep]
+    stamp_arr = stamp_arr[keep]
+    cmd_arr = np.asarray(cmd_stamps, dtype=float)
+    cmd_rows = np.asarray(cmds, dtype=float).reshape(-1, 4)
+    ckeep = cmd_arr <= end_stamp
+    fm = flight_metrics(
+        mission,
+        [received],
+        stamp_arr,
+        state_arr[:, 0:3],
+        vehicle.collision_radius_m,
+        shaft_top_tolerance_m=sim_config.shaft_top_tolerance_m,
+    )
+    return Flight(
+        outcome=outcome,
+        end_stamp_s=end_stamp,
+        stamps_s=stamp_arr,
+        states=state_arr,
+        command_stamps_s=cmd_arr[ckeep],
+        commands=cmd_rows[ckeep],
+        metrics=fm,
+        collisions=len([e for e in sim.collisions if e.time_s <= end_stamp]),
+        failsafe=failsafe,
+        reached=reached,
+    )
