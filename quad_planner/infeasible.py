@@ -1,13 +1,18 @@
-"""Requests that pass the pre-checks but have no plan, and how long the planner takes to fail.
+"""Requests that pass the horizon and obstacle pre-checks but have no plan, and how long the
+planner takes to answer ``failed``.
 
-Two kinds, each infeasible for a reason the pre-checks do not see:
+Two kinds, each infeasible for a reason the horizon and obstacle pre-checks do not see, and
+each proven so by a necessary condition of :mod:`quad_planner.necessary` before any NLP:
 
-* ``vertical`` in 1.42-1.7 s: above the bang-bang minimum of the thrust band (1.40 s, the
-  pre-check), but no degree-12 plan from hover to hover with zero jerk at both ends meets
-  the thrust band in so little time (the planner finds one at 1.8 s);
+* ``vertical`` in 1.42-1.6 s: above the bang-bang minimum of the thrust band (1.40 s, the
+  horizon pre-check), but no degree-12 plan from hover to hover with zero jerk at both ends
+  climbs 5 m within the thrust band in so little time (the projected-motion LP: none below
+  1.64 s). A 1.7 s climb was in this set before; it is feasible (the LP's climb at 1.7 s
+  passes the dense check), IPOPT fails it from the polyline guess;
 * a goal inside a ring of eight columns that overlap once inflated by the vehicle radius:
   no path at all reaches it (columns are infinite), yet the goal itself is clear and every
-  single column's geodesic is short, so the path-length bound and the horizon pass.
+  single column's geodesic is short, so the path-length bound and the horizon pass (the
+  ring's winding-number test proves it).
 
 ``quad bench plan --infeasible`` plans each from hover at the origin and reports the time to
 the ``failed`` answer (median and max); the tests hold the same requests.
@@ -33,12 +38,16 @@ __all__ = [
 ]
 
 
-def ring_request(centre_xy: tuple[float, float], goal_z_m: float, horizon_s: float) -> str:
-    """A goal at ``centre_xy`` enclosed by eight columns of radius 0.45 m on a 1 m circle."""
+def ring_request(
+    centre_xy: tuple[float, float], goal_z_m: float, horizon_s: float, radius_m: float = 0.45
+) -> str:
+    """A goal at ``centre_xy`` enclosed by eight columns of radius ``radius_m`` on a 1 m
+    circle (neighbours 0.765 m apart: they overlap once inflated when the inflated radius
+    exceeds 0.383 m)."""
     cx, cy = centre_xy
     columns = ", ".join(
         f"{{cylinder: {{center: [{cx + math.cos(k * math.pi / 4):.4f}, "
-        f"{cy + math.sin(k * math.pi / 4):.4f}], radius: 0.45}}}}"
+        f"{cy + math.sin(k * math.pi / 4):.4f}], radius: {radius_m}}}}}"
         for k in range(8)
     )
     return (
@@ -48,7 +57,7 @@ def ring_request(centre_xy: tuple[float, float], goal_z_m: float, horizon_s: flo
 
 
 INFEASIBLE_REQUESTS: tuple[str, ...] = (
-    *(f"{{name: vertical, horizon: {h}}}" for h in (1.42, 1.45, 1.5, 1.6, 1.7)),
+    *(f"{{name: vertical, horizon: {h}}}" for h in (1.42, 1.45, 1.5, 1.55, 1.6)),
     ring_request((5.0, 0.0), 1.0, 10.0),
     ring_request((5.0, 0.0), 0.0, 20.0),
     ring_request((-4.0, 3.0), 2.0, 12.0),
