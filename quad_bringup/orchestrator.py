@@ -18,10 +18,10 @@ import signal
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -35,13 +35,17 @@ from quad_bringup.domain import (
     graph_env,
     try_lock_domain,
 )
+from quad_bringup.outcome import End, Outcome, PhaseClock, ending_outcome
 from quad_bringup.processes import Child, ChildDiedError, RestartBudget
 from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError, QuadError
-from quad_msgs_py.lifecycle import StopSignals
-from quad_msgs_py.mission import load_catalog, parse_mission
+from quad_msgs_py.lifecycle import StopSignals, parse_node_timing
+from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
 from quad_msgs_py.types import StatusEvent
 from quad_msgs_py.vehicle import find_config_dir, load_vehicle
+
+if TYPE_CHECKING:
+    from quad_bringup.monitor_node import Expectation, MonitorNode
 
 REPO_DIR = Path(__file__).resolve().parent.parent
 #: bags/ of the checkout; an installed quad (no checkout around it) writes ./bags
@@ -111,6 +115,10 @@ class RunResult:
     metrics: dict[str, Any] = field(default_factory=dict)
     message_counts: dict[str, dict[str, int | None]] = field(default_factory=dict)
     children: dict[str, int | None] = field(default_factory=dict)
+    #: wall seconds per phase of the run (quad_bringup.outcome.PhaseClock)
+    phases: dict[str, float] = field(default_factory=dict)
+    #: epoch seconds at which the run started (after the interpreter and imports)
+    started_epoch_s: float = math.nan
 
     def as_json(self) -> dict[str, Any]:
         body: dict[str, Any] = {
@@ -127,6 +135,8 @@ class RunResult:
         body.update(self.metrics)
         body["message_counts"] = self.message_counts
         body["exit_codes"] = self.children
+        body["phases"] = self.phases
+        body["started_epoch_s"] = self.started_epoch_s
         return {
             k: (None if isinstance(v, float) and not math.isfinite(v) else v)
             for k, v in body.items()
@@ -176,7 +186,7 @@ def _children(
     return out
 
 
-def _expectations(record: bool) -> tuple[list[str], list[Any]]:
+def _expectations(record: bool) -> tuple[list[str], list[Expectation]]:
     from quad_bringup.monitor_node import Expectation
 
     extra = 1 if record else 0
@@ -210,215 +220,338 @@ def _choose_domain(opts: RunOptions) -> tuple[int, DomainLock | None, str | None
 
 
 class _StopRunError(Exception):
-    """Ends the watch loop early (signal, graph never ready, serve interrupted)."""
+    """Ends the run's steps early (signal, graph never ready, serve interrupted)."""
+
+    def __init__(self, outcome: Outcome | None = None) -> None:
+        super().__init__(outcome.text() if outcome else "stopped")
+        self.outcome = outcome
 
 
-def execute(opts: RunOptions, log: Any = print) -> RunResult:
-    """Run one mission (or serve) end to end; never raises for a failed flight."""
-    from quad_bringup.monitor_node import MonitorSession
+Log = Callable[..., None]
 
-    started = time.monotonic()
-    catalog = load_catalog()
-    vehicle = load_vehicle()
-    spec = None
-    if not opts.serve:
-        spec = parse_mission(opts.mission, catalog, clearance_m=vehicle.collision_radius_m)
-    label = spec.name if spec else "serve"
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    bag_dir: Path | None = None
-    if opts.record:
-        bag_dir = opts.bag or BAGS_DIR / f"{label}-{opts.profile}-seed{opts.seed}-{stamp}"
-        if bag_dir.exists() and any(bag_dir.iterdir()):
-            raise QuadError(f"bag directory {bag_dir} exists and is not empty")
-    run_dir = Path(tempfile.mkdtemp(prefix=f"quad-{label}-"))
-    domain_id, lock, discovery = _choose_domain(opts)
-    env = graph_env(domain_id, discovery)
-    # a new one-shot process (`ros2 topic pub --once`) finds the graph fast and is not lost
-    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
-    children = _children(opts, opts.mission, run_dir, bag_dir, env)
-    result = RunResult(
-        False, "error", label, opts.profile, opts.seed, str(bag_dir) if bag_dir else None, 0.0
-    )
-    result.disturbances = opts.disturbances
 
-    # SIGINT/SIGTERM only set a flag; the watch loop ends on it and the children are stopped
-    # in order (quad_msgs_py.lifecycle says why not rclpy's handlers)
-    stop = StopSignals().install()
-    session = MonitorSession(domain_id)
-    monitor = session.node
+class _Run:
+    """One ``quad run`` or ``quad serve``: its steps in order, and what they leave behind.
 
-    budget = RestartBudget(RESPAWN_LIMIT, RESPAWN_WINDOW_S)
+    :meth:`execute` is the sequence: probe the domain, start the recorder, start the nodes,
+    wait for the graph, then fly (or serve); whatever happened, tear down; then analyse.
+    Each step marks the :class:`PhaseClock`, so ``--json`` carries the wall time of each.
+    """
 
-    def supervise() -> None:
+    def __init__(self, opts: RunOptions, log: Log) -> None:
+        from quad_bringup.monitor_node import MonitorSession
+
+        self.opts, self.log = opts, log
+        self.clock = PhaseClock()
+        self.started_epoch_s = time.time()
+        catalog = load_catalog()
+        self.vehicle = load_vehicle()
+        self.spec: MissionSpec | None = None
+        if not opts.serve:
+            self.spec = parse_mission(
+                opts.mission, catalog, clearance_m=self.vehicle.collision_radius_m
+            )
+        label = self.spec.name if self.spec else "serve"
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        self.bag_dir: Path | None = None
+        if opts.record:
+            self.bag_dir = opts.bag or BAGS_DIR / f"{label}-{opts.profile}-seed{opts.seed}-{stamp}"
+            if self.bag_dir.exists() and any(self.bag_dir.iterdir()):
+                raise QuadError(f"bag directory {self.bag_dir} exists and is not empty")
+        self.run_dir = Path(tempfile.mkdtemp(prefix=f"quad-{label}-"))
+        self.domain_id, self.lock, self.discovery = _choose_domain(opts)
+        env = graph_env(self.domain_id, self.discovery)
+        # a new one-shot process (`ros2 topic pub --once`) finds the graph fast and is not lost
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
+        self.children = _children(opts, opts.mission, self.run_dir, self.bag_dir, env)
+        self.spawned_s: dict[str, float] = {}  # role -> epoch of its spawn
+        self.result = RunResult(
+            False,
+            "error",
+            label,
+            opts.profile,
+            opts.seed,
+            str(self.bag_dir) if self.bag_dir else None,
+            0.0,
+            disturbances=opts.disturbances,
+        )
+        # SIGINT/SIGTERM only set a flag; the steps end on it and the children are stopped in
+        # order (quad_msgs_py.lifecycle says why not rclpy's handlers)
+        self.stop = StopSignals().install()
+        self.session = MonitorSession(self.domain_id)
+        self.monitor = self.session.node
+        self.budget = RestartBudget(RESPAWN_LIMIT, RESPAWN_WINDOW_S)
+        self.flight_started = math.nan
+
+    # --- the sequence ------------------------------------------------------------------------
+
+    def execute(self) -> RunResult:
+        outcome = Outcome(End.ERROR)
+        try:
+            self._probe_domain()
+            self._start_recorder()
+            self._start_nodes()
+            self._await_graph()
+            outcome = self._serve() if self.opts.serve else self._fly()
+        except ChildDiedError as died:
+            outcome = Outcome(End.CHILD_DIED, str(died))
+            self.log(f"[quad] {died}\n{self.children[died.name].log_tail()}")
+        except _StopRunError as stopped:
+            if self.stop.requested:
+                outcome = Outcome(End.INTERRUPTED, f"interrupted by {self.stop.reason}")
+            elif stopped.outcome is not None:
+                outcome = stopped.outcome
+        finally:
+            self._teardown()
+        self.result.outcome = outcome.text()
+        self.result.success = outcome.success(self.opts.serve)
+        self.result.end_stamp_s = outcome.stamp_s
+        self.result.wall_time_s = self.clock.now_s() - self.clock.mark("start")
+        self._analyse()
+        self._node_phases()
+        self.result.phases = self.clock.as_json()
+        self.result.started_epoch_s = self.started_epoch_s
+        return self.result
+
+    # --- steps -------------------------------------------------------------------------------
+
+    def _probe_domain(self) -> None:
+        """A shared domain: refuse to start where a quad graph already runs."""
+        if self.discovery is not None:
+            return
+        if self._spin_until(lambda: bool(self.monitor.other_quad_nodes()), GRAPH_PROBE_S):
+            self._spin_until(lambda: False, 0.5)  # discovery goes on: name them all
+        others = self.monitor.other_quad_nodes()
+        if others:
+            raise DomainBusyError(
+                f"ROS domain {self.domain_id} already runs a quad graph ({', '.join(others)}): "
+                "stop it, or start this one in another domain with --domain N"
+            )
+
+    def _start_recorder(self) -> None:
+        """The recorder first, the others only once its subscriptions exist (it writes its
+        summary file then), so nothing early goes unrecorded."""
+        self.clock.mark("setup_done")
+        self.clock.span("setup", "start", "setup_done")
+        if "recorder" not in self.children or self.bag_dir is None:
+            return
+        self._spawn("recorder")
+        summary_file = self.bag_dir / "recorder_summary.json"
+        if not self._spin_until(summary_file.exists, READY_TIMEOUT_S):
+            raise _StopRunError(Outcome(End.NOT_READY, "recorder not ready"))
+        self.clock.mark("recorder_ready")
+        self.clock.span("recorder_wait", "setup_done", "recorder_ready")
+
+    def _start_nodes(self) -> None:
+        for role in ("sim", "lqr", "planner"):
+            self._spawn(role)
+        self.clock.mark("nodes_spawned")
+        pids = ", ".join(f"{role} {child.pid}" for role, child in self.children.items())
+        self.log(f"[quad] started: {pids}", flush=True)
+        where = "private, localhost only" if self.discovery else "shared"
+        self.log(f"[quad] domain {self.domain_id} ({where}); logs in {self.run_dir}", flush=True)
+
+    def _await_graph(self) -> None:
+        """Every node up, every endpoint matched, the recorder matched to every publisher."""
+        names, exps = _expectations(self.opts.record)
+        monitor = self.monitor
+        if not self._spin_until(lambda: not monitor.missing(names, exps), READY_TIMEOUT_S):
+            missing = ", ".join(monitor.missing(names, exps))
+            raise _StopRunError(Outcome(End.NOT_READY, "graph not ready: " + missing))
+        # Every endpoint is in the graph, but the graph does not show DDS endpoint matching,
+        # which can lag it: wait until the recorder's subscriptions have matched every
+        # publisher the graph lists, so that nothing (the first status event) goes unrecorded.
+        bag_dir = self.bag_dir
+        if bag_dir is not None and not self._spin_until(
+            lambda: not _unmatched_by_recorder(monitor, bag_dir), READY_TIMEOUT_S
+        ):
+            unmatched = _unmatched_by_recorder(monitor, bag_dir)
+            self.log(f"[quad] warning: recorder unmatched: {unmatched}")
+        self._spin_until(lambda: False, GRAPH_SETTLE_S)
+        self.clock.mark("graph_ready")
+        self.clock.span("graph_ready", "start", "graph_ready")
+        self.log("[quad] graph ready: " + ", ".join(names), flush=True)
+
+    def _serve(self) -> Outcome:
+        self.log("[quad] serving: publish missions on /quad/mission; Ctrl-C to stop", flush=True)
+        self._spin_until(lambda: False, math.inf)
+        return Outcome(End.ERROR)  # not reached: only a signal or a dead child ends a serve
+
+    def _fly(self) -> Outcome:
+        """Send the mission; the outcome is the first event that ends the flight."""
+        spec, monitor = self.spec, self.monitor
+        assert spec is not None
+        monitor.send_mission(self.opts.mission)
+        self.flight_started = self.clock.mark("mission_sent")
+        self.log(f"[quad] mission sent: {self.opts.mission!r}")
+        end_sim_s = spec.horizon_s + SETTLE_MARGIN_S + 5.0
+        ended: list[Outcome] = []
+
+        def finished() -> bool:
+            if any(e.event == "planned" for e in monitor.events):
+                self.clock.mark("planned")
+            outcome = ending_outcome(monitor.events, topics.MISSION)
+            if outcome is None and monitor.latest_sim_time_s() > end_sim_s:
+                detail = f"not reached {end_sim_s:.1f} s after start"
+                outcome = Outcome(End.TIMEOUT, detail, monitor.latest_sim_time_s())
+            if outcome is not None:
+                ended.append(outcome)
+            return outcome is not None
+
+        if not self._spin_until(finished, self.opts.wall_timeout_s):
+            wall = self.opts.wall_timeout_s
+            ended.append(Outcome(End.WALL_TIMEOUT, f"wall timeout after {wall:.0f} s"))
+        self.clock.mark("ended")
+        self.clock.span("plan", "mission_sent", "planned")
+        self.clock.span("flight", "planned" if self.clock.has("planned") else "mission_sent")
+        # let in-flight reliable messages (the ending event itself) reach every subscriber
+        # before their publishers are torn down
+        self._spin_until(lambda: False, END_GRACE_S)
+        # The witness may lag the stream it watches (a burst of states is still queued when
+        # the ending event arrives): the flight metrics need its states up to that event.
+        end_stamp = ended[0].stamp_s
+        if math.isfinite(end_stamp):
+            self._spin_until(lambda: monitor.latest_sim_time_s() >= end_stamp, WITNESS_CATCH_UP_S)
+        self.result.flight_wall_time_s = self.clock.now_s() - self.flight_started
+        self.clock.span("stop", "ended")
+        return ended[0]
+
+    def _teardown(self) -> None:
+        """Stop the children in order, keep the witness' last view, release the domain."""
+        self.clock.mark("teardown")
+        for role in STOP_ORDER:
+            child = self.children.get(role)
+            if child is None:
+                continue
+            if role == "recorder":
+                self.clock.mark("recorder_stop")
+            # keep spinning while each child stops so the monitor sees its last messages
+            code = child.stop()
+            self.result.children[role] = code
+            if role == "recorder" and code == -signal.SIGKILL and self.bag_dir is not None:
+                recover_bag(self.bag_dir)  # killed before finalising: make the bag complete
+            self.session.spin_once(0.05)
+        self.clock.span("teardown", "teardown", "recorder_stop")
+        self.clock.span("bag_finalise", "recorder_stop")
+        self.sim_seconds_after_end = self.monitor.latest_sim_time_s() - self.result.end_stamp_s
+        self.snapshot = self.monitor.snapshot()
+        self.counts = dict(self.monitor.counts)
+        self.session.close()
+        if self.lock is not None:
+            self.lock.release()
+        self.stop.restore()
+
+    def _analyse(self) -> None:
+        """Flight metrics from the witness, then from the bag; the message counts."""
+        self.clock.mark("analysis")
+        result, spec = self.result, self.spec
+        if spec is not None:
+            from quad_sim.config import load_sim_config
+
+            events, trajs, stamps, pos = self.snapshot
+            rim = load_sim_config().shaft_top_tolerance_m
+            # the flight ends at the event that ended the run; the sim keeps stepping while
+            # the children stop, and those states are recorded but are not part of the flight
+            keep = stamps <= result.end_stamp_s
+            fm = flight_metrics(
+                spec,
+                trajs,
+                stamps[keep],
+                pos[keep],
+                self.vehicle.collision_radius_m,
+                shaft_top_tolerance_m=rim,
+            )
+            planned = [e for e in events if e.event == "planned"]
+            result.metrics = {
+                "terminal_error_m": fm.terminal_error_m,
+                "max_tracking_error_m": fm.max_tracking_error_m,
+                "rms_tracking_error_m": fm.rms_tracking_error_m,
+                "min_clearance_m": fm.min_clearance_m,
+                "plan_time_s": planned[0].metrics.get("solve_time_s") if planned else None,
+                "plan_iterations": planned[0].metrics.get("iterations") if planned else None,
+                "plan_cost_mps": planned[0].metrics.get("cost") if planned else None,
+                "sim_time_s": fm.sim_time_s,
+                "tolerance_m": spec.tolerance_m,
+            }
+            if math.isfinite(result.end_stamp_s):
+                result.metrics["sim_s_after_end"] = self.sim_seconds_after_end
+            if self.bag_dir is not None:
+                _metrics_from_bag(result, self.bag_dir)
+            if result.success and not result.metrics["terminal_error_m"] <= spec.tolerance_m:
+                result.success = False
+                error = result.metrics["terminal_error_m"]
+                result.outcome = Outcome(
+                    End.TERMINAL_ERROR, f"terminal error {error:.3f} m above tolerance"
+                ).text()
+        result.message_counts = _compare_counts(self.counts, self.bag_dir)
+        result.metrics["run_dir"] = str(self.run_dir)
+        self.clock.span("analysis", "analysis")
+
+    def _node_phases(self) -> None:
+        """Per node: spawn -> main() entered (interpreter and imports), -> node built; then
+        the last node built -> graph ready (discovery and matching)."""
+        last_ready = 0.0
+        for role, spawned in self.spawned_s.items():
+            try:
+                text = self.children[role].log_path.read_text(errors="replace")
+            except OSError:
+                continue
+            timing = parse_node_timing(text)
+            if timing is None:
+                continue
+            entered, ready = timing
+            self.clock.record(f"{role}_imports", entered - spawned)
+            self.clock.record(f"{role}_build", ready - entered)
+            self.clock.record(f"{role}_ready", ready - spawned)
+            last_ready = max(last_ready, ready)
+        graph_ready = self.started_epoch_s + self.clock.elapsed("graph_ready")
+        if math.isfinite(graph_ready) and last_ready > 0.0:
+            self.clock.record("discovery", graph_ready - last_ready)
+
+    # --- helpers -----------------------------------------------------------------------------
+
+    def _spawn(self, role: str) -> None:
+        self.spawned_s[role] = time.time()
+        self.children[role].start()
+
+    def _supervise(self) -> None:
         """A dead child ends a run; in serve it is restarted, within the budget."""
-        for role, child in children.items():
+        for role, child in self.children.items():
             code = child.poll()
             if code is None:
                 continue
-            if not (opts.serve and role in RESPAWNED and budget.allow(role, time.monotonic())):
+            allowed = self.budget.allow(role, time.monotonic())
+            if not (self.opts.serve and role in RESPAWNED and allowed):
                 raise ChildDiedError(role, code, child.log_path)
             kept = child.restart()
             how = f"signal {-code}" if code < 0 else f"exit code {code}"
-            used = budget.used(role)
+            used = self.budget.used(role)
             reason = (
                 f"{role} died with {how}; restarted ({used} of {RESPAWN_LIMIT} "
                 f"within {RESPAWN_WINDOW_S:g} s)"
             )
-            log(f"[quad] {reason}: pid {child.pid}, log of the dead one {kept}", flush=True)
+            self.log(f"[quad] {reason}: pid {child.pid}, log of the dead one {kept}", flush=True)
             metrics = {"role": role, "exit_code": code, "restarts": used, "pid": child.pid}
             event = StatusEvent(
-                "respawned", "", monitor.latest_sim_time_s(), "orchestrator", reason, metrics
+                "respawned", "", self.monitor.latest_sim_time_s(), "orchestrator", reason, metrics
             )
-            monitor.publish_status(event)
+            self.monitor.publish_status(event)
 
-    def spin_until(pred: Any, timeout_s: float) -> bool:
+    def _spin_until(self, pred: Callable[[], bool], timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            session.spin_once(0.02)
-            supervise()
-            if stop.requested:
+            self.session.spin_once(0.02)
+            self._supervise()
+            if self.stop.requested:
                 raise _StopRunError
             if pred():
                 return True
         return False
 
-    try:
-        if discovery is None:
-            # a shared domain: listen for a quad graph already there before starting ours
-            if spin_until(monitor.other_quad_nodes, GRAPH_PROBE_S):
-                spin_until(lambda: False, 0.5)  # discovery goes on: name them all
-            others = monitor.other_quad_nodes()
-            if others:
-                raise DomainBusyError(
-                    f"ROS domain {domain_id} already runs a quad graph ({', '.join(others)}): "
-                    "stop it, or start this one in another domain with --domain N"
-                )
-        if "recorder" in children and bag_dir is not None:
-            # the recorder first, and the others only once its subscriptions exist (it writes
-            # its summary file then), so nothing early goes unrecorded
-            children["recorder"].start()
-            summary_file = bag_dir / "recorder_summary.json"
-            if not spin_until(summary_file.exists, READY_TIMEOUT_S):
-                result.outcome = "recorder not ready"
-                raise _StopRunError
-        for role in ("sim", "lqr", "planner"):
-            children[role].start()
-        pids = ", ".join(f"{role} {child.pid}" for role, child in children.items())
-        log(f"[quad] started: {pids}", flush=True)
-        where = "private, localhost only" if discovery else "shared"
-        log(f"[quad] domain {domain_id} ({where}); logs in {run_dir}", flush=True)
-        names, exps = _expectations(opts.record)
-        if not spin_until(lambda: not monitor.missing(names, exps), READY_TIMEOUT_S):
-            result.outcome = "graph not ready: " + ", ".join(monitor.missing(names, exps))
-            raise _StopRunError
-        # Every endpoint is in the graph, but the graph does not show DDS endpoint matching,
-        # which can lag it: wait until the recorder's subscriptions have matched every
-        # publisher the graph lists, so that nothing (the first status event) goes unrecorded.
-        if bag_dir is not None and not spin_until(
-            lambda: not _unmatched_by_recorder(monitor, bag_dir), READY_TIMEOUT_S
-        ):
-            log(f"[quad] warning: recorder unmatched: {_unmatched_by_recorder(monitor, bag_dir)}")
-        spin_until(lambda: False, GRAPH_SETTLE_S)
-        log("[quad] graph ready: " + ", ".join(names), flush=True)
-        if opts.serve:
-            log("[quad] serving: publish missions on /quad/mission; Ctrl-C to stop", flush=True)
-            spin_until(lambda: False, math.inf)
-        assert spec is not None
-        monitor.send_mission(opts.mission)
-        flight_started = time.monotonic()
-        log(f"[quad] mission sent: {opts.mission!r}")
-        end_sim_s = spec.horizon_s + SETTLE_MARGIN_S + 5.0
-        outcome: list[str] = []
-        end_stamp: list[float] = []  # sim time of the event that ended the run
 
-        def finished() -> bool:
-            for event in monitor.events:
-                if event.event == "reached":
-                    outcome.append("reached")
-                elif event.event == "rejected" and event.metrics.get("topic") not in (
-                    None,
-                    topics.MISSION,
-                ):
-                    continue  # a node refused a message on a stream (quad_msgs_py.guard)
-                elif event.event in ("rejected", "failed", "collision"):
-                    outcome.append(f"{event.event}: {event.reason or ''}".strip())
-                if outcome:
-                    end_stamp.append(event.stamp_s)
-                    return True
-            if monitor.latest_sim_time_s() > end_sim_s:
-                outcome.append(f"timeout: not reached {end_sim_s:.1f} s after start")
-                end_stamp.append(monitor.latest_sim_time_s())
-                return True
-            return False
-
-        if not spin_until(finished, opts.wall_timeout_s):
-            outcome.append(f"wall timeout after {opts.wall_timeout_s:.0f} s")
-        # let in-flight reliable messages (the ending event itself) reach every subscriber
-        # before their publishers are torn down
-        spin_until(lambda: False, END_GRACE_S)
-        # The witness may lag the stream it watches (a burst of states is still queued when
-        # the ending event arrives): the flight metrics need its states up to that event.
-        if end_stamp:
-            spin_until(lambda: monitor.latest_sim_time_s() >= end_stamp[0], WITNESS_CATCH_UP_S)
-        result.outcome = outcome[0]
-        result.success = outcome[0] == "reached"
-        result.end_stamp_s = end_stamp[0] if end_stamp else math.inf
-        result.flight_wall_time_s = time.monotonic() - flight_started
-    except ChildDiedError as died:
-        result.outcome = str(died)
-        log(f"[quad] {died}\n{children[died.name].log_tail()}")
-    except _StopRunError:
-        if stop.requested:
-            result.outcome = f"interrupted by {stop.reason}"
-            result.success = opts.serve
-    finally:
-        for role in STOP_ORDER:
-            if role in children:
-                # keep spinning while each child stops so the monitor sees its last messages
-                code = children[role].stop()
-                result.children[role] = code
-                if role == "recorder" and code == -signal.SIGKILL and bag_dir is not None:
-                    recover_bag(bag_dir)  # killed before finalising: make the bag complete
-                session.spin_once(0.05)
-        events, trajs, stamps, pos = monitor.snapshot()
-        counts = dict(monitor.counts)
-        session.close()
-        if lock is not None:
-            lock.release()
-        stop.restore()
-    result.wall_time_s = time.monotonic() - started
-    if spec is not None:
-        from quad_sim.config import load_sim_config
-
-        rim = load_sim_config().shaft_top_tolerance_m
-        # the flight ends at the event that ended the run; the sim keeps stepping while the
-        # children stop, and those states are recorded but are not part of the flight
-        keep = stamps <= result.end_stamp_s
-        stamps, pos = stamps[keep], pos[keep]
-        fm = flight_metrics(
-            spec, trajs, stamps, pos, vehicle.collision_radius_m, shaft_top_tolerance_m=rim
-        )
-        planned = [e for e in events if e.event == "planned"]
-        result.metrics = {
-            "terminal_error_m": fm.terminal_error_m,
-            "max_tracking_error_m": fm.max_tracking_error_m,
-            "rms_tracking_error_m": fm.rms_tracking_error_m,
-            "min_clearance_m": fm.min_clearance_m,
-            "plan_time_s": planned[0].metrics.get("solve_time_s") if planned else None,
-            "plan_iterations": planned[0].metrics.get("iterations") if planned else None,
-            "plan_cost_mps": planned[0].metrics.get("cost") if planned else None,
-            "sim_time_s": fm.sim_time_s,
-            "tolerance_m": spec.tolerance_m,
-        }
-        if bag_dir is not None:
-            _metrics_from_bag(result, bag_dir)
-        if result.success and not result.metrics["terminal_error_m"] <= spec.tolerance_m:
-            result.success = False
-            error = result.metrics["terminal_error_m"]
-            result.outcome = f"terminal error {error:.3f} m above tolerance"
-    result.message_counts = _compare_counts(counts, bag_dir)
-    result.metrics["run_dir"] = str(run_dir)
-    return result
+def execute(opts: RunOptions, log: Log = print) -> RunResult:
+    """Run one mission (or serve) end to end; never raises for a failed flight."""
+    return _Run(opts, log).execute()
 
 
 def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
@@ -445,7 +578,7 @@ def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
     )
 
 
-def _unmatched_by_recorder(monitor: Any, bag_dir: Path) -> dict[str, tuple[int, int]]:
+def _unmatched_by_recorder(monitor: MonitorNode, bag_dir: Path) -> dict[str, tuple[int, int]]:
     """Topics whose publishers the recorder has not all matched: topic -> (matched, in graph)."""
     try:
         summary = read_recorder_summary(bag_dir)

@@ -25,6 +25,7 @@ handler is in place.
 
 from __future__ import annotations
 
+import json
 import signal
 import threading
 from collections.abc import Iterator
@@ -97,3 +98,26 @@ def stop_signals_blocked() -> Iterator[None]:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+#: the line a node process prints to its log once it is built (:func:`node_timing_line`)
+NODE_TIMING_PREFIX = "quad-timing "
+
+
+def node_timing_line(entered_s: float, ready_s: float) -> str:
+    """A node's start-up timing for the orchestrator's phase breakdown: the epoch seconds at
+    which its ``main()`` was entered (interpreter started, modules imported) and at which the
+    node was built (every publisher and subscription created)."""
+    return NODE_TIMING_PREFIX + json.dumps({"entered": entered_s, "ready": ready_s})
+
+
+def parse_node_timing(log_text: str) -> tuple[float, float] | None:
+    """(entered, ready) epoch seconds from a node's log (the last timing line); None if none."""
+    for line in reversed(log_text.splitlines()):
+        if line.startswith(NODE_TIMING_PREFIX):
+            try:
+                body = json.loads(line[len(NODE_TIMING_PREFIX) :])
+                return float(body["entered"]), float(body["ready"])
+            except (ValueError, KeyError, TypeError):
+                return None
+    return None

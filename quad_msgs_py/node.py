@@ -18,6 +18,7 @@ from __future__ import annotations
 import os
 import sys
 import threading
+import time
 import traceback
 from collections.abc import Callable
 from typing import TypeVar
@@ -28,7 +29,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from quad_msgs_py.errors import QuadError
-from quad_msgs_py.lifecycle import StopSignals, ignore_stop_signals
+from quad_msgs_py.lifecycle import StopSignals, ignore_stop_signals, node_timing_line
 
 #: Longest wait of one spin step [s]: the bound on how long a signal waits to be seen
 #: when no callback is ready.
@@ -46,6 +47,7 @@ def run_node(
     on_stop: Callable[[N, str], None] | None = None,
 ) -> int:
     """Build, spin and tear down one node; the process exit code (0 on SIGINT/SIGTERM)."""
+    entered_s = time.time()
     stop = StopSignals().install()
     if stop.requested:  # a signal was pending since the spawn
         ignore_stop_signals()
@@ -62,6 +64,8 @@ def run_node(
             print(f"{name}: {exc}", file=sys.stderr, flush=True)
             code = 2
         if node is not None:
+            # for the orchestrator's phase breakdown (quad bench run)
+            print(node_timing_line(entered_s, time.time()), file=sys.stderr, flush=True)
             executor = make_executor() if make_executor is not None else SingleThreadedExecutor()
             executor.add_node(node)
             while not stop.requested:
