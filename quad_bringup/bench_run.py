@@ -2,9 +2,9 @@
 
 Each repeat is a fresh ``quad run`` process (interpreter start, four node processes, DDS
 discovery, planning, the lockstep flight, shutdown and bag finalisation), timed from spawn to
-exit. The flight real-time factor is simulated seconds over wall seconds between sending the
-mission and the end of the run. Each run's ``phases`` (``quad run --json``) give the median
-wall time of each phase:
+exit. The flight real-time factor is simulated seconds over the wall seconds of the flight
+phase (``planned`` seen -> the run-ending event seen: planning excluded). Each run's
+``phases`` (``quad run --json``) give the median wall time of each phase:
 
 * ``<node>_imports``: spawn -> the node's ``main()`` (interpreter start, imports);
   ``<node>_build``: -> node built; ``<node>_ready``: spawn -> built;
@@ -56,8 +56,9 @@ def main(argv: Sequence[str]) -> int:
                 print(proc.stdout + proc.stderr, file=sys.stderr)
                 return 1
             body = json.loads(lines[-1])
-            flight_wall = body.get("flight_wall_time_s") or float("nan")
             phases = dict(body.get("phases") or {})
+            # planned -> the run-ending event: the lockstep flight alone
+            flight_wall = phases.get("flight") or float("nan")
             run_wall = body.get("wall_time_s") or 0.0
             phases["interpreter"] = (body.get("started_epoch_s") or math.nan) - spawned
             phases["exit"] = wall - run_wall - phases["interpreter"]

@@ -16,7 +16,6 @@ from typing import Any
 import numpy as np
 import rclpy
 from nav_msgs.msg import Odometry
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
@@ -25,6 +24,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_msgs_py import convert, topics
 from quad_msgs_py.admit import admit_trajectory_bytes
+from quad_msgs_py.node import default_executor
 from quad_msgs_py.shell import GuardedNode, message_class
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 
@@ -175,7 +175,7 @@ class MonitorSession:
             signal_handler_options=SignalHandlerOptions.NO,
         )
         self.node = MonitorNode(context=self._context)
-        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor = default_executor(self.node)  # the nodes' executor (run_node)
         self._executor.add_node(self.node)
 
     def spin_once(self, timeout_s: float) -> None:

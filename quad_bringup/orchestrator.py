@@ -306,9 +306,9 @@ class _Run:
         self.result.outcome = outcome.text()
         self.result.success = outcome.success(self.opts.serve)
         self.result.end_stamp_s = outcome.stamp_s
-        self.result.wall_time_s = self.clock.now_s() - self.clock.mark("start")
         self._analyse()
         self._node_phases()
+        self.result.wall_time_s = self.clock.now_s() - self.clock.mark("start")
         self.result.phases = self.clock.as_json()
         self.result.started_epoch_s = self.started_epoch_s
         return self.result
@@ -419,6 +419,11 @@ class _Run:
     def _teardown(self) -> None:
         """Stop the children in order, keep the witness' last view, release the domain."""
         self.clock.mark("teardown")
+        for role, child in self.children.items():  # CPU used: a measure the load inflates less
+            cpu = child.cpu_seconds()
+            if cpu is not None:
+                self.clock.record(f"cpu_{role}", cpu)
+        self.clock.record("cpu_orchestrator", time.process_time())
         for role in STOP_ORDER:
             child = self.children.get(role)
             if child is None:
@@ -433,7 +438,7 @@ class _Run:
             self.session.spin_once(0.05)
         self.clock.span("teardown", "teardown", "recorder_stop")
         self.clock.span("bag_finalise", "recorder_stop")
-        self.sim_seconds_after_end = self.monitor.latest_sim_time_s() - self.result.end_stamp_s
+        self.last_sim_s = self.monitor.latest_sim_time_s()
         self.snapshot = self.monitor.snapshot()
         self.counts = dict(self.monitor.counts)
         self.session.close()
@@ -474,7 +479,7 @@ class _Run:
                 "tolerance_m": spec.tolerance_m,
             }
             if math.isfinite(result.end_stamp_s):
-                result.metrics["sim_s_after_end"] = self.sim_seconds_after_end
+                result.metrics["sim_s_after_end"] = self.last_sim_s - result.end_stamp_s
             if self.bag_dir is not None:
                 _metrics_from_bag(result, self.bag_dir)
             if result.success and not result.metrics["terminal_error_m"] <= spec.tolerance_m:

@@ -95,6 +95,18 @@ class Child:
                 continue
         return self.popen.wait()
 
+    def cpu_seconds(self) -> float | None:
+        """User + system CPU seconds the running child has used so far (Linux ``/proc``);
+        None once it has exited or where ``/proc`` is not there."""
+        if self.popen is None or self.popen.poll() is not None:
+            return None
+        try:
+            fields = Path(f"/proc/{self.popen.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            return None
+        # fields after the command name: state is [0], utime [11], stime [12] (proc(5))
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def log_tail(self, lines: int = 15) -> str:
         try:
             text = self.log_path.read_text(errors="replace")

@@ -6,7 +6,8 @@
    the executor's back.
 3. The node is built (a :class:`~quad_msgs_py.errors.QuadError`, e.g. a bad parameter or
    config file, is printed and exits 2), then spun in steps of at most ``SPIN_STEP_S`` until
-   the flag is set: a signal is seen between two callbacks, within one step.
+   the flag is set: a signal is seen between two callbacks, within one step. The executor is
+   :func:`default_executor`'s: rclpy's ``EventsExecutor`` where it works.
 4. In order: ``on_stop(node, reason)``, executor shutdown, ``destroy_node``, context shutdown;
    exit 0 (without finalising the interpreter if a daemon thread is still in native code).
    An exception out of a callback (a bug; the nodes guard their callbacks) is logged with its
@@ -15,6 +16,7 @@
 
 from __future__ import annotations
 
+import inspect
 import os
 import sys
 import threading
@@ -25,6 +27,7 @@ from typing import TypeVar
 
 import rclpy
 from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -36,6 +39,37 @@ from quad_msgs_py.lifecycle import StopSignals, ignore_stop_signals, node_timing
 SPIN_STEP_S = 0.05
 
 N = TypeVar("N", bound=Node)
+
+#: ``QUAD_EXECUTOR=single`` puts every node on rclpy's SingleThreadedExecutor (the fallback)
+EXECUTOR_ENV = "QUAD_EXECUTOR"
+
+
+def _takes_message_info(callback: Callable[..., object]) -> bool:
+    """rclpy's own test (``Subscription.callback``): a callback that cannot take one
+    argument but takes two gets the message info too."""
+    try:
+        inspect.signature(callback).bind(object())
+        return False
+    except TypeError:
+        return True
+
+
+def default_executor(node: Node) -> Executor:
+    """rclpy's ``EventsExecutor`` for ``node``, else the ``SingleThreadedExecutor``.
+
+    The events executor (a C++ event queue, no wait set rebuilt per callback) costs a
+    fraction of the wait-set executor per message: measured here, a publish-to-callback in
+    one process 262 us against 3482 us, an empty ``spin_once`` 226 us against 820 us (loaded
+    machine). Used only through ``spin_once`` (its ``spin()`` was seen to dispatch nothing and
+    ignore SIGTERM), and not for a node with a callback that takes the message info (the
+    recorder, the planner's request topic): in these wheels it raises ``SystemError: null
+    argument to internal routine`` on the first such message. ``QUAD_EXECUTOR=single``
+    forces the wait-set executor for every node.
+    """
+    wants_info = any(_takes_message_info(sub.callback) for sub in node.subscriptions)
+    if wants_info or os.environ.get(EXECUTOR_ENV, "events") == "single":
+        return SingleThreadedExecutor(context=node.context)
+    return EventsExecutor(context=node.context)
 
 
 def run_node(
@@ -66,7 +100,7 @@ def run_node(
         if node is not None:
             # for the orchestrator's phase breakdown (quad bench run)
             print(node_timing_line(entered_s, time.time()), file=sys.stderr, flush=True)
-            executor = make_executor() if make_executor is not None else SingleThreadedExecutor()
+            executor = make_executor() if make_executor is not None else default_executor(node)
             executor.add_node(node)
             while not stop.requested:
                 executor.spin_once(timeout_sec=SPIN_STEP_S)

@@ -18,7 +18,8 @@ each mission message it stays paused until a new trajectory arrives or the plann
 ``failed`` (planning takes no sim time). While it waits it re-publishes
 ``/clock`` and the state every ``paused_republish_period_s`` of wall time and logs why
 (throttled). Each tick is integrated in ``state_rate / control_rate`` chunks, publishing
-``/clock(t)`` then ``state(t)`` and the wind after each chunk.
+``state(t)`` after each chunk, and ``/clock(t)``, then ``state(t)`` and the wind, after the
+last one (on the tick grid; see ``_publish_now``).
 
 **Realtime**: a steady wall timer paces sim time at ``rate_factor`` x wall time and holds
 the newest command (ZOH); if commands stop for more than ``COMMAND_TIMEOUT_PERIODS`` control
@@ -172,8 +173,20 @@ class SimNode(GuardedNode):
     # --- publishing --------------------------------------------------------------------------
 
     def _publish_now(self) -> None:
-        """``/clock(t)`` first, then the state and the wind at t."""
+        """``/clock(t)`` first, then the state and the wind at t.
+
+        Lockstep budget: between control ticks only the state (the bag keeps it at the state
+        rate); ``/clock`` and the wind go out on the tick grid. Every message costs each
+        Python subscriber (rclpy's executor, per message), and between ticks no node needs
+        the time: the LQR commands at ticks and the wind changes slowly. Realtime publishes
+        all three at every chunk (there, nodes read the clock between ticks).
+        """
         t = self.sim.time_s
+        on_tick = abs(t - round(t * self.cfg.control_rate_hz) * self.cfg.control_period_s)
+        if self.lockstep and on_tick > STAMP_TOLERANCE_S:
+            self.state_pub.publish(convert.state_to_msg(self.sim.state))
+            self._publish_collisions()
+            return
         self.clock_pub.publish(convert.clock_to_msg(t))
         self.state_pub.publish(convert.state_to_msg(self.sim.state))
         wind = Vector3Stamped()

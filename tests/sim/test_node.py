@@ -172,11 +172,16 @@ def test_lockstep_pauses_ticks_and_matches_the_core(graph: Any) -> None:
     whole.advance(cmd0, 0.1)
     whole.advance(cmd1, 0.1)
     np.testing.assert_allclose(last.pos_w_m, whole.state.pos_w_m, atol=1e-8)
-    # Clock first, then the state of that time: every state stamp was already on /clock.
-    assert set(round(s.stamp_s, 9) for s in driver.states) <= set(
-        round(c, 9) for c in driver.clocks
-    )
-    assert len(driver.winds) >= len(stamps)
+
+    # The lockstep message budget: /clock and the wind on the tick grid only, the state at
+    # every chunk; a tick's /clock comes first, then its state.
+    def on_grid(t: float) -> bool:
+        return abs(t * 10.0 - round(t * 10.0)) < 1e-6
+
+    assert all(on_grid(c) for c in driver.clocks)
+    tick_states = {round(s.stamp_s, 9) for s in driver.states if on_grid(s.stamp_s)}
+    assert tick_states <= {round(c, 9) for c in driver.clocks}
+    assert len(driver.winds) >= len(tick_states) and len(driver.states) > len(tick_states)
 
 
 def test_mission_applies_with_its_plan_and_collisions_are_reported(graph: Any) -> None:
