@@ -226,7 +226,17 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
     c_stamp, c_rows = _unique_last(cmd_stamp, cmd_rows, 4)
     w_stamp, w_rows = _unique_last(wind_stamp, wind_rows, 3)
     ordered_events = sorted(events, key=lambda e: e.stamp_s)
-    end = next((e for e in ordered_events if e.event in RUN_ENDING_EVENTS), None)
+    # as quad run decides: a node's refusal of one stream message (its ``topic`` names the
+    # stream) does not end the run; a rejected request does
+    end = next(
+        (
+            e
+            for e in ordered_events
+            if e.event in RUN_ENDING_EVENTS
+            and not (e.event == "rejected" and e.metrics.get("topic") not in (None, topics.MISSION))
+        ),
+        None,
+    )
     end_s = end.stamp_s if end is not None else math.inf
     if end is None and mission is not None and s_stamp.size:
         notes.append(

@@ -231,9 +231,14 @@ def find_mcap(path: Path) -> Path:
     return found[0]
 
 
+#: libyaml's safe loader where PyYAML has it (same types as ``yaml.safe_load``): a run's
+#: analysis read metadata.yaml three times, 0.7 s of pure-Python parsing on a loaded machine
+SAFE_LOADER: type[yaml.SafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def _load_metadata(meta: Path) -> dict[str, Any]:
     try:
-        body = yaml.safe_load(meta.read_text(encoding="utf-8"))
+        body = yaml.load(meta.read_text(encoding="utf-8"), Loader=SAFE_LOADER)
         info = body["rosbag2_bagfile_information"]
     except (yaml.YAMLError, KeyError, TypeError) as exc:
         raise BagError(f"{meta}: expected rosbag2 metadata: {exc}") from exc

@@ -116,7 +116,7 @@ def parse_qos_profiles(value: object) -> tuple[OfferedQos, ...]:
         return ()
     if isinstance(value, str):
         try:
-            value = yaml.safe_load(value)
+            value = yaml.load(value, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
         except yaml.YAMLError as exc:
             raise BagError(f"offered_qos_profiles: expected YAML, got {value!r}") from exc
     if not isinstance(value, list):

@@ -3,8 +3,10 @@
 A run locks a private ROS domain (discovery on localhost), starts the recorder, sim, LQR and
 planner with parameters from ``config/``, waits until every node is up and every
 subscription matched, sends the mission, and ends on reached (success), collision, a failed
-or rejected plan, a dead child, or a timeout. Children are stopped in order (planner, LQR, sim,
-then the recorder, so it sees everything) with SIGINT -> SIGTERM -> SIGKILL.
+or rejected plan, a dead child, or a timeout. In lockstep the LQR is interrupted at the
+run-ending event (the sim steps only on its commands, so the flight stops there); then the
+planner, LQR and sim are stopped together, and the recorder last, so it sees everything, each
+with SIGINT -> SIGTERM -> SIGKILL.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from quad_bringup.domain import (
     try_lock_domain,
 )
 from quad_bringup.outcome import End, Outcome, PhaseClock, ending_outcome
-from quad_bringup.processes import Child, ChildDiedError, RestartBudget
+from quad_bringup.processes import Child, ChildDiedError, RestartBudget, stop_together
 from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.lifecycle import StopSignals, parse_node_timing
@@ -168,6 +170,8 @@ def _children(
         "planner": {
             "use_sim_time": True,
             "start_delay_s": 1.5 if clock_mode == "realtime" else 0.1,
+            # its NLP structure is built while the graph starts (quad_planner.node)
+            "prepare_mission": "" if opts.serve else mission_text,
         },
     }
     if bag_dir is not None:
@@ -402,6 +406,10 @@ class _Run:
             wall = self.opts.wall_timeout_s
             ended.append(Outcome(End.WALL_TIMEOUT, f"wall timeout after {wall:.0f} s"))
         self.clock.mark("ended")
+        if not self.opts.realtime:
+            # lockstep: the sim steps only on the LQR's commands, so stopping the LQR now
+            # stops the flight at the event instead of seconds of sim time later
+            self.children["lqr"].interrupt()
         self.clock.span("plan", "mission_sent", "planned")
         self.clock.span("flight", "planned" if self.clock.has("planned") else "mission_sent")
         # let in-flight reliable messages (the ending event itself) reach every subscriber
@@ -424,16 +432,17 @@ class _Run:
             if cpu is not None:
                 self.clock.record(f"cpu_{role}", cpu)
         self.clock.record("cpu_orchestrator", time.process_time())
-        for role in STOP_ORDER:
-            child = self.children.get(role)
-            if child is None:
-                continue
-            if role == "recorder":
-                self.clock.mark("recorder_stop")
-            # keep spinning while each child stops so the monitor sees its last messages
-            code = child.stop()
-            self.result.children[role] = code
-            if role == "recorder" and code == -signal.SIGKILL and self.bag_dir is not None:
+        # the nodes together (the witness spinning meanwhile sees their last messages), then
+        # the recorder, so it has everything
+        nodes = [self.children[r] for r in STOP_ORDER if r in self.children and r != "recorder"]
+        self.result.children.update(stop_together(nodes, lambda: self.session.spin_once(0.02)))
+        self.session.spin_once(0.05)
+        self.clock.mark("recorder_stop")
+        recorder = self.children.get("recorder")
+        if recorder is not None:
+            code = recorder.stop()
+            self.result.children["recorder"] = code
+            if code == -signal.SIGKILL and self.bag_dir is not None:
                 recover_bag(self.bag_dir)  # killed before finalising: make the bag complete
             self.session.spin_once(0.05)
         self.clock.span("teardown", "teardown", "recorder_stop")

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -107,6 +108,12 @@ class Child:
         # fields after the command name: state is [0], utime [11], stime [12] (proc(5))
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
+    def interrupt(self) -> None:
+        """SIGINT (the first stop stage) without waiting; nothing if it is not running."""
+        if self.popen is not None and self.popen.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self.popen.pid, signal.SIGINT)
+
     def log_tail(self, lines: int = 15) -> str:
         try:
             text = self.log_path.read_text(errors="replace")
@@ -137,6 +144,30 @@ class RestartBudget:
     def used(self, name: str) -> int:
         """Restarts of ``name`` within the current window."""
         return len(self._times.get(name, []))
+
+
+def stop_together(
+    children: Sequence[Child], idle: Callable[[], None] = lambda: time.sleep(0.02)
+) -> dict[str, int | None]:
+    """Stop several children at once: each stage of ``STOP_SEQUENCE`` goes to every child
+    still running, then waits (at most the stage's timeout) for all of them, calling
+    ``idle`` meanwhile (e.g. to keep a witness spinning). Exit codes by child name.
+
+    One after the other, the stops add up (each node takes a few tenths of a second to tear
+    down, seconds on a loaded machine); together they take the slowest one.
+    """
+    for sig, timeout in STOP_SEQUENCE:
+        running = [c for c in children if c.popen is not None and c.popen.poll() is None]
+        if not running:
+            break
+        for child in running:
+            assert child.popen is not None
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(child.popen.pid, sig)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and any(c.poll() is None for c in running):
+            idle()
+    return {c.name: (c.popen.wait() if c.popen is not None else None) for c in children}
 
 
 def wait_any_exit(children: Sequence[Child], timeout_s: float) -> Child | None:

@@ -8,19 +8,20 @@ zero-order-hold discretisation at the control rate (what the 10 Hz hold needs).
 
 from __future__ import annotations
 
+import importlib.metadata
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import control
 import numpy as np
 import yaml
 from numpy.typing import NDArray
 
 from quad_lqr.errors import ProfileError
 from quad_lqr.model import NU, NX, discretise, hover_model
+from quad_msgs_py.cache import array_digest, cached_arrays
 from quad_msgs_py.vehicle import CONFIG_DIR, GRAVITY_MPS2
 
 FloatArray = NDArray[np.float64]
@@ -254,8 +255,8 @@ def design_gains(
     dt = 1.0 / rate_hz
     a_mat, b_mat = hover_model(gravity_mps2)
     ad, bd = discretise(a_mat, b_mat, dt)
-    k_c, p_c, eig_c = control.lqr(a_mat, b_mat, profile.Q, profile.R)
-    k_d, p_d, eig_d = control.dlqr(ad, bd, profile.Q, profile.R)
+    k_c, p_c, eig_c = _riccati("lqr", a_mat, b_mat, profile.Q, profile.R)
+    k_d, p_d, eig_d = _riccati("dlqr", ad, bd, profile.Q, profile.R)
     return GainDesign(
         profile=profile,
         dt_s=dt,
@@ -278,7 +279,34 @@ def nominal_gain(
     """The stiff discrete gain that generates the hold-consistent feedforward."""
     a_mat, b_mat = hover_model(gravity_mps2)
     ad, bd = discretise(a_mat, b_mat, 1.0 / rate_hz)
-    k_d, _, _ = control.dlqr(
-        ad, bd, np.diag(profile.nominal_q_diag), np.diag(profile.nominal_r_diag)
+    k_d, _, _ = _riccati(
+        "dlqr", ad, bd, np.diag(profile.nominal_q_diag), np.diag(profile.nominal_r_diag)
     )
     return np.asarray(k_d, dtype=float)
+
+
+def _riccati(
+    kind: str, a: FloatArray, b: FloatArray, q: FloatArray, r: FloatArray
+) -> tuple[FloatArray, FloatArray, NDArray[np.complex128]]:
+    """``control.lqr`` or ``control.dlqr`` of these matrices: (K, P, closed-loop eigenvalues).
+
+    Cached on disk by the digest of the matrices' bytes and python-control's version
+    (:mod:`quad_msgs_py.cache`): importing python-control (scipy.signal with it) was 2 s of
+    the LQR node's start-up on this machine, and a hit returns the bytes it returned.
+    """
+    version = importlib.metadata.version("control")
+    key = array_digest(f"{kind}|control {version}", (a, b, q, r))
+
+    def solve() -> tuple[NDArray[np.generic], ...]:
+        import control  # here: a cache hit does not pay for the import
+
+        func = control.lqr if kind == "lqr" else control.dlqr
+        k, p, eig = func(a, b, q, r)
+        return (
+            np.asarray(k, dtype=float),
+            np.asarray(p, dtype=float),
+            np.asarray(eig, dtype=complex),
+        )
+
+    k, p, eig = cached_arrays(f"riccati-{kind}", key, solve)
+    return np.asarray(k, dtype=float), np.asarray(p, dtype=float), np.asarray(eig, dtype=complex)

@@ -61,6 +61,9 @@ def qos_policies(reliability: str, durability: str) -> tuple[ReliabilityPolicy, 
         ) from exc
 
 
+#: Most messages one drained callback takes after its own (a bound on one callback's time).
+DRAIN_MAX = 500
+
 #: How often single-publisher topics are checked [s of wall time].
 PUBLISHER_WATCH_PERIOD_S = 1.0
 
@@ -106,10 +109,47 @@ class GuardedNode(Node):
     # --- guarded entities ------------------------------------------------------------------
 
     def create_subscription(
-        self, msg_type: Any, topic: str, callback: Callable[..., Any], *args: Any, **kwargs: Any
+        self,
+        msg_type: Any,
+        topic: str,
+        callback: Callable[..., Any],
+        *args: Any,
+        drain: bool = False,
+        drain_while: Callable[[], bool] = lambda: True,
+        **kwargs: Any,
     ) -> Any:
+        """A guarded subscription. ``drain=True`` (a message-only callback): once woken, the
+        callback also takes every message already queued on this subscription, in order, each
+        guarded on its own, instead of one executor round per message. rclpy's executor costs
+        far more per message than a short callback (a wait set or an event each): a node that
+        only follows a stream (the planner's states) keeps up with a lockstep flight then.
+        ``drain_while`` is asked before each further take: False leaves the rest queued for
+        the executor's next round (e.g. once the stream is ahead of the node's clock)."""
         wrapped = self.guard.wrap(topic, callback, throttle=topic not in self._unthrottled)
-        return super().create_subscription(msg_type, topic, wrapped, *args, **kwargs)
+        if not drain:
+            return super().create_subscription(msg_type, topic, wrapped, *args, **kwargs)
+        raw = bool(kwargs.get("raw", False))
+        subs: list[Any] = []
+
+        def drained(msg: Any) -> None:
+            wrapped(msg)
+            for _ in range(DRAIN_MAX):
+                if not drain_while():
+                    return
+                try:
+                    with subs[0].handle:
+                        got = subs[0].handle.take_message(subs[0].msg_type, raw)
+                except InvalidHandle:
+                    return  # the node is being destroyed
+                except Exception as exc:  # an undecodable message: reported, the rest waits
+                    self.guard.handle(topic, exc, throttle=topic not in self._unthrottled)
+                    return
+                if got is None:
+                    return
+                wrapped(got[0])
+
+        subs.append(super().create_subscription(msg_type, topic, drained, *args, **kwargs))
+        return subs[0]
 
     def create_timer(
         self, timer_period_sec: float, callback: Callable[..., Any], *args: Any, **kwargs: Any

@@ -19,6 +19,7 @@ the measured state itself).
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -43,6 +44,8 @@ from quad_planner.config import load_node_defaults, load_planner_config
 from quad_planner.planner import FlatPlan, Planner, PlanResult, StartFlat, predict_start
 
 STATE_WAIT_S = 10.0
+#: a drained state stream stops this far ahead of the node's clock [s] (admission: 1 s)
+DRAIN_AHEAD_S = 0.5
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
 WORKER_JOIN_S = 3.0
 NODE_DEFAULTS: dict[str, Any] = {
@@ -54,6 +57,10 @@ NODE_DEFAULTS: dict[str, Any] = {
     "path_dt_s": 0.05,
     "vehicle_file": "",
     "planner_config": "",
+    # a mission (YAML) to plan once at start-up from hover at the origin, result discarded:
+    # the NLP structure of its shape is built (seconds of CasADi) while the rest of the graph
+    # starts, instead of after the real request ("" = none; quad run passes its mission)
+    "prepare_mission": "",
 }
 
 
@@ -82,6 +89,7 @@ class PlannerNode(GuardedNode):
         self.reached_speed_mps = float(params["reached_speed_mps"])
         self.not_reached_after_s = float(params["not_reached_after_s"])
         self.path_dt_s = float(params["path_dt_s"])
+        self.prepare_mission = str(params["prepare_mission"])
         self.vehicle = load_vehicle(params["vehicle_file"] or None)
         self.catalog = load_catalog()
         self.planner = Planner(self.vehicle, load_planner_config(params["planner_config"] or None))
@@ -107,7 +115,16 @@ class PlannerNode(GuardedNode):
         # two parameters: rclpy passes the message info too (rclpy's stubs say one)
         on_mission: Callable[..., None] = self._on_mission
         self.create_subscription(String, topics.MISSION, on_mission, convert.QOS_EVENTS)
-        self.create_subscription(Odometry, topics.STATE, self._on_state, convert.QOS_STREAM)
+        # drained (quad_msgs_py.shell), but never further ahead of /clock than half the
+        # admission's slack: the clock is taken in the executor's rounds in between
+        self.create_subscription(
+            Odometry,
+            topics.STATE,
+            self._on_state,
+            convert.QOS_STREAM,
+            drain=True,
+            drain_while=self._behind_clock,
+        )
         self._worker = threading.Thread(target=self._work, name="planner", daemon=True)
         self._worker.start()
         self.get_logger().info(
@@ -163,6 +180,12 @@ class PlannerNode(GuardedNode):
             self._queued = spec
             self._wake.notify()
 
+    def _behind_clock(self) -> bool:
+        """The newest state is at most ``DRAIN_AHEAD_S`` ahead of the node's clock."""
+        with self._lock:
+            newest = self._state.stamp_s if self._state is not None else -math.inf
+        return newest <= self.get_clock().now().nanoseconds * 1e-9 + DRAIN_AHEAD_S
+
     def _on_state(self, msg: Odometry) -> None:
         state = convert.state_from_msg(msg)
         if not state.is_finite():
@@ -209,7 +232,25 @@ class PlannerNode(GuardedNode):
             )
 
     # --- planning worker ------------------------------------------------------------------
+    def _prepare(self) -> None:
+        """Plan ``prepare_mission`` once from hover at the origin and discard the plan: what
+        stays is the planner's NLP structure cache, so the real request only solves."""
+        try:
+            spec = parse_mission(
+                self.prepare_mission, self.catalog, clearance_m=self.vehicle.collision_radius_m
+            )
+            wall0 = time.perf_counter()
+            self.planner.plan(spec, VehicleState.hover(), 0.0, self.backend)
+            self.get_logger().info(
+                f"prepared {spec.name!r}: NLP structure built in "
+                f"{time.perf_counter() - wall0:.2f} s"
+            )
+        except (MissionError, QuadError) as exc:
+            self.get_logger().warning(f"prepare_mission not prepared: {exc}")
+
     def _work(self) -> None:
+        if self.prepare_mission.strip():
+            self._prepare()
         while True:
             with self._wake:
                 while self._queued is None and not self._stop:

@@ -24,7 +24,6 @@ from typing import Any, cast
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from quad_msgs_py.vehicle import VehicleParams
 from quad_sim.model import (
@@ -231,6 +230,8 @@ class ReferenceIntegrator:
 
         def f(t: float, x: np.ndarray) -> np.ndarray:
             return np.asarray(rhs(x, volts, wind_a + slope * t, above_z_m), dtype=float).ravel()
+
+        from scipy.integrate import solve_ivp  # here: 0.8 s of every sim node's imports
 
         sol = solve_ivp(
             f,
