@@ -1,4 +1,4 @@
-"""``quad bench {sim,control,plan,run}``: dispatch to each package's benchmark."""
+"""``quad bench {sim,control,plan,run,record}``: dispatch to each package's benchmark."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ BENCHES = {
     "control": ("quad_lqr.bench", "time of one control step; node tick jitter"),
     "plan": ("quad_planner.bench", "Table 1 side by side: every basis x mission x backend"),
     "run": ("quad_bringup.bench_run", "wall time and flight real-time factor of quad run well"),
+    "record": ("quad_bringup.bench_record", "messages/s the recorder takes without loss"),
 }
 
 
