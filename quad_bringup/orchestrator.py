@@ -286,6 +286,7 @@ class _Run:
         self.monitor = self.session.node
         self.budget = RestartBudget(RESPAWN_LIMIT, RESPAWN_WINDOW_S)
         self.flight_started = math.nan
+        self.stopping: set[str] = set()  # roles asked to stop: their exit is no death
 
     # --- the sequence ------------------------------------------------------------------------
 
@@ -410,6 +411,7 @@ class _Run:
             # lockstep: the sim steps only on the LQR's commands, so stopping the LQR now
             # stops the flight at the event instead of seconds of sim time later
             self.children["lqr"].interrupt()
+            self.stopping.add("lqr")
         self.clock.span("plan", "mission_sent", "planned")
         self.clock.span("flight", "planned" if self.clock.has("planned") else "mission_sent")
         # let in-flight reliable messages (the ending event itself) reach every subscriber
@@ -532,7 +534,7 @@ class _Run:
         """A dead child ends a run; in serve it is restarted, within the budget."""
         for role, child in self.children.items():
             code = child.poll()
-            if code is None:
+            if code is None or role in self.stopping:
                 continue
             allowed = self.budget.allow(role, time.monotonic())
             if not (self.opts.serve and role in RESPAWNED and allowed):

@@ -54,6 +54,7 @@ from quad_lqr.gains import load_profile, read_controller_config
 from quad_msgs_py import convert, topics
 from quad_msgs_py.admit import StateStream, admit_trajectory_bytes, admitted_trajectory
 from quad_msgs_py.errors import QuadError
+from quad_msgs_py.node import default_executor as executor_for
 from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ActuatorCommand, StatusEvent, VehicleState
@@ -398,7 +399,7 @@ def measure_tick_jitter(profile_name: str, rate_hz: float, duration_s: float) ->
         peer_exec.add_node(peer)
         thread = threading.Thread(target=peer_exec.spin, daemon=True)
         thread.start()
-        lqr_exec = SingleThreadedExecutor(context=context)
+        lqr_exec = executor_for(node)  # the one run_node gives the node in quad serve
         lqr_exec.add_node(node)
         end = time.monotonic() + duration_s
         while time.monotonic() < end:
