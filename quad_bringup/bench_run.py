@@ -7,7 +7,8 @@ phase (``planned`` seen -> the run-ending event seen: planning excluded). Each r
 ``phases`` (``quad run --json``) give the median wall time of each phase:
 
 * ``<node>_imports``: spawn -> the node's ``main()`` (interpreter start, imports);
-  ``<node>_build``: -> node built; ``<node>_ready``: spawn -> built;
+  ``<node>_gate``: -> the recorder ready (the nodes' start gate); ``<node>_build``: -> node
+  built; ``<node>_ready``: spawn -> built;
 * ``setup`` (config, domain, the witness), ``recorder_ready`` (spawn -> its summary file),
   ``graph_ready`` (run start -> every endpoint matched), ``discovery`` (the last node built
   -> graph ready: DDS discovery and matching);

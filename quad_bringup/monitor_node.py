@@ -67,10 +67,7 @@ class MonitorNode(GuardedNode):
         self._mission_pub = self.create_publisher(String, topics.MISSION, convert.QOS_EVENTS)
         # the orchestrator's own events (respawned children) go where every node's go
         self.create_subscription(String, topics.STATUS, self._on_status, convert.QOS_EVENTS)
-        # drained (quad_msgs_py.shell): the witness takes each stream's backlog at once
-        self.create_subscription(
-            Odometry, topics.STATE, self._on_state, deep(topics.STATE), drain=True
-        )
+        self.create_subscription(Odometry, topics.STATE, self._on_state, deep(topics.STATE))
         self.create_subscription(
             MultiDOFJointTrajectory,
             topics.TRAJECTORY,
@@ -87,7 +84,6 @@ class MonitorNode(GuardedNode):
                 self._counter(name),
                 deep(name),
                 raw=True,
-                drain=True,
             )
 
     # --- callbacks -------------------------------------------------------------------

@@ -41,7 +41,7 @@ from quad_bringup.outcome import End, Outcome, PhaseClock, ending_outcome
 from quad_bringup.processes import Child, ChildDiedError, RestartBudget, stop_together
 from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError, QuadError
-from quad_msgs_py.lifecycle import StopSignals, parse_node_timing
+from quad_msgs_py.lifecycle import START_GATE_ENV, StopSignals, parse_node_timing
 from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
 from quad_msgs_py.types import StatusEvent
 from quad_msgs_py.vehicle import find_config_dir, load_vehicle
@@ -237,8 +237,9 @@ Log = Callable[..., None]
 class _Run:
     """One ``quad run`` or ``quad serve``: its steps in order, and what they leave behind.
 
-    :meth:`execute` is the sequence: probe the domain, start the recorder, start the nodes,
-    wait for the graph, then fly (or serve); whatever happened, tear down; then analyse.
+    :meth:`execute` is the sequence: probe the domain, start the processes (the nodes wait
+    for the recorder), wait for the graph, then fly (or serve); whatever happened, tear
+    down; then analyse.
     Each step marks the :class:`PhaseClock`, so ``--json`` carries the wall time of each.
     """
 
@@ -268,6 +269,10 @@ class _Run:
         # a new one-shot process (`ros2 topic pub --once`) finds the graph fast and is not lost
         env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
         self.children = _children(opts, opts.mission, self.run_dir, self.bag_dir, env)
+        if self.bag_dir is not None:
+            gate = {START_GATE_ENV: str(self.bag_dir / "recorder_summary.json")}
+            for role in ("sim", "lqr", "planner"):
+                self.children[role].env = {**env, **gate}
         self.spawned_s: dict[str, float] = {}  # role -> epoch of its spawn
         self.result = RunResult(
             False,
@@ -287,6 +292,7 @@ class _Run:
         self.budget = RestartBudget(RESPAWN_LIMIT, RESPAWN_WINDOW_S)
         self.flight_started = math.nan
         self.stopping: set[str] = set()  # roles asked to stop: their exit is no death
+        self.sim_s_at_end_seen = math.nan
 
     # --- the sequence ------------------------------------------------------------------------
 
@@ -294,8 +300,7 @@ class _Run:
         outcome = Outcome(End.ERROR)
         try:
             self._probe_domain()
-            self._start_recorder()
-            self._start_nodes()
+            self._start_processes()
             self._await_graph()
             outcome = self._serve() if self.opts.serve else self._fly()
         except ChildDiedError as died:
@@ -333,24 +338,25 @@ class _Run:
                 "stop it, or start this one in another domain with --domain N"
             )
 
-    def _start_recorder(self) -> None:
-        """The recorder first, the others only once its subscriptions exist (it writes its
-        summary file then), so nothing early goes unrecorded."""
+    def _start_processes(self) -> None:
+        """Every process at once, so their imports overlap; the nodes join the graph only
+        once the recorder's subscriptions exist (it writes its summary file then: their start
+        gate, quad_msgs_py.node), so nothing early goes unrecorded."""
         self.clock.mark("setup_done")
         self.clock.span("setup", "start", "setup_done")
-        if "recorder" not in self.children or self.bag_dir is None:
-            return
-        self._spawn("recorder")
-        summary_file = self.bag_dir / "recorder_summary.json"
-        if not self._spin_until(summary_file.exists, READY_TIMEOUT_S):
-            raise _StopRunError(Outcome(End.NOT_READY, "recorder not ready"))
-        self.clock.mark("recorder_ready")
-        self.clock.span("recorder_wait", "setup_done", "recorder_ready")
-
-    def _start_nodes(self) -> None:
+        recording = "recorder" in self.children and self.bag_dir is not None
+        if recording:
+            self._spawn("recorder")
         for role in ("sim", "lqr", "planner"):
             self._spawn(role)
         self.clock.mark("nodes_spawned")
+        if recording:
+            assert self.bag_dir is not None
+            summary_file = self.bag_dir / "recorder_summary.json"
+            if not self._spin_until(summary_file.exists, READY_TIMEOUT_S):
+                raise _StopRunError(Outcome(End.NOT_READY, "recorder not ready"))
+            self.clock.mark("recorder_ready")
+            self.clock.span("recorder_wait", "setup_done", "recorder_ready")
         pids = ", ".join(f"{role} {child.pid}" for role, child in self.children.items())
         self.log(f"[quad] started: {pids}", flush=True)
         where = "private, localhost only" if self.discovery else "shared"
@@ -407,6 +413,8 @@ class _Run:
             wall = self.opts.wall_timeout_s
             ended.append(Outcome(End.WALL_TIMEOUT, f"wall timeout after {wall:.0f} s"))
         self.clock.mark("ended")
+        # how far the witness' stream was past the ending event when the event was seen
+        self.sim_s_at_end_seen = monitor.latest_sim_time_s() - ended[0].stamp_s
         if not self.opts.realtime:
             # lockstep: the sim steps only on the LQR's commands, so stopping the LQR now
             # stops the flight at the event instead of seconds of sim time later
@@ -491,6 +499,7 @@ class _Run:
             }
             if math.isfinite(result.end_stamp_s):
                 result.metrics["sim_s_after_end"] = self.last_sim_s - result.end_stamp_s
+                result.metrics["sim_s_at_end_seen"] = self.sim_s_at_end_seen
             if self.bag_dir is not None:
                 _metrics_from_bag(result, self.bag_dir)
             if result.success and not result.metrics["terminal_error_m"] <= spec.tolerance_m:
@@ -515,9 +524,11 @@ class _Run:
             timing = parse_node_timing(text)
             if timing is None:
                 continue
-            entered, ready = timing
+            entered, gate, ready = timing
             self.clock.record(f"{role}_imports", entered - spawned)
-            self.clock.record(f"{role}_build", ready - entered)
+            if role != "recorder":
+                self.clock.record(f"{role}_gate", gate - entered)  # waiting for the recorder
+            self.clock.record(f"{role}_build", ready - gate)
             self.clock.record(f"{role}_ready", ready - spawned)
             last_ready = max(last_ready, ready)
         graph_ready = self.started_epoch_s + self.clock.elapsed("graph_ready")

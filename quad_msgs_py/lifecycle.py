@@ -34,6 +34,10 @@ from types import FrameType
 from typing import Any
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: A file a node process waits for before it joins the graph (quad_msgs_py.node.run_node):
+#: the orchestrator starts every process at once, so their imports overlap, and the nodes
+#: join once the recorder's subscriptions exist, so nothing they publish goes unrecorded
+START_GATE_ENV = "QUAD_START_GATE"
 
 
 class StopSignals:
@@ -104,20 +108,23 @@ def stop_signals_blocked() -> Iterator[None]:
 NODE_TIMING_PREFIX = "quad-timing "
 
 
-def node_timing_line(entered_s: float, ready_s: float) -> str:
+def node_timing_line(entered_s: float, ready_s: float, gate_s: float | None = None) -> str:
     """A node's start-up timing for the orchestrator's phase breakdown: the epoch seconds at
-    which its ``main()`` was entered (interpreter started, modules imported) and at which the
-    node was built (every publisher and subscription created)."""
-    return NODE_TIMING_PREFIX + json.dumps({"entered": entered_s, "ready": ready_s})
+    which its ``main()`` was entered (interpreter started, modules imported), at which its
+    start gate opened (``gate``, = entered without one) and at which the node was built
+    (every publisher and subscription created)."""
+    gate = entered_s if gate_s is None else gate_s
+    return NODE_TIMING_PREFIX + json.dumps({"entered": entered_s, "gate": gate, "ready": ready_s})
 
 
-def parse_node_timing(log_text: str) -> tuple[float, float] | None:
-    """(entered, ready) epoch seconds from a node's log (the last timing line); None if none."""
+def parse_node_timing(log_text: str) -> tuple[float, float, float] | None:
+    """(entered, gate, ready) epoch seconds from a node's log (the last timing line)."""
     for line in reversed(log_text.splitlines()):
         if line.startswith(NODE_TIMING_PREFIX):
             try:
                 body = json.loads(line[len(NODE_TIMING_PREFIX) :])
-                return float(body["entered"]), float(body["ready"])
+                entered = float(body["entered"])
+                return entered, float(body.get("gate", entered)), float(body["ready"])
             except (ValueError, KeyError, TypeError):
                 return None
     return None

@@ -1,7 +1,8 @@
 """``run_node``: the one ``main()`` of every quad node process (see :mod:`quad_msgs_py.lifecycle`).
 
 1. SIGINT/SIGTERM set a flag (:class:`~quad_msgs_py.lifecycle.StopSignals`), installed
-   before anything else and unblocked then (the orchestrator spawns nodes with them blocked).
+   before anything else and unblocked then (the orchestrator spawns nodes with them blocked);
+   with ``QUAD_START_GATE`` set, the process waits for that file first.
 2. ``rclpy.init`` without rclpy's signal handlers: nothing shuts the context down behind
    the executor's back.
 3. The node is built (a :class:`~quad_msgs_py.errors.QuadError`, e.g. a bad parameter or
@@ -32,13 +33,20 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from quad_msgs_py.errors import QuadError
-from quad_msgs_py.lifecycle import StopSignals, ignore_stop_signals, node_timing_line
+from quad_msgs_py.lifecycle import (
+    START_GATE_ENV,
+    StopSignals,
+    ignore_stop_signals,
+    node_timing_line,
+)
 
 #: Longest wait of one spin step [s]: the bound on how long a signal waits to be seen
 #: when no callback is ready.
 SPIN_STEP_S = 0.05
 
 N = TypeVar("N", bound=Node)
+
+GATE_POLL_S = 0.01  # how often a gated node looks for its gate file [s]
 
 #: ``QUAD_EXECUTOR=single`` puts every node on rclpy's SingleThreadedExecutor (the fallback)
 EXECUTOR_ENV = "QUAD_EXECUTOR"
@@ -86,6 +94,10 @@ def run_node(
     if stop.requested:  # a signal was pending since the spawn
         ignore_stop_signals()
         return 0
+    gate = os.environ.get(START_GATE_ENV)
+    while gate and not stop.requested and not os.path.exists(gate):
+        stop.wait(GATE_POLL_S)  # imports done; the node is built once the gate opens
+    gate_s = time.time()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: N | None = None
     executor: Executor | None = None
@@ -99,7 +111,7 @@ def run_node(
             code = 2
         if node is not None:
             # for the orchestrator's phase breakdown (quad bench run)
-            print(node_timing_line(entered_s, time.time()), file=sys.stderr, flush=True)
+            print(node_timing_line(entered_s, time.time(), gate_s), file=sys.stderr, flush=True)
             executor = make_executor() if make_executor is not None else default_executor(node)
             executor.add_node(node)
             while not stop.requested:

@@ -61,7 +61,8 @@ def test_phase_clock_spans_marks_and_skips_missing_ones() -> None:
 
 
 def test_node_timing_line_round_trips_through_a_log() -> None:
-    log = "[INFO] starting\n" + node_timing_line(100.25, 101.5) + "\n[INFO] ready\n"
-    assert parse_node_timing(log) == (100.25, 101.5)
+    log = "[INFO] starting\n" + node_timing_line(100.25, 101.5, 100.75) + "\n[INFO] ready\n"
+    assert parse_node_timing(log) == (100.25, 100.75, 101.5)
+    assert parse_node_timing(node_timing_line(1.0, 2.0)) == (1.0, 1.0, 2.0)
     assert parse_node_timing("no timing here") is None
     assert parse_node_timing("quad-timing {broken") is None
