@@ -50,6 +50,7 @@ is the given start):
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -322,8 +323,21 @@ class TrajectoryNlp:
 
         nlp = {"x": x, "p": par, "f": objective, "g": g}
         self._ipopt = ca.nlpsol("planner", "ipopt", nlp, {"print_time": False, **ipopt_options})
-        self._f = ca.Function("f", [x, par], [objective, ca.gradient(objective, x)])
-        self._g = ca.Function("g", [x, par], [g, ca.jacobian(g, x)])
+        # SLSQP's functions are built on its first use (cached below): IPOPT never calls them,
+        # and the constraint Jacobian alone was 0.9 s of every structure built
+        self._slsqp_exprs = (x, par, objective, g)
+
+    @functools.cached_property
+    def _f(self) -> ca.Function:
+        """Objective and its gradient (SLSQP), built once on first use."""
+        x, par, objective, _ = self._slsqp_exprs
+        return ca.Function("f", [x, par], [objective, ca.gradient(objective, x)])
+
+    @functools.cached_property
+    def _g(self) -> ca.Function:
+        """Constraints and their Jacobian (SLSQP), built once on first use."""
+        x, par, _, g = self._slsqp_exprs
+        return ca.Function("g", [x, par], [g, ca.jacobian(g, x)])
 
     # -- bounds and parameters ------------------------------------------------------------
 
