@@ -13,7 +13,7 @@ import pytest
 
 from quad_analysis.metrics import clearance_m, flight_metrics, tracking_errors_m
 from quad_bringup.domain import acquire_domain, graph_env
-from quad_bringup.processes import Child, ChildDiedError
+from quad_bringup.processes import Child, ChildDiedError, stop_together
 from quad_msgs_py import Shaft, Sphere, load_catalog, parse_mission
 from quad_msgs_py.types import ReferenceTrajectory
 
@@ -110,3 +110,43 @@ def test_child_stop_escalates_from_sigint_to_sigterm(tmp_path: Path) -> None:
             raise AssertionError("a dead child was reported alive")
     finally:
         sys.path.remove(str(tmp_path))
+
+
+@pytest.mark.ros
+def test_children_stopped_together_take_the_slowest_stop_not_the_sum(tmp_path: Path) -> None:
+    # two children that need SIGTERM (they ignore SIGINT): one after the other that is twice
+    # the SIGINT stage (5 s each); together, once
+    script = tmp_path / "stubborn2.py"
+    script.write_text(
+        textwrap.dedent(
+            """
+            import signal, time
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+            print("up", flush=True)
+            time.sleep(60)
+            """
+        )
+    )
+    env = {"PYTHONPATH": str(tmp_path)}
+    kids = [Child(n, "stubborn2", [], tmp_path / f"{n}.log", env=env) for n in ("a", "b")]
+    for kid in kids:
+        kid.start()
+    for kid in kids:
+        for _ in range(200):
+            if "up" in kid.log_tail():
+                break
+            time.sleep(0.05)
+    assert all(k.cpu_seconds() is not None for k in kids)
+    spins: list[int] = []
+    t0 = time.monotonic()
+
+    def idle() -> None:
+        spins.append(1)
+        time.sleep(0.02)
+
+    codes = stop_together(kids, idle)
+    elapsed = time.monotonic() - t0
+    assert codes == {"a": -signal.SIGTERM, "b": -signal.SIGTERM}
+    assert 5.0 <= elapsed < 9.0 and spins  # one SIGINT stage, not two; idle was called
+    assert all(k.cpu_seconds() is None for k in kids)

@@ -113,3 +113,23 @@ def test_profile_errors_name_the_problem(tmp_path: Path) -> None:
         load_profile("x", bad)
     with pytest.raises(ProfileError, match="rate_hz"):
         design_gains(load_profile("tuned"), rate_hz=0.0)
+
+
+def test_cached_riccati_solutions_equal_python_controls_bit_for_bit(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from quad_lqr.gains import _riccati
+    from quad_lqr.model import discretise
+
+    monkeypatch.setenv("QUAD_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("QUAD_CACHE", raising=False)
+    profile = load_profile("tuned")
+    a, b = hover_model(9.81)
+    ad, bd = discretise(a, b, 0.1)
+    k_ref, p_ref, _ = control.dlqr(ad, bd, profile.Q, profile.R)
+    for _ in range(2):  # a miss, then a hit
+        k, p, _ = _riccati("dlqr", ad, bd, profile.Q, profile.R)
+        assert k.tobytes() == np.asarray(k_ref, dtype=float).tobytes()
+        assert p.tobytes() == np.asarray(p_ref, dtype=float).tobytes()
+    assert len(list(tmp_path.glob("riccati-dlqr-*.npz"))) == 1
+    assert design_gains(profile).K_d.tobytes() == design_gains(profile).K_d.tobytes()
