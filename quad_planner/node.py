@@ -44,8 +44,9 @@ from quad_planner.config import load_node_defaults, load_planner_config
 from quad_planner.planner import FlatPlan, Planner, PlanResult, StartFlat, predict_start
 
 STATE_WAIT_S = 10.0
-#: a drained state stream stops this far ahead of the node's clock [s] (admission: 1 s)
-DRAIN_AHEAD_S = 0.5
+#: a drained state stream stops this far ahead of the node's clock [s]: within the lead a
+#: genuine state has over /clock in lockstep (about a tick; admission refuses 1 s)
+DRAIN_AHEAD_S = 0.2
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
 WORKER_JOIN_S = 3.0
 NODE_DEFAULTS: dict[str, Any] = {
@@ -115,8 +116,8 @@ class PlannerNode(GuardedNode):
         # two parameters: rclpy passes the message info too (rclpy's stubs say one)
         on_mission: Callable[..., None] = self._on_mission
         self.create_subscription(String, topics.MISSION, on_mission, convert.QOS_EVENTS)
-        # drained (quad_msgs_py.shell), but never further ahead of /clock than half the
-        # admission's slack: the clock is taken in the executor's rounds in between
+        # drained (quad_msgs_py.shell), but never further ahead of /clock than DRAIN_AHEAD_S:
+        # the clock is taken in the executor's rounds in between
         self.create_subscription(
             Odometry,
             topics.STATE,
