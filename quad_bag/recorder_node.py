@@ -167,6 +167,8 @@ class RecorderNode(GuardedNode):
         self._stamped: dict[str, bool] = {}
         self._offers: dict[str, dict[str, quad_bag.OfferedQos]] = {}
         self._subs: dict[str, Any] = {}
+        self._last_matched: dict[str, int] = {}
+        self._announced = False
         self._clock_ns = 0
         self._clock_seen = False
         self._last_log_ns = 0
@@ -190,6 +192,7 @@ class RecorderNode(GuardedNode):
         self.create_timer(cfg.discovery_period_s, self._discover, clock=wall)
         self.create_timer(cfg.summary_period_s, self._write_summary, clock=wall)
         self._write_summary()
+        self._announced = True
         self.get_logger().info(
             f"recording {sorted(self._subs)} (regex {cfg.topics_regex!r}) to {self.bag_dir}; "
             f"log time = {log_time}"
@@ -249,6 +252,13 @@ class RecorderNode(GuardedNode):
             self._subscribe(name, types[0], *qos_policies(reliability, durability))
         for name in list(self._offers):
             self._refresh_offers(name)
+        # A new match is news for whoever waits on the summary (the orchestrator starts the
+        # flight once every publisher is matched): say it now, not at the next period.
+        matched = self._matched_publishers()
+        if matched != self._last_matched:
+            self._last_matched = matched
+            if self._announced:  # the first summary is written once construction is done
+                self._write_summary()
 
     def _refresh_offers(self, name: str) -> list[quad_bag.OfferedQos]:
         known = self._offers.setdefault(name, {})
@@ -356,12 +366,11 @@ class RecorderNode(GuardedNode):
             wall_start_s=self._wall_start_s,
             wall_end_s=self._wall_end_s or time.time(),
             write_errors=self._write_errors,
-            matched_publishers={
-                name: sub.get_publisher_count()
-                for name, sub in self._subs.items()
-                if sub is not None
-            },
+            matched_publishers=self._matched_publishers(),
         )
+
+    def _matched_publishers(self) -> dict[str, int]:
+        return {name: sub.get_publisher_count() for name, sub in self._subs.items() if sub}
 
     def _write_summary(self) -> None:
         quad_bag.write_text_atomic(self.bag_dir / quad_bag.SUMMARY_FILE, self.summary().to_json())

@@ -287,6 +287,12 @@ class _Run:
         # SIGINT/SIGTERM only set a flag; the steps end on it and the children are stopped in
         # order (quad_msgs_py.lifecycle says why not rclpy's handlers)
         self.stop = StopSignals().install()
+        # The witness joins the graph as its nodes do (same discovery range, same Fast DDS
+        # profile: announcements every 0.25 s): with the defaults it saw the nodes' endpoints
+        # 1-2 s after they existed (measured), and the flight waited for that.
+        for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
+            if key in env:
+                os.environ[key] = env[key]
         self.session = MonitorSession(self.domain_id)
         self.monitor = self.session.node
         self.budget = RestartBudget(RESPAWN_LIMIT, RESPAWN_WINDOW_S)
@@ -369,6 +375,8 @@ class _Run:
         if not self._spin_until(lambda: not monitor.missing(names, exps), READY_TIMEOUT_S):
             missing = ", ".join(monitor.missing(names, exps))
             raise _StopRunError(Outcome(End.NOT_READY, "graph not ready: " + missing))
+        self.clock.mark("endpoints")
+        self.clock.span("endpoints_in_graph", "nodes_spawned", "endpoints")
         # Every endpoint is in the graph, but the graph does not show DDS endpoint matching,
         # which can lag it: wait until the recorder's subscriptions have matched every
         # publisher the graph lists, so that nothing (the first status event) goes unrecorded.
@@ -378,6 +386,8 @@ class _Run:
         ):
             unmatched = _unmatched_by_recorder(monitor, bag_dir)
             self.log(f"[quad] warning: recorder unmatched: {unmatched}")
+        self.clock.mark("recorder_matched")
+        self.clock.span("recorder_matching", "endpoints", "recorder_matched")
         self._spin_until(lambda: False, GRAPH_SETTLE_S)
         self.clock.mark("graph_ready")
         self.clock.span("graph_ready", "start", "graph_ready")
