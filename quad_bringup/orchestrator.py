@@ -29,6 +29,7 @@ import yaml
 
 from quad_analysis.metrics import flight_metrics
 from quad_bag import read_recorder_summary, recover_bag
+from quad_bag.relay import DEFAULT_ADDRESS as DEFAULT_FOXGLOVE
 from quad_bringup.domain import (
     DomainLock,
     acquire_domain,
@@ -38,6 +39,7 @@ from quad_bringup.domain import (
     try_lock_domain,
 )
 from quad_bringup.outcome import End, Outcome, PhaseClock, ending_outcome
+from quad_bringup.parameters import DISTURBANCES, node_parameters
 from quad_bringup.processes import Child, ChildDiedError, RestartBudget, stop_together
 from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError, QuadError
@@ -68,18 +70,18 @@ NODES = {  # role -> (module, node name forced by remapping)
     "sim": ("quad_sim.node", "quad_sim"),
     "lqr": ("quad_lqr.node", "quad_lqr"),
     "planner": ("quad_planner.node", "quad_planner"),
+    "foxglove": ("quad_bringup.foxglove_node", "quad_foxglove"),
 }
-STOP_ORDER = ("planner", "lqr", "sim", "recorder")
+STOP_ORDER = ("foxglove", "planner", "lqr", "sim", "recorder")
 #: quad serve restarts these when they die (like launch's respawn): the latched trajectory
 #: and the sim's hold make an LQR restart mid-flight safe; a new planner takes new missions
 #: (the one in flight goes on, without its reached/failed verdict). Not the recorder (a new
 #: one could not continue the bag) nor the sim (a new one is a new world at t = 0: sim time
 #: would run backwards for every other node and in the bag): their death ends the serve.
-RESPAWNED = ("lqr", "planner")
+RESPAWNED = ("lqr", "planner", "foxglove")  # a viewer's bridge crashing ends no flight
 #: restarts of one child within a window before quad serve gives up and stops
 RESPAWN_LIMIT = 3
 RESPAWN_WINDOW_S = 60.0
-DISTURBANCES = ("all", "wind", "noise", "none")
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,8 @@ class RunOptions:
     state_rate_hz: float = 50.0
     #: ROS domain: None = private for a run, the caller's ROS_DOMAIN_ID (0 if unset) for serve
     domain: int | None = None
+    #: HOST:PORT of a live Foxglove bridge (quad_bringup.foxglove_node), None = none
+    foxglove: str | None = None
 
 
 @dataclass
@@ -153,29 +157,20 @@ def _params_file(path: Path, params: dict[str, Any]) -> Path:
 def _children(
     opts: RunOptions, mission_text: str, run_dir: Path, bag_dir: Path | None, env: dict[str, str]
 ) -> dict[str, Child]:
-    clock_mode = "realtime" if opts.realtime or opts.serve else "lockstep"
-    params: dict[str, dict[str, Any]] = {
-        "sim": {
-            "clock_mode": clock_mode,
-            "rate_factor": opts.rate_factor,
-            "seed": opts.seed,
-            "mission": "" if opts.serve else mission_text,
-            "wind_drift": opts.disturbances in ("all", "wind"),
-            "gusts": opts.disturbances in ("all", "wind"),
-            "voltage_noise": opts.disturbances in ("all", "noise"),
-            "state_rate_hz": opts.state_rate_hz,
-        },
-        "lqr": {"use_sim_time": True, "profile": opts.profile},
-        # realtime: the vehicle flies on while the planner solves, so a plan starts later
-        "planner": {
-            "use_sim_time": True,
-            "start_delay_s": 1.5 if clock_mode == "realtime" else 0.1,
-            # its NLP structure is built while the graph starts (quad_planner.node)
-            "prepare_mission": "" if opts.serve else mission_text,
-        },
-    }
-    if bag_dir is not None:
-        params["recorder"] = {"use_sim_time": True, "bag_dir": str(bag_dir)}
+    params = node_parameters(
+        profile=opts.profile,
+        seed=opts.seed,
+        disturbances=opts.disturbances,
+        state_rate_hz=opts.state_rate_hz,
+        clock_mode="realtime" if opts.realtime or opts.serve else "lockstep",
+        rate_factor=opts.rate_factor,
+        mission_text="" if opts.serve else mission_text,
+        bag_dir=bag_dir,
+    )
+    if not opts.serve:  # its NLP structure is built while the graph starts (quad_planner.node)
+        params["planner"]["prepare_mission"] = mission_text
+    if opts.foxglove is not None:
+        params["foxglove"] = {"address": opts.foxglove}
     out: dict[str, Child] = {}
     for role, values in params.items():
         module, node_name = NODES[role]
@@ -271,8 +266,9 @@ class _Run:
         self.children = _children(opts, opts.mission, self.run_dir, self.bag_dir, env)
         if self.bag_dir is not None:
             gate = {START_GATE_ENV: str(self.bag_dir / "recorder_summary.json")}
-            for role in ("sim", "lqr", "planner"):
-                self.children[role].env = {**env, **gate}
+            for role, child in self.children.items():
+                if role != "recorder":
+                    child.env = {**env, **gate}
         self.spawned_s: dict[str, float] = {}  # role -> epoch of its spawn
         self.result = RunResult(
             False,
@@ -353,8 +349,9 @@ class _Run:
         recording = "recorder" in self.children and self.bag_dir is not None
         if recording:
             self._spawn("recorder")
-        for role in ("sim", "lqr", "planner"):
-            self._spawn(role)
+        for role in ("sim", "lqr", "planner", "foxglove"):
+            if role in self.children:
+                self._spawn(role)
         self.clock.mark("nodes_spawned")
         if recording:
             assert self.bag_dir is not None
@@ -726,8 +723,29 @@ def _parser(serve: bool) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--rate-factor", type=float, default=1.0, help="realtime pacing factor")
+    p.add_argument(
+        "--foxglove",
+        nargs="?",
+        const=DEFAULT_FOXGLOVE,
+        default=None,
+        metavar="HOST:PORT",
+        help=f"serve a live Foxglove view (WebSocket) on HOST:PORT (default {DEFAULT_FOXGLOVE}, "
+        "this machine only; name another address to expose it)",
+    )
     p.add_argument("--bag", type=Path, default=None, help="bag directory to write")
     return p
+
+
+def _foxglove_address(text: str | None) -> str | None:
+    """``--foxglove`` checked before any process starts (a bad address fails fast)."""
+    if text is None:
+        return None
+    from quad_bag.relay import parse_address
+
+    try:
+        return str(parse_address(text))
+    except QuadError as exc:
+        raise SystemExit(f"quad: {exc}") from exc
 
 
 def main_run(argv: Sequence[str]) -> int:
@@ -747,6 +765,7 @@ def main_run(argv: Sequence[str]) -> int:
         disturbances=args.disturbances,
         state_rate_hz=args.state_rate,
         domain=args.domain,
+        foxglove=_foxglove_address(args.foxglove),
     )
     try:
         result = execute(opts, log=(lambda *_, **__: None) if args.json else print)
@@ -776,6 +795,7 @@ def main_serve(argv: Sequence[str]) -> int:
         wall_timeout_s=math.inf,
         state_rate_hz=args.state_rate,
         domain=args.domain,
+        foxglove=_foxglove_address(args.foxglove),
     )
     try:
         result = execute(opts)
