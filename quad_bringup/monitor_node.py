@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
@@ -24,7 +25,6 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_msgs_py import convert, topics
 from quad_msgs_py.admit import admit_trajectory_bytes
-from quad_msgs_py.node import default_executor
 from quad_msgs_py.shell import GuardedNode, message_class
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 
@@ -143,6 +143,11 @@ class MonitorNode(GuardedNode):
                 out.append(full)
         return sorted(out)
 
+    def restart_counts(self) -> None:
+        """Count from now on (the graph is ready: every subscription has matched)."""
+        with self._lock:
+            self.counts.clear()
+
     def mission_subscribers(self) -> int:
         return self._mission_pub.get_subscription_count()
 
@@ -175,7 +180,10 @@ class MonitorSession:
             signal_handler_options=SignalHandlerOptions.NO,
         )
         self.node = MonitorNode(context=self._context)
-        self._executor = default_executor(self.node)  # the nodes' executor (run_node)
+        # The wait-set executor: on rclpy's EventsExecutor this witness missed the planner's
+        # 'reached' in 2 runs of about 20 (its status counter, a second subscription to the
+        # same topic, saw it), so the run timed out
+        self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
 
     def spin_once(self, timeout_s: float) -> None:

@@ -386,6 +386,10 @@ class _Run:
         self.clock.mark("recorder_matched")
         self.clock.span("recorder_matching", "endpoints", "recorder_matched")
         self._spin_until(lambda: False, GRAPH_SETTLE_S)
+        # What a node published before a subscriber matched it (the paused sim's state(0)
+        # and /clock(0), the LQR's first command) reached whoever matched first: the witness
+        # compares with the recorder what was published once both had matched every writer.
+        monitor.restart_counts()
         self.clock.mark("graph_ready")
         self.clock.span("graph_ready", "start", "graph_ready")
         self.log("[quad] graph ready: " + ", ".join(names), flush=True)
@@ -630,8 +634,9 @@ def _unmatched_by_recorder(monitor: MonitorNode, bag_dir: Path) -> dict[str, tup
 def _compare_counts(seen: dict[str, int], bag_dir: Path | None) -> dict[str, dict[str, int | None]]:
     """Per topic: messages the monitor saw, messages the recorder wrote, and DDS sequence gaps.
 
-    The monitor is an independent subscriber started before every node, so ``seen`` is what
-    was published; ``seq_gaps`` > 0 would mean the recorder missed publications.
+    The monitor is an independent subscriber started before every node; ``seen`` counts from
+    the moment the graph was ready (every writer matched by the recorder), so it is what was
+    published from then on; ``seq_gaps`` > 0 would mean the recorder missed publications.
     """
     summary = read_recorder_summary(bag_dir) if bag_dir is not None else None
     recorded = summary.topics if summary is not None else {}

@@ -69,11 +69,12 @@ from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent
 #: Commands, state and clock: reliable and volatile (every tick matters in lockstep, so
 #: reliable rather than best effort). Reliable KEEP_LAST still drops a sample once the
 #: writer's history overwrites it before a slow reader acknowledged it, and a lockstep flight
-#: publishes in bursts as fast as the graph allows: 200 samples (2 s of states at 100 Hz) of
-#: history let a recorder or witness fall behind for a while without losing anything.
+#: publishes in bursts as fast as the graph allows: 5000 samples (100 s of states at 50 Hz)
+#: of history let a recorder or witness fall behind for a while without losing anything. 200
+#: was enough at 5x real time; at 20x (issue 13) a loaded recorder lost 82 of 2101 states.
 QOS_STREAM = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=200,
+    depth=5000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )

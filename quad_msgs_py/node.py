@@ -9,7 +9,8 @@
    config file, is printed and exits 2), then spun in steps of at most ``SPIN_STEP_S`` until
    the flag is set: a signal is seen between two callbacks, within one step. The executor is
    :func:`default_executor`'s: rclpy's ``EventsExecutor`` where it works.
-4. In order: ``on_stop(node, reason)``, executor shutdown, ``destroy_node``, context shutdown;
+4. In order: ``on_stop(node, reason)``, its publications acknowledged (at most
+   ``FLUSH_TIMEOUT_S``), executor shutdown, ``destroy_node``, context shutdown;
    exit 0 (without finalising the interpreter if a daemon thread is still in native code).
    An exception out of a callback (a bug; the nodes guard their callbacks) is logged with its
    traceback, the node is torn down the same way, and the exit code is 1.
@@ -27,6 +28,7 @@ from collections.abc import Callable
 from typing import TypeVar
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -47,6 +49,8 @@ SPIN_STEP_S = 0.05
 N = TypeVar("N", bound=Node)
 
 GATE_POLL_S = 0.01  # how often a gated node looks for its gate file [s]
+#: at a stop, how long a node waits for its publications to be acknowledged [s]
+FLUSH_TIMEOUT_S = 1.0
 
 #: ``QUAD_EXECUTOR=single`` puts every node on rclpy's SingleThreadedExecutor (the fallback)
 EXECUTOR_ENV = "QUAD_EXECUTOR"
@@ -60,6 +64,22 @@ def _takes_message_info(callback: Callable[..., object]) -> bool:
         return False
     except TypeError:
         return True
+
+
+def flush_publications(node: Node, timeout_s: float) -> None:
+    """Wait (at most ``timeout_s`` in all) until every matched subscriber has acknowledged
+    each of ``node``'s reliable publications. A publisher destroyed with samples still
+    unacknowledged loses them for a subscriber that lags (the recorder, behind a lockstep
+    burst): the LQR stopped at the run-ending event took its last 2 commands with it."""
+    deadline = time.monotonic() + timeout_s
+    for pub in list(node.publishers):
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return
+        try:
+            pub.wait_for_all_acked(Duration(seconds=left))
+        except Exception:  # a context already gone: nothing more can be delivered
+            return
 
 
 def default_executor(node: Node) -> Executor:
@@ -124,6 +144,8 @@ def run_node(
     finally:
         if node is not None and on_stop is not None:
             on_stop(node, stop.reason or "shutdown")
+        if node is not None:
+            flush_publications(node, FLUSH_TIMEOUT_S)
         if executor is not None:
             executor.shutdown()
         if node is not None:

@@ -22,7 +22,6 @@ the measured state itself). These decisions, and the reached check, are
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -30,6 +29,7 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
@@ -47,9 +47,13 @@ from quad_planner.planner import FlatPlan, Planner, PlanResult
 from quad_planner.protocol import Outcome, choose_start, judge_arrival
 
 STATE_WAIT_S = 10.0
-#: a drained state stream stops this far ahead of the node's clock [s]: within the lead a
-#: genuine state has over /clock in lockstep (about a tick; admission refuses 1 s)
-DRAIN_AHEAD_S = 0.2
+#: the contract's state QoS with room for a whole flight's states (50 Hz x 200 s)
+STATE_QOS = QoSProfile(
+    history=convert.QOS_STREAM.history,
+    depth=10_000,
+    reliability=convert.QOS_STREAM.reliability,
+    durability=convert.QOS_STREAM.durability,
+)
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
 WORKER_JOIN_S = 3.0
 NODE_DEFAULTS: dict[str, Any] = {
@@ -112,15 +116,18 @@ class PlannerNode(GuardedNode):
         # two parameters: rclpy passes the message info too (rclpy's stubs say one)
         on_mission: Callable[..., None] = self._on_mission
         self.create_subscription(String, topics.MISSION, on_mission, convert.QOS_EVENTS)
-        # drained (quad_msgs_py.shell), but never further ahead of /clock than DRAIN_AHEAD_S:
-        # the clock is taken in the executor's rounds in between
+        # A deep queue: behind a fast lockstep flight this wait-set executor lags the stream,
+        # and a KEEP_LAST 200 queue then drops states, so 'reached' came at whichever state
+        # survived (25.56 s instead of 25.1 s: a run no longer equal to its in-process twin)
+        # Drained (quad_msgs_py.shell): the planner takes its state backlog itself, with its
+        # clock brought up to the newest /clock before each state (_clock_caught_up)
         self.create_subscription(
             Odometry,
             topics.STATE,
             self._on_state,
-            convert.QOS_STREAM,
+            STATE_QOS,
             drain=True,
-            drain_while=self._behind_clock,
+            drain_while=self._clock_caught_up,
         )
         self._worker = threading.Thread(target=self._work, name="planner", daemon=True)
         self._worker.start()
@@ -178,11 +185,22 @@ class PlannerNode(GuardedNode):
             self._preempt.set()
             self._wake.notify()
 
-    def _behind_clock(self) -> bool:
-        """The newest state is at most ``DRAIN_AHEAD_S`` ahead of the node's clock."""
-        with self._lock:
-            newest = self._state.stamp_s if self._state is not None else -math.inf
-        return newest <= self.get_clock().now().nanoseconds * 1e-9 + DRAIN_AHEAD_S
+    def _clock_caught_up(self) -> bool:
+        """Before each state taken from the backlog, the node's clock from the newest /clock
+        waiting (rclpy's time source takes it only in the executor's own rounds): a state
+        drained ahead of an untaken /clock would be refused as more than 1 s in the future
+        (seen: a 'reached' missed on the obstacle)."""
+        source = self._time_source
+        sub = getattr(source, "_clock_sub", None)
+        if sub is not None:
+            try:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, False)
+                if got is not None:
+                    source.clock_callback(got[0])
+            except Exception as exc:  # a hostile /clock: reported as rclpy's round would
+                self.guard.handle(topics.CLOCK, exc)
+        return True
 
     def _on_state(self, msg: Odometry) -> None:
         state = convert.state_from_msg(msg)

@@ -151,8 +151,8 @@ def _distinct_messages(bag: Path) -> dict[str, list[Any]]:
 
     out: dict[str, list[Any]] = {}
     for topic, data in raw_messages(bag):
-        if topic == topics.STATUS:
-            continue
+        if topic == topics.STATUS or topic not in topics.TOPIC_TYPES:
+            continue  # /tf is derived by the recorder from the states (quad_bag.tf)
         msg = deserialize_message(data, message_class(topics.TOPIC_TYPES[topic]))
         seq = out.setdefault(topic, [])
         if not seq or seq[-1] != msg:
