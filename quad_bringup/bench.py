@@ -18,6 +18,7 @@ BENCHES = {
     "plan": ("quad_planner.bench", "Table 1 side by side: every basis x mission x backend"),
     "run": ("quad_bringup.bench_run", "wall time and flight real-time factor of quad run well"),
     "campaign": ("quad_campaign.bench", "quad campaign runs/s with 1 and 2 Dask workers"),
+    "record": ("quad_bringup.bench_record", "messages/s the recorder takes without loss"),
     "inprocess": ("quad_bringup.bench_inprocess", "a mission through the in-process test graph"),
     "foxglove": (
         "quad_bringup.bench_foxglove",

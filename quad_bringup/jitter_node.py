@@ -22,6 +22,7 @@ from sensor_msgs.msg import JointState
 
 from quad_lqr.node import LqrNode
 from quad_msgs_py import convert, topics
+from quad_msgs_py.node import default_executor as executor_for
 from quad_msgs_py.types import VehicleState
 
 __all__ = ["measure_tick_jitter"]
@@ -64,7 +65,7 @@ def measure_tick_jitter(profile_name: str, rate_hz: float, duration_s: float) ->
         peer_exec.add_node(peer)
         thread = threading.Thread(target=peer_exec.spin, daemon=True)
         thread.start()
-        lqr_exec = SingleThreadedExecutor(context=context)
+        lqr_exec = executor_for(node)  # the one run_node gives the node in quad serve
         lqr_exec.add_node(node)
         end = time.monotonic() + duration_s
         while time.monotonic() < end:

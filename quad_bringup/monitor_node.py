@@ -152,6 +152,11 @@ class MonitorNode(GuardedNode):
                 out.append(full)
         return sorted(out)
 
+    def restart_counts(self) -> None:
+        """Count from now on (the graph is ready: every subscription has matched)."""
+        with self._lock:
+            self.counts.clear()
+
     def mission_subscribers(self) -> int:
         return self._mission_pub.get_subscription_count()
 
@@ -184,6 +189,9 @@ class MonitorSession:
             signal_handler_options=SignalHandlerOptions.NO,
         )
         self.node = MonitorNode(context=self._context)
+        # The wait-set executor: on rclpy's EventsExecutor this witness missed the planner's
+        # 'reached' in 2 runs of about 20 (its status counter, a second subscription to the
+        # same topic, saw it), so the run timed out
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
 

@@ -29,6 +29,7 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
@@ -55,6 +56,13 @@ __all__ = [
 
 
 STATE_WAIT_S = 10.0
+#: the contract's state QoS with room for a whole flight's states (50 Hz x 200 s)
+STATE_QOS = QoSProfile(
+    history=convert.QOS_STREAM.history,
+    depth=10_000,
+    reliability=convert.QOS_STREAM.reliability,
+    durability=convert.QOS_STREAM.durability,
+)
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
 WORKER_JOIN_S = 3.0
 NODE_DEFAULTS: dict[str, Any] = {
@@ -66,6 +74,10 @@ NODE_DEFAULTS: dict[str, Any] = {
     "path_dt_s": 0.05,
     "vehicle_file": "",
     "planner_config": "",
+    # a mission (YAML) to plan once at start-up from hover at the origin, result discarded:
+    # the NLP structure of its shape is built (seconds of CasADi) while the rest of the graph
+    # starts, instead of after the real request ("" = none; quad run passes its mission)
+    "prepare_mission": "",
 }
 
 
@@ -84,6 +96,7 @@ class PlannerNode(GuardedNode):
         self.reached_speed_mps = float(params["reached_speed_mps"])
         self.not_reached_after_s = float(params["not_reached_after_s"])
         self.path_dt_s = float(params["path_dt_s"])
+        self.prepare_mission = str(params["prepare_mission"])
         self.vehicle = load_vehicle(params["vehicle_file"] or None)
         self.catalog = load_catalog()
         self.planner = Planner(self.vehicle, load_planner_config(params["planner_config"] or None))
@@ -112,7 +125,19 @@ class PlannerNode(GuardedNode):
         # two parameters: rclpy passes the message info too (rclpy's stubs say one)
         on_mission: Callable[..., None] = self._on_mission
         self.create_subscription(String, topics.MISSION, on_mission, convert.QOS_EVENTS)
-        self.create_subscription(Odometry, topics.STATE, self._on_state, convert.QOS_STREAM)
+        # A deep queue: behind a fast lockstep flight this wait-set executor lags the stream,
+        # and a KEEP_LAST 200 queue then drops states, so 'reached' came at whichever state
+        # survived (25.56 s instead of 25.1 s: a run no longer equal to its in-process twin)
+        # Drained (quad_msgs_py.shell): the planner takes its state backlog itself, with its
+        # clock brought up to the newest /clock before each state (_clock_caught_up)
+        self.create_subscription(
+            Odometry,
+            topics.STATE,
+            self._on_state,
+            STATE_QOS,
+            drain=True,
+            drain_while=self._clock_caught_up,
+        )
         self._worker = threading.Thread(target=self._work, name="planner", daemon=True)
         self._worker.start()
         self.get_logger().info(
@@ -169,6 +194,23 @@ class PlannerNode(GuardedNode):
             self._preempt.set()
             self._wake.notify()
 
+    def _clock_caught_up(self) -> bool:
+        """Before each state taken from the backlog, the node's clock from the newest /clock
+        waiting (rclpy's time source takes it only in the executor's own rounds): a state
+        drained ahead of an untaken /clock would be refused as more than 1 s in the future
+        (seen: a 'reached' missed on the obstacle)."""
+        source = self._time_source
+        sub = getattr(source, "_clock_sub", None)
+        if sub is not None:
+            try:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, False)
+                if got is not None:
+                    source.clock_callback(got[0])
+            except Exception as exc:  # a hostile /clock: reported as rclpy's round would
+                self.guard.handle(topics.CLOCK, exc)
+        return True
+
     def _on_state(self, msg: Odometry) -> None:
         state = convert.state_from_msg(msg)
         if not state.is_finite():
@@ -220,7 +262,25 @@ class PlannerNode(GuardedNode):
             )
 
     # --- planning worker ------------------------------------------------------------------
+    def _prepare(self) -> None:
+        """Plan ``prepare_mission`` once from hover at the origin and discard the plan: what
+        stays is the planner's NLP structure cache, so the real request only solves."""
+        try:
+            spec = parse_mission(
+                self.prepare_mission, self.catalog, clearance_m=self.vehicle.collision_radius_m
+            )
+            wall0 = time.perf_counter()
+            self.planner.plan(spec, VehicleState.hover(), 0.0, self.backend)
+            self.get_logger().info(
+                f"prepared {spec.name!r}: NLP structure built in "
+                f"{time.perf_counter() - wall0:.2f} s"
+            )
+        except (MissionError, QuadError) as exc:
+            self.get_logger().warning(f"prepare_mission not prepared: {exc}")
+
     def _work(self) -> None:
+        if self.prepare_mission.strip():
+            self._prepare()
         while True:
             with self._wake:
                 while self._queued is None and not self._stop:
