@@ -118,6 +118,15 @@ def along_wind_rotation(drift_w_mps: FloatArray) -> FloatArray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+#: Airspeeds no flight reaches [m/s]: a diverged (tumbling, overflowing) state is taken at this
+#: speed, where the gusts decorrelate within one step, instead of a correlation time of 0
+#: that the filter cannot take (it raised and stopped the sim: seen in campaigns of the paper
+#: gains under per-motor noise).
+MAX_AIRSPEED_MPS = 1e4
+
+
 def correlation_time_s(length_m: float, airspeed_mps: float, min_airspeed_mps: float) -> float:
-    """Dryden ``T = L / max(airspeed, V_min)`` (see the module docstring)."""
-    return length_m / max(airspeed_mps, min_airspeed_mps)
+    """Dryden ``T = L / max(airspeed, V_min)`` (see the module docstring), the airspeed capped
+    at :data:`MAX_AIRSPEED_MPS` (a non-finite one taken as that)."""
+    speed = min(airspeed_mps, MAX_AIRSPEED_MPS) if math.isfinite(airspeed_mps) else MAX_AIRSPEED_MPS
+    return length_m / max(speed, min_airspeed_mps)

@@ -91,7 +91,8 @@ def test_paper_weights_cannot_reject_the_voltage_noise(name: str) -> None:
     lost = f.stamps_s[np.argmax(tilt > 45.0)] if np.any(tilt > 45.0) else math.inf
     print(f"{name} paper with voltage noise: tilt > 45 deg at t = {lost:.1f} s")
     assert lost < traj.end_stamp_s
-    assert f.terminal_error_m > 1.0
+    # lost: over a metre off, or tumbled until its state overflowed (NaN)
+    assert not f.terminal_error_m <= 1.0
 
 
 @pytest.mark.parametrize("name", ["vertical", "obstacle"])

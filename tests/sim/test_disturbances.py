@@ -188,3 +188,16 @@ def test_disturbance_switches(
     assert np.linalg.norm(no_drift.wind_w_mps) > 0.0
     none = Simulation(vehicle, config.without_disturbances(), well, initial=start)
     np.testing.assert_array_equal(none.wind_w_mps, np.zeros(3))
+
+
+def test_a_diverged_state_does_not_stop_the_gust_filter() -> None:
+    """A tumbling vehicle's airspeed overflows; the gusts then decorrelate within a step
+    instead of the filter raising (which stopped the sim and lost the run)."""
+    import math
+
+    from quad_sim.wind import MAX_AIRSPEED_MPS, correlation_time_s
+
+    for airspeed in (math.inf, math.nan, 1e300):
+        t_corr = correlation_time_s(2.0, airspeed, 1.0)
+        assert t_corr == 2.0 / MAX_AIRSPEED_MPS
+    assert correlation_time_s(2.0, 0.1, 1.0) == 2.0
