@@ -40,6 +40,26 @@ from quad_msgs_py.mission import (
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 from quad_msgs_py.vehicle import VehicleParams, load_vehicle
 
+__all__ = [
+    "INPUT_NAMES",
+    "RUN_ENDING_EVENTS",
+    "RunData",
+    "RunMetrics",
+    "Series",
+    "analyse",
+    "command_from_decoded",
+    "compute_metrics",
+    "derive_series",
+    "describe_obstacle",
+    "load_run",
+    "obstacles_of",
+    "shaft_top_tolerance_m",
+    "state_from_decoded",
+    "time_from_decoded",
+    "trajectory_from_decoded",
+]
+
+
 FloatArray = NDArray[np.float64]
 
 
@@ -226,7 +246,17 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
     c_stamp, c_rows = _unique_last(cmd_stamp, cmd_rows, 4)
     w_stamp, w_rows = _unique_last(wind_stamp, wind_rows, 3)
     ordered_events = sorted(events, key=lambda e: e.stamp_s)
-    end = next((e for e in ordered_events if e.event in RUN_ENDING_EVENTS), None)
+    # as quad run decides: a node's refusal of one stream message (its ``topic`` names the
+    # stream) does not end the run; a rejected request does
+    end = next(
+        (
+            e
+            for e in ordered_events
+            if e.event in RUN_ENDING_EVENTS
+            and not (e.event == "rejected" and e.metrics.get("topic") not in (None, topics.MISSION))
+        ),
+        None,
+    )
     end_s = end.stamp_s if end is not None else math.inf
     if end is None and mission is not None and s_stamp.size:
         notes.append(
@@ -499,10 +529,18 @@ def compute_metrics(
     criteria["reached"] = None
     passed: bool | None = None
     if spec is not None:
-        criteria["no_collision"] = not collisions and not min_clear < 0.0
-        criteria["within_tolerance"] = bool(terminal_error <= spec.tolerance_m)
-        criteria["reached"] = event_counts.get("reached", 0) > 0
-        passed = all(bool(v) for v in criteria.values())
+        # the criteria of quad run and quad campaign (quad_analysis.metrics), the default set
+        facts = m.criteria_facts(
+            spec,
+            collided=bool(collisions),
+            min_clearance_m=min_clear,
+            terminal_error_m=terminal_error,
+            reached=event_counts.get("reached", 0) > 0,
+            terminal_pos_w_m=pos[-1].tolist() if n else None,
+        )
+        judge = m.load_criteria()
+        held, passed = judge.judge(judge.default, spec.name, facts)
+        criteria = dict(held)
     topics_seen = sorted(set(run.read_counts) | set(run.recorded_counts or {}))
     messages: dict[str, dict[str, int | None]] = {
         t: {

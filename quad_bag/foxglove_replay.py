@@ -12,6 +12,7 @@ from collections.abc import Callable, Sequence
 
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Schema
+from rosbags.interfaces import QosDurability
 
 from quad_bag.foxglove_ws import FoxgloveRelay, RelayTopic
 from quad_bag.info import BagInfo, TopicInfo, mcap_is_complete, stream_records
@@ -45,7 +46,7 @@ def bag_definitions(info: BagInfo) -> dict[str, str]:
 
 
 def _latched(offers: Sequence[OfferedQos]) -> bool:
-    return bool(offers) and all(o.durability == "transient_local" for o in offers)
+    return bool(offers) and all(o.durability == QosDurability.TRANSIENT_LOCAL for o in offers)
 
 
 def start_relay(

@@ -91,7 +91,7 @@ class FoxgloveRelay:
             self._channels[topic.name] = foxglove.Channel(
                 topic.name, schema=schema, message_encoding="cdr", context=self._context
             )
-            self._stamped[topic.name] = definition_has_leading_stamp(topic.msgdef)
+            self._stamped[topic.name] = definition_has_leading_stamp(topic.msgdef, topic.msgtype)
         self._sim = SimTime()
         # The SDK's own log (connections; "outbox for client ... full" when a client does not
         # read and its oldest messages are dropped: the SDK counts those per client but does

@@ -21,7 +21,7 @@ from typing import Any, Final
 import numpy as np
 
 from quad_bag.layout import BagError
-from quad_bag.qos import OfferedQos
+from quad_bag.qos import OfferedQos, offered_qos
 
 __all__ = [
     "TF_MSGTYPE",
@@ -38,7 +38,7 @@ TF_MSGTYPE: Final = "tf2_msgs/msg/TFMessage"
 STATE_MSGTYPE: Final = "nav_msgs/msg/Odometry"
 #: What tf2_ros' TransformBroadcaster offers (``DynamicBroadcasterQoS``: reliable, volatile,
 #: keep last 100), recorded so that a replay re-offers it.
-TF_OFFERED_QOS: Final = OfferedQos(
+TF_OFFERED_QOS: Final[OfferedQos] = offered_qos(
     history="keep_last", depth=100, reliability="reliable", durability="volatile"
 )
 

@@ -28,6 +28,15 @@ from quad_msgs_py.admit import admit_trajectory_bytes
 from quad_msgs_py.shell import GuardedNode, message_class
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 
+__all__ = [
+    "WITNESS_DEPTH",
+    "Expectation",
+    "MonitorNode",
+    "MonitorSession",
+    "deep",
+]
+
+
 #: A witness must not drop what a lockstep flight publishes in bursts faster than Python
 #: takes it, so its queues are as deep as the recorder's (KEEP_LAST 10 would overwrite).
 WITNESS_DEPTH = 10000
@@ -143,6 +152,11 @@ class MonitorNode(GuardedNode):
                 out.append(full)
         return sorted(out)
 
+    def restart_counts(self) -> None:
+        """Count from now on (the graph is ready: every subscription has matched)."""
+        with self._lock:
+            self.counts.clear()
+
     def mission_subscribers(self) -> int:
         return self._mission_pub.get_subscription_count()
 
@@ -175,6 +189,9 @@ class MonitorSession:
             signal_handler_options=SignalHandlerOptions.NO,
         )
         self.node = MonitorNode(context=self._context)
+        # The wait-set executor: on rclpy's EventsExecutor this witness missed the planner's
+        # 'reached' in 2 runs of about 20 (its status counter, a second subscription to the
+        # same topic, saw it), so the run timed out
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
 

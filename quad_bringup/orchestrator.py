@@ -3,8 +3,10 @@
 A run locks a private ROS domain (discovery on localhost), starts the recorder, sim, LQR and
 planner with parameters from ``config/``, waits until every node is up and every
 subscription matched, sends the mission, and ends on reached (success), collision, a failed
-or rejected plan, a dead child, or a timeout. Children are stopped in order (planner, LQR, sim,
-then the recorder, so it sees everything) with SIGINT -> SIGTERM -> SIGKILL.
+or rejected plan, a dead child, or a timeout. In lockstep the LQR is interrupted at the
+run-ending event (the sim steps only on its commands, so the flight stops there); then the
+planner, LQR and sim are stopped together, and the recorder last, so it sees everything, each
+with SIGINT -> SIGTERM -> SIGKILL.
 """
 
 from __future__ import annotations
@@ -18,10 +20,10 @@ import signal
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -36,14 +38,43 @@ from quad_bringup.domain import (
     graph_env,
     try_lock_domain,
 )
-from quad_bringup.parameters import DISTURBANCES, node_parameters
-from quad_bringup.processes import Child, ChildDiedError, RestartBudget
+from quad_bringup.outcome import End, Outcome, PhaseClock, ending_outcome
+from quad_bringup.parameters import node_parameters
+from quad_bringup.processes import Child, ChildDiedError, RestartBudget, stop_together
 from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError, QuadError
-from quad_msgs_py.lifecycle import StopSignals
-from quad_msgs_py.mission import load_catalog, parse_mission
+from quad_msgs_py.lifecycle import START_GATE_ENV, StopSignals, parse_node_timing
+from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
 from quad_msgs_py.types import StatusEvent
 from quad_msgs_py.vehicle import find_config_dir, load_vehicle
+from quad_sim.disturbances import load_presets
+
+__all__ = [
+    "BAGS_DIR",
+    "END_GRACE_S",
+    "FASTDDS_PROFILES",
+    "GRAPH_PROBE_S",
+    "GRAPH_SETTLE_S",
+    "NODES",
+    "READY_TIMEOUT_S",
+    "REPO_DIR",
+    "RESPAWNED",
+    "RESPAWN_LIMIT",
+    "RESPAWN_WINDOW_S",
+    "SETTLE_MARGIN_S",
+    "STOP_ORDER",
+    "WITNESS_CATCH_UP_S",
+    "DomainBusyError",
+    "RunOptions",
+    "RunResult",
+    "execute",
+    "main_run",
+    "main_serve",
+]
+
+
+if TYPE_CHECKING:
+    from quad_bringup.monitor_node import Expectation, MonitorNode
 
 REPO_DIR = Path(__file__).resolve().parent.parent
 #: bags/ of the checkout; an installed quad (no checkout around it) writes ./bags
@@ -89,8 +120,8 @@ class RunOptions:
     bag: Path | None = None
     wall_timeout_s: float = 300.0
     serve: bool = False
-    #: which of the paper's disturbances the sim applies: all = drift + gusts + voltage noise
-    disturbances: str = "all"
+    #: the disturbance preset the sim applies (config/disturbances.yaml)
+    disturbances: str = "realistic"
     #: /quad/state rate; every message costs each Python subscriber, and in lockstep the
     #: flight runs as fast as the slowest of them, so the default is the sim's config
     state_rate_hz: float = 50.0
@@ -112,11 +143,15 @@ class RunResult:
     bag: str | None
     wall_time_s: float
     flight_wall_time_s: float = math.nan
-    disturbances: str = "all"
+    disturbances: str = "realistic"
     end_stamp_s: float = math.inf
     metrics: dict[str, Any] = field(default_factory=dict)
     message_counts: dict[str, dict[str, int | None]] = field(default_factory=dict)
     children: dict[str, int | None] = field(default_factory=dict)
+    #: wall seconds per phase of the run (quad_bringup.outcome.PhaseClock)
+    phases: dict[str, float] = field(default_factory=dict)
+    #: epoch seconds at which the run started (after the interpreter and imports)
+    started_epoch_s: float = math.nan
 
     def as_json(self) -> dict[str, Any]:
         body: dict[str, Any] = {
@@ -133,6 +168,8 @@ class RunResult:
         body.update(self.metrics)
         body["message_counts"] = self.message_counts
         body["exit_codes"] = self.children
+        body["phases"] = self.phases
+        body["started_epoch_s"] = self.started_epoch_s
         return {
             k: (None if isinstance(v, float) and not math.isfinite(v) else v)
             for k, v in body.items()
@@ -158,6 +195,8 @@ def _children(
         bag_dir=bag_dir,
         replan=opts.replan,
     )
+    if not opts.serve:  # its NLP structure is built while the graph starts (quad_planner.node)
+        params["planner"]["prepare_mission"] = mission_text
     if opts.foxglove is not None:
         params["foxglove"] = {"address": opts.foxglove}
     out: dict[str, Child] = {}
@@ -174,7 +213,7 @@ def _children(
     return out
 
 
-def _expectations(record: bool) -> tuple[list[str], list[Any]]:
+def _expectations(record: bool) -> tuple[list[str], list[Expectation]]:
     from quad_bringup.monitor_node import Expectation
 
     extra = 1 if record else 0
@@ -208,216 +247,405 @@ def _choose_domain(opts: RunOptions) -> tuple[int, DomainLock | None, str | None
 
 
 class _StopRunError(Exception):
-    """Ends the watch loop early (signal, graph never ready, serve interrupted)."""
+    """Ends the run's steps early (signal, graph never ready, serve interrupted)."""
+
+    def __init__(self, outcome: Outcome | None = None) -> None:
+        super().__init__(outcome.text() if outcome else "stopped")
+        self.outcome = outcome
 
 
-def execute(opts: RunOptions, log: Any = print) -> RunResult:
-    """Run one mission (or serve) end to end; never raises for a failed flight."""
-    from quad_bringup.monitor_node import MonitorSession
+Log = Callable[..., None]
 
-    started = time.monotonic()
-    catalog = load_catalog()
-    vehicle = load_vehicle()
-    spec = None
-    if not opts.serve:
-        spec = parse_mission(opts.mission, catalog, clearance_m=vehicle.collision_radius_m)
-    label = spec.name if spec else "serve"
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    bag_dir: Path | None = None
-    if opts.record:
-        bag_dir = opts.bag or BAGS_DIR / f"{label}-{opts.profile}-seed{opts.seed}-{stamp}"
-        if bag_dir.exists() and any(bag_dir.iterdir()):
-            raise QuadError(f"bag directory {bag_dir} exists and is not empty")
-    run_dir = Path(tempfile.mkdtemp(prefix=f"quad-{label}-"))
-    domain_id, lock, discovery = _choose_domain(opts)
-    env = graph_env(domain_id, discovery)
-    # a new one-shot process (`ros2 topic pub --once`) finds the graph fast and is not lost
-    env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
-    children = _children(opts, opts.mission, run_dir, bag_dir, env)
-    result = RunResult(
-        False, "error", label, opts.profile, opts.seed, str(bag_dir) if bag_dir else None, 0.0
-    )
-    result.disturbances = opts.disturbances
 
-    # SIGINT/SIGTERM only set a flag; the watch loop ends on it and the children are stopped
-    # in order (quad_msgs_py.lifecycle says why not rclpy's handlers)
-    stop = StopSignals().install()
-    session = MonitorSession(domain_id)
-    monitor = session.node
+class _Run:
+    """One ``quad run`` or ``quad serve``: its steps in order, and what they leave behind.
 
-    budget = RestartBudget(RESPAWN_LIMIT, RESPAWN_WINDOW_S)
+    :meth:`execute` is the sequence: probe the domain, start the processes (the nodes wait
+    for the recorder), wait for the graph, then fly (or serve); whatever happened, tear
+    down; then analyse.
+    Each step marks the :class:`PhaseClock`, so ``--json`` carries the wall time of each.
+    """
 
-    def supervise() -> None:
-        """A dead child ends a run; in serve it is restarted, within the budget."""
-        for role, child in children.items():
-            code = child.poll()
-            if code is None:
+    def __init__(self, opts: RunOptions, log: Log) -> None:
+        from quad_bringup.monitor_node import MonitorSession
+
+        self.opts, self.log = opts, log
+        self.clock = PhaseClock()
+        self.started_epoch_s = time.time()
+        catalog = load_catalog()
+        self.vehicle = load_vehicle()
+        self.spec: MissionSpec | None = None
+        if not opts.serve:
+            self.spec = parse_mission(
+                opts.mission, catalog, clearance_m=self.vehicle.collision_radius_m
+            )
+        label = self.spec.name if self.spec else "serve"
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        self.bag_dir: Path | None = None
+        if opts.record:
+            self.bag_dir = opts.bag or BAGS_DIR / f"{label}-{opts.profile}-seed{opts.seed}-{stamp}"
+            if self.bag_dir.exists() and any(self.bag_dir.iterdir()):
+                raise QuadError(f"bag directory {self.bag_dir} exists and is not empty")
+        self.run_dir = Path(tempfile.mkdtemp(prefix=f"quad-{label}-"))
+        self.domain_id, self.lock, self.discovery = _choose_domain(opts)
+        env = graph_env(self.domain_id, self.discovery)
+        # a new one-shot process (`ros2 topic pub --once`) finds the graph fast and is not lost
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
+        self.children = _children(opts, opts.mission, self.run_dir, self.bag_dir, env)
+        if self.bag_dir is not None:
+            gate = {START_GATE_ENV: str(self.bag_dir / "recorder_summary.json")}
+            for role, child in self.children.items():
+                if role != "recorder":
+                    child.env = {**env, **gate}
+        self.spawned_s: dict[str, float] = {}  # role -> epoch of its spawn
+        self.result = RunResult(
+            False,
+            "error",
+            label,
+            opts.profile,
+            opts.seed,
+            str(self.bag_dir) if self.bag_dir else None,
+            0.0,
+            disturbances=opts.disturbances,
+        )
+        # SIGINT/SIGTERM only set a flag; the steps end on it and the children are stopped in
+        # order (quad_msgs_py.lifecycle says why not rclpy's handlers)
+        self.stop = StopSignals().install()
+        # The witness joins the graph as its nodes do (same discovery range, same Fast DDS
+        # profile: announcements every 0.25 s): with the defaults it saw the nodes' endpoints
+        # 1-2 s after they existed (measured), and the flight waited for that.
+        for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
+            if key in env:
+                os.environ[key] = env[key]
+        self.session = MonitorSession(self.domain_id)
+        self.monitor = self.session.node
+        self.budget = RestartBudget(RESPAWN_LIMIT, RESPAWN_WINDOW_S)
+        self.flight_started = math.nan
+        self.stopping: set[str] = set()  # roles asked to stop: their exit is no death
+        self.sim_s_at_end_seen = math.nan
+
+    # --- the sequence ------------------------------------------------------------------------
+
+    def execute(self) -> RunResult:
+        outcome = Outcome(End.ERROR)
+        try:
+            self._probe_domain()
+            self._start_processes()
+            self._await_graph()
+            outcome = self._serve() if self.opts.serve else self._fly()
+        except ChildDiedError as died:
+            outcome = Outcome(End.CHILD_DIED, str(died))
+            self.log(f"[quad] {died}\n{self.children[died.name].log_tail()}")
+        except _StopRunError as stopped:
+            if self.stop.requested:
+                outcome = Outcome(End.INTERRUPTED, f"interrupted by {self.stop.reason}")
+            elif stopped.outcome is not None:
+                outcome = stopped.outcome
+        finally:
+            self._teardown()
+        self.result.outcome = outcome.text()
+        self.result.success = outcome.success(self.opts.serve)
+        self.result.end_stamp_s = outcome.stamp_s
+        self._analyse()
+        self._node_phases()
+        self.result.wall_time_s = self.clock.now_s() - self.clock.mark("start")
+        self.result.phases = self.clock.as_json()
+        self.result.started_epoch_s = self.started_epoch_s
+        return self.result
+
+    # --- steps -------------------------------------------------------------------------------
+
+    def _probe_domain(self) -> None:
+        """A shared domain: refuse to start where a quad graph already runs."""
+        if self.discovery is not None:
+            return
+        if self._spin_until(lambda: bool(self.monitor.other_quad_nodes()), GRAPH_PROBE_S):
+            self._spin_until(lambda: False, 0.5)  # discovery goes on: name them all
+        others = self.monitor.other_quad_nodes()
+        if others:
+            raise DomainBusyError(
+                f"ROS domain {self.domain_id} already runs a quad graph ({', '.join(others)}): "
+                "stop it, or start this one in another domain with --domain N"
+            )
+
+    def _start_processes(self) -> None:
+        """Every process at once, so their imports overlap; the nodes join the graph only
+        once the recorder's subscriptions exist (it writes its summary file then: their start
+        gate, quad_msgs_py.node), so nothing early goes unrecorded."""
+        self.clock.mark("setup_done")
+        self.clock.span("setup", "start", "setup_done")
+        recording = "recorder" in self.children and self.bag_dir is not None
+        if recording:
+            self._spawn("recorder")
+        for role in ("sim", "lqr", "planner", "foxglove"):
+            if role in self.children:
+                self._spawn(role)
+        self.clock.mark("nodes_spawned")
+        if recording:
+            assert self.bag_dir is not None
+            summary_file = self.bag_dir / "recorder_summary.json"
+            if not self._spin_until(summary_file.exists, READY_TIMEOUT_S):
+                raise _StopRunError(Outcome(End.NOT_READY, "recorder not ready"))
+            self.clock.mark("recorder_ready")
+            self.clock.span("recorder_wait", "setup_done", "recorder_ready")
+        pids = ", ".join(f"{role} {child.pid}" for role, child in self.children.items())
+        self.log(f"[quad] started: {pids}", flush=True)
+        where = "private, localhost only" if self.discovery else "shared"
+        self.log(f"[quad] domain {self.domain_id} ({where}); logs in {self.run_dir}", flush=True)
+
+    def _await_graph(self) -> None:
+        """Every node up, every endpoint matched, the recorder matched to every publisher."""
+        names, exps = _expectations(self.opts.record)
+        monitor = self.monitor
+        if not self._spin_until(lambda: not monitor.missing(names, exps), READY_TIMEOUT_S):
+            missing = ", ".join(monitor.missing(names, exps))
+            raise _StopRunError(Outcome(End.NOT_READY, "graph not ready: " + missing))
+        self.clock.mark("endpoints")
+        self.clock.span("endpoints_in_graph", "nodes_spawned", "endpoints")
+        # Every endpoint is in the graph, but the graph does not show DDS endpoint matching,
+        # which can lag it: wait until the recorder's subscriptions have matched every
+        # publisher the graph lists, so that nothing (the first status event) goes unrecorded.
+        bag_dir = self.bag_dir
+        if bag_dir is not None and not self._spin_until(
+            lambda: not _unmatched_by_recorder(monitor, bag_dir), READY_TIMEOUT_S
+        ):
+            unmatched = _unmatched_by_recorder(monitor, bag_dir)
+            self.log(f"[quad] warning: recorder unmatched: {unmatched}")
+        self.clock.mark("recorder_matched")
+        self.clock.span("recorder_matching", "endpoints", "recorder_matched")
+        self._spin_until(lambda: False, GRAPH_SETTLE_S)
+        # What a node published before a subscriber matched it (the paused sim's state(0)
+        # and /clock(0), the LQR's first command) reached whoever matched first: the witness
+        # compares with the recorder what was published once both had matched every writer.
+        monitor.restart_counts()
+        self.clock.mark("graph_ready")
+        self.clock.span("graph_ready", "start", "graph_ready")
+        self.log("[quad] graph ready: " + ", ".join(names), flush=True)
+
+    def _serve(self) -> Outcome:
+        self.log("[quad] serving: publish missions on /quad/mission; Ctrl-C to stop", flush=True)
+        self._spin_until(lambda: False, math.inf)
+        return Outcome(End.ERROR)  # not reached: only a signal or a dead child ends a serve
+
+    def _fly(self) -> Outcome:
+        """Send the mission; the outcome is the first event that ends the flight."""
+        spec, monitor = self.spec, self.monitor
+        assert spec is not None
+        monitor.send_mission(self.opts.mission)
+        self.flight_started = self.clock.mark("mission_sent")
+        self.log(f"[quad] mission sent: {self.opts.mission!r}")
+        end_sim_s = spec.horizon_s + SETTLE_MARGIN_S + 5.0
+        ended: list[Outcome] = []
+
+        def finished() -> bool:
+            if any(e.event == "planned" for e in monitor.events):
+                self.clock.mark("planned")
+            outcome = ending_outcome(monitor.events, topics.MISSION)
+            if outcome is None and monitor.latest_sim_time_s() > end_sim_s:
+                detail = f"not reached {end_sim_s:.1f} s after start"
+                outcome = Outcome(End.TIMEOUT, detail, monitor.latest_sim_time_s())
+            if outcome is not None:
+                ended.append(outcome)
+            return outcome is not None
+
+        if not self._spin_until(finished, self.opts.wall_timeout_s):
+            wall = self.opts.wall_timeout_s
+            ended.append(Outcome(End.WALL_TIMEOUT, f"wall timeout after {wall:.0f} s"))
+        self.clock.mark("ended")
+        # how far the witness' stream was past the ending event when the event was seen
+        self.sim_s_at_end_seen = monitor.latest_sim_time_s() - ended[0].stamp_s
+        if not self.opts.realtime:
+            # lockstep: the sim steps only on the LQR's commands, so stopping the LQR now
+            # stops the flight at the event instead of seconds of sim time later
+            self.children["lqr"].interrupt()
+            self.stopping.add("lqr")
+        self.clock.span("plan", "mission_sent", "planned")
+        self.clock.span("flight", "planned" if self.clock.has("planned") else "mission_sent")
+        # let in-flight reliable messages (the ending event itself) reach every subscriber
+        # before their publishers are torn down
+        self._spin_until(lambda: False, END_GRACE_S)
+        # The witness may lag the stream it watches (a burst of states is still queued when
+        # the ending event arrives): the flight metrics need its states up to that event.
+        end_stamp = ended[0].stamp_s
+        if math.isfinite(end_stamp):
+            self._spin_until(lambda: monitor.latest_sim_time_s() >= end_stamp, WITNESS_CATCH_UP_S)
+        self.result.flight_wall_time_s = self.clock.now_s() - self.flight_started
+        self.clock.span("stop", "ended")
+        return ended[0]
+
+    def _teardown(self) -> None:
+        """Stop the children in order, keep the witness' last view, release the domain."""
+        self.clock.mark("teardown")
+        for role, child in self.children.items():  # CPU used: a measure the load inflates less
+            cpu = child.cpu_seconds()
+            if cpu is not None:
+                self.clock.record(f"cpu_{role}", cpu)
+        self.clock.record("cpu_orchestrator", time.process_time())
+        # the nodes together (the witness spinning meanwhile sees their last messages), then
+        # the recorder, so it has everything
+        nodes = [self.children[r] for r in STOP_ORDER if r in self.children and r != "recorder"]
+        self.result.children.update(stop_together(nodes, lambda: self.session.spin_once(0.02)))
+        self.session.spin_once(0.05)
+        self.clock.mark("recorder_stop")
+        recorder = self.children.get("recorder")
+        if recorder is not None:
+            code = recorder.stop()
+            self.result.children["recorder"] = code
+            if code == -signal.SIGKILL and self.bag_dir is not None:
+                recover_bag(self.bag_dir)  # killed before finalising: make the bag complete
+            self.session.spin_once(0.05)
+        self.clock.span("teardown", "teardown", "recorder_stop")
+        self.clock.span("bag_finalise", "recorder_stop")
+        self.last_sim_s = self.monitor.latest_sim_time_s()
+        self.snapshot = self.monitor.snapshot()
+        self.counts = dict(self.monitor.counts)
+        self.session.close()
+        if self.lock is not None:
+            self.lock.release()
+        self.stop.restore()
+
+    def _analyse(self) -> None:
+        """Flight metrics from the witness, then from the bag; the message counts."""
+        self.clock.mark("analysis")
+        result, spec = self.result, self.spec
+        if spec is not None:
+            from quad_sim.config import load_sim_config
+
+            events, trajs, stamps, pos = self.snapshot
+            rim = load_sim_config().shaft_top_tolerance_m
+            # the flight ends at the event that ended the run; the sim keeps stepping while
+            # the children stop, and those states are recorded but are not part of the flight
+            keep = stamps <= result.end_stamp_s
+            fm = flight_metrics(
+                spec,
+                trajs,
+                stamps[keep],
+                pos[keep],
+                self.vehicle.collision_radius_m,
+                shaft_top_tolerance_m=rim,
+            )
+            planned = [e for e in events if e.event == "planned"]
+            result.metrics = {
+                "terminal_error_m": fm.terminal_error_m,
+                "max_tracking_error_m": fm.max_tracking_error_m,
+                "rms_tracking_error_m": fm.rms_tracking_error_m,
+                "min_clearance_m": fm.min_clearance_m,
+                "plan_time_s": planned[0].metrics.get("solve_time_s") if planned else None,
+                "plan_iterations": planned[0].metrics.get("iterations") if planned else None,
+                "plan_cost_mps": planned[0].metrics.get("cost") if planned else None,
+                "sim_time_s": fm.sim_time_s,
+                "tolerance_m": spec.tolerance_m,
+            }
+            if math.isfinite(result.end_stamp_s):
+                result.metrics["sim_s_after_end"] = self.last_sim_s - result.end_stamp_s
+                result.metrics["sim_s_at_end_seen"] = self.sim_s_at_end_seen
+            flown = pos[keep]
+            result.metrics["terminal_pos_w_m"] = flown[-1].tolist() if len(flown) else None
+            if self.bag_dir is not None:
+                _metrics_from_bag(result, self.bag_dir)
+            _judge(result, spec, self.opts)
+        result.message_counts = _compare_counts(self.counts, self.bag_dir)
+        result.metrics["run_dir"] = str(self.run_dir)
+        self.clock.span("analysis", "analysis")
+
+    def _node_phases(self) -> None:
+        """Per node: spawn -> main() entered (interpreter and imports), -> node built; then
+        the last node built -> graph ready (discovery and matching)."""
+        last_ready = 0.0
+        for role, spawned in self.spawned_s.items():
+            try:
+                text = self.children[role].log_path.read_text(errors="replace")
+            except OSError:
                 continue
-            if not (opts.serve and role in RESPAWNED and budget.allow(role, time.monotonic())):
+            timing = parse_node_timing(text)
+            if timing is None:
+                continue
+            entered, gate, ready = timing
+            self.clock.record(f"{role}_imports", entered - spawned)
+            if role != "recorder":
+                self.clock.record(f"{role}_gate", gate - entered)  # waiting for the recorder
+            self.clock.record(f"{role}_build", ready - gate)
+            self.clock.record(f"{role}_ready", ready - spawned)
+            last_ready = max(last_ready, ready)
+        graph_ready = self.started_epoch_s + self.clock.elapsed("graph_ready")
+        if math.isfinite(graph_ready) and last_ready > 0.0:
+            self.clock.record("discovery", graph_ready - last_ready)
+
+    # --- helpers -----------------------------------------------------------------------------
+
+    def _spawn(self, role: str) -> None:
+        self.spawned_s[role] = time.time()
+        self.children[role].start()
+
+    def _supervise(self) -> None:
+        """A dead child ends a run; in serve it is restarted, within the budget."""
+        for role, child in self.children.items():
+            code = child.poll()
+            if code is None or role in self.stopping:
+                continue
+            allowed = self.budget.allow(role, time.monotonic())
+            if not (self.opts.serve and role in RESPAWNED and allowed):
                 raise ChildDiedError(role, code, child.log_path)
             kept = child.restart()
             how = f"signal {-code}" if code < 0 else f"exit code {code}"
-            used = budget.used(role)
+            used = self.budget.used(role)
             reason = (
                 f"{role} died with {how}; restarted ({used} of {RESPAWN_LIMIT} "
                 f"within {RESPAWN_WINDOW_S:g} s)"
             )
-            log(f"[quad] {reason}: pid {child.pid}, log of the dead one {kept}", flush=True)
+            self.log(f"[quad] {reason}: pid {child.pid}, log of the dead one {kept}", flush=True)
             metrics = {"role": role, "exit_code": code, "restarts": used, "pid": child.pid}
             event = StatusEvent(
-                "respawned", "", monitor.latest_sim_time_s(), "orchestrator", reason, metrics
+                "respawned", "", self.monitor.latest_sim_time_s(), "orchestrator", reason, metrics
             )
-            monitor.publish_status(event)
+            self.monitor.publish_status(event)
 
-    def spin_until(pred: Any, timeout_s: float) -> bool:
+    def _spin_until(self, pred: Callable[[], bool], timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            session.spin_once(0.02)
-            supervise()
-            if stop.requested:
+            self.session.spin_once(0.02)
+            self._supervise()
+            if self.stop.requested:
                 raise _StopRunError
             if pred():
                 return True
         return False
 
-    try:
-        if discovery is None:
-            # a shared domain: listen for a quad graph already there before starting ours
-            if spin_until(monitor.other_quad_nodes, GRAPH_PROBE_S):
-                spin_until(lambda: False, 0.5)  # discovery goes on: name them all
-            others = monitor.other_quad_nodes()
-            if others:
-                raise DomainBusyError(
-                    f"ROS domain {domain_id} already runs a quad graph ({', '.join(others)}): "
-                    "stop it, or start this one in another domain with --domain N"
-                )
-        if "recorder" in children and bag_dir is not None:
-            # the recorder first, and the others only once its subscriptions exist (it writes
-            # its summary file then), so nothing early goes unrecorded
-            children["recorder"].start()
-            summary_file = bag_dir / "recorder_summary.json"
-            if not spin_until(summary_file.exists, READY_TIMEOUT_S):
-                result.outcome = "recorder not ready"
-                raise _StopRunError
-        for role in ("sim", "lqr", "planner", "foxglove"):
-            if role in children:
-                children[role].start()
-        pids = ", ".join(f"{role} {child.pid}" for role, child in children.items())
-        log(f"[quad] started: {pids}", flush=True)
-        where = "private, localhost only" if discovery else "shared"
-        log(f"[quad] domain {domain_id} ({where}); logs in {run_dir}", flush=True)
-        names, exps = _expectations(opts.record)
-        if not spin_until(lambda: not monitor.missing(names, exps), READY_TIMEOUT_S):
-            result.outcome = "graph not ready: " + ", ".join(monitor.missing(names, exps))
-            raise _StopRunError
-        # Every endpoint is in the graph, but the graph does not show DDS endpoint matching,
-        # which can lag it: wait until the recorder's subscriptions have matched every
-        # publisher the graph lists, so that nothing (the first status event) goes unrecorded.
-        if bag_dir is not None and not spin_until(
-            lambda: not _unmatched_by_recorder(monitor, bag_dir), READY_TIMEOUT_S
-        ):
-            log(f"[quad] warning: recorder unmatched: {_unmatched_by_recorder(monitor, bag_dir)}")
-        spin_until(lambda: False, GRAPH_SETTLE_S)
-        log("[quad] graph ready: " + ", ".join(names), flush=True)
-        if opts.serve:
-            log("[quad] serving: publish missions on /quad/mission; Ctrl-C to stop", flush=True)
-            spin_until(lambda: False, math.inf)
-        assert spec is not None
-        monitor.send_mission(opts.mission)
-        flight_started = time.monotonic()
-        log(f"[quad] mission sent: {opts.mission!r}")
-        end_sim_s = spec.horizon_s + SETTLE_MARGIN_S + 5.0
-        outcome: list[str] = []
-        end_stamp: list[float] = []  # sim time of the event that ended the run
 
-        def finished() -> bool:
-            for event in monitor.events:
-                if event.event == "reached":
-                    outcome.append("reached")
-                elif event.event == "rejected" and event.metrics.get("topic") not in (
-                    None,
-                    topics.MISSION,
-                ):
-                    continue  # a node refused a message on a stream (quad_msgs_py.guard)
-                elif event.event in ("rejected", "failed", "collision"):
-                    outcome.append(f"{event.event}: {event.reason or ''}".strip())
-                if outcome:
-                    end_stamp.append(event.stamp_s)
-                    return True
-            if monitor.latest_sim_time_s() > end_sim_s:
-                outcome.append(f"timeout: not reached {end_sim_s:.1f} s after start")
-                end_stamp.append(monitor.latest_sim_time_s())
-                return True
-            return False
+def execute(opts: RunOptions, log: Log = print) -> RunResult:
+    """Run one mission (or serve) end to end; never raises for a failed flight."""
+    return _Run(opts, log).execute()
 
-        if not spin_until(finished, opts.wall_timeout_s):
-            outcome.append(f"wall timeout after {opts.wall_timeout_s:.0f} s")
-        # let in-flight reliable messages (the ending event itself) reach every subscriber
-        # before their publishers are torn down
-        spin_until(lambda: False, END_GRACE_S)
-        # The witness may lag the stream it watches (a burst of states is still queued when
-        # the ending event arrives): the flight metrics need its states up to that event.
-        if end_stamp:
-            spin_until(lambda: monitor.latest_sim_time_s() >= end_stamp[0], WITNESS_CATCH_UP_S)
-        result.outcome = outcome[0]
-        result.success = outcome[0] == "reached"
-        result.end_stamp_s = end_stamp[0] if end_stamp else math.inf
-        result.flight_wall_time_s = time.monotonic() - flight_started
-    except ChildDiedError as died:
-        result.outcome = str(died)
-        log(f"[quad] {died}\n{children[died.name].log_tail()}")
-    except _StopRunError:
-        if stop.requested:
-            result.outcome = f"interrupted by {stop.reason}"
-            result.success = opts.serve
-    finally:
-        for role in STOP_ORDER:
-            if role in children:
-                # keep spinning while each child stops so the monitor sees its last messages
-                code = children[role].stop()
-                result.children[role] = code
-                if role == "recorder" and code == -signal.SIGKILL and bag_dir is not None:
-                    recover_bag(bag_dir)  # killed before finalising: make the bag complete
-                session.spin_once(0.05)
-        events, trajs, stamps, pos = monitor.snapshot()
-        counts = dict(monitor.counts)
-        session.close()
-        if lock is not None:
-            lock.release()
-        stop.restore()
-    result.wall_time_s = time.monotonic() - started
-    if spec is not None:
-        from quad_sim.config import load_sim_config
 
-        rim = load_sim_config().shaft_top_tolerance_m
-        # the flight ends at the event that ended the run; the sim keeps stepping while the
-        # children stop, and those states are recorded but are not part of the flight
-        keep = stamps <= result.end_stamp_s
-        stamps, pos = stamps[keep], pos[keep]
-        fm = flight_metrics(
-            spec, trajs, stamps, pos, vehicle.collision_radius_m, shaft_top_tolerance_m=rim
-        )
-        planned = [e for e in events if e.event == "planned"]
-        result.metrics = {
-            "terminal_error_m": fm.terminal_error_m,
-            "max_tracking_error_m": fm.max_tracking_error_m,
-            "rms_tracking_error_m": fm.rms_tracking_error_m,
-            "min_clearance_m": fm.min_clearance_m,
-            "plan_time_s": planned[0].metrics.get("solve_time_s") if planned else None,
-            "plan_iterations": planned[0].metrics.get("iterations") if planned else None,
-            "plan_cost_mps": planned[0].metrics.get("cost") if planned else None,
-            "sim_time_s": fm.sim_time_s,
-            "tolerance_m": spec.tolerance_m,
-        }
-        if bag_dir is not None:
-            _metrics_from_bag(result, bag_dir)
-        if result.success and not result.metrics["terminal_error_m"] <= spec.tolerance_m:
-            result.success = False
-            error = result.metrics["terminal_error_m"]
-            result.outcome = f"terminal error {error:.3f} m above tolerance"
-    result.message_counts = _compare_counts(counts, bag_dir)
-    result.metrics["run_dir"] = str(run_dir)
-    return result
+#: outcomes that end a flight the criteria can judge (anything else: the run broke down)
+FLIGHT_OUTCOMES = ("reached", "collision", "failed: not reached", "timeout: not reached")
+
+
+def _judge(result: RunResult, spec: Any, opts: RunOptions) -> None:
+    """Success = the criteria of config/criteria.yaml for this profile and preset
+    (quad_analysis.metrics, as quad report and quad campaign judge)."""
+    from quad_analysis.metrics import criteria_facts, load_criteria
+
+    m = result.metrics
+    judge = load_criteria()
+    set_name = judge.set_for(opts.profile, opts.disturbances)
+    facts = criteria_facts(
+        spec,
+        collided=result.outcome.startswith("collision"),
+        min_clearance_m=m["min_clearance_m"],
+        terminal_error_m=m["terminal_error_m"],
+        reached=result.outcome == "reached",
+        terminal_pos_w_m=m.get("terminal_pos_w_m"),
+    )
+    held, passed = judge.judge(set_name, spec.name, facts)
+    m["criteria_set"] = set_name
+    m["criteria"] = held
+    result.success = passed and result.outcome.startswith(FLIGHT_OUTCOMES)
+    if result.outcome == "reached" and not held.get("within_tolerance", True):
+        error = m["terminal_error_m"]
+        result.outcome = Outcome(
+            End.TERMINAL_ERROR, f"terminal error {error:.3f} m above tolerance"
+        ).text()
 
 
 def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
@@ -440,11 +668,12 @@ def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
         rms_tracking_error_m=m.rms_tracking_error_m,
         min_clearance_m=m.min_clearance_m,
         sim_time_s=m.sim_time_s,
+        terminal_pos_w_m=m.terminal_pos_w_m,
         metrics_source="bag",
     )
 
 
-def _unmatched_by_recorder(monitor: Any, bag_dir: Path) -> dict[str, tuple[int, int]]:
+def _unmatched_by_recorder(monitor: MonitorNode, bag_dir: Path) -> dict[str, tuple[int, int]]:
     """Topics whose publishers the recorder has not all matched: topic -> (matched, in graph)."""
     try:
         summary = read_recorder_summary(bag_dir)
@@ -462,8 +691,9 @@ def _unmatched_by_recorder(monitor: Any, bag_dir: Path) -> dict[str, tuple[int, 
 def _compare_counts(seen: dict[str, int], bag_dir: Path | None) -> dict[str, dict[str, int | None]]:
     """Per topic: messages the monitor saw, messages the recorder wrote, and DDS sequence gaps.
 
-    The monitor is an independent subscriber started before every node, so ``seen`` is what
-    was published; ``seq_gaps`` > 0 would mean the recorder missed publications.
+    The monitor is an independent subscriber started before every node; ``seen`` counts from
+    the moment the graph was ready (every writer matched by the recorder), so it is what was
+    published from then on; ``seq_gaps`` > 0 would mean the recorder missed publications.
     """
     summary = read_recorder_summary(bag_dir) if bag_dir is not None else None
     recorded = summary.topics if summary is not None else {}
@@ -490,7 +720,14 @@ def _print_summary(result: RunResult) -> None:
         )
 
     verdict = "SUCCESS" if result.success else "FAILURE"
-    print(f"\n{verdict}: {result.mission} ({result.profile}, seed {result.seed}): {result.outcome}")
+    print(
+        f"\n{verdict}: {result.mission} ({result.profile}, {result.disturbances}, seed "
+        f"{result.seed}): {result.outcome}"
+    )
+    held = m.get("criteria") or {}
+    if held:
+        shown = ", ".join(f"{k} {'PASS' if v else 'FAIL'}" for k, v in held.items())
+        print(f"  criteria         {m.get('criteria_set')}: {shown}")
     tol = fmt("tolerance_m", " m", ".2f")
     print(f"  terminal error   {fmt('terminal_error_m', ' m')} (tolerance {tol})")
     rms = fmt("rms_tracking_error_m", " m")
@@ -536,12 +773,14 @@ def _parser(serve: bool) -> argparse.ArgumentParser:
         default=50.0,
         help="state publication rate [Hz], a multiple of the 10 Hz control rate",
     )
+    presets = load_presets()
     p.add_argument(
         "--disturbances",
-        choices=DISTURBANCES,
-        default="all",
-        help="all: drift, gusts and voltage noise (the paper's); wind: drift and gusts only; "
-        "noise: voltage noise only; none",
+        choices=sorted(presets.presets),
+        default=presets.default,
+        help=f"disturbance preset of config/disturbances.yaml (default {presets.default}): "
+        "realistic = drift, gusts, 0.01 V per-motor voltage noise; paper = drift, gusts, "
+        "0.01 V common-mode (supply) noise; wind, noise, none",
     )
     p.add_argument(
         "--domain",

@@ -50,6 +50,7 @@ is the given start):
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -58,14 +59,26 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+import scipy.linalg
 from numpy.typing import NDArray
 from scipy import optimize
 
 from quad_planner.bases import basis_derivs
+from quad_planner.config import SCALINGS
+
+__all__ = [
+    "ROUNDING_DEPTH",
+    "NlpKey",
+    "NlpRequest",
+    "NlpSettings",
+    "NlpSolution",
+    "TrajectoryNlp",
+    "coefficient_preconditioner",
+    "ipopt_options",
+]
+
 
 FloatArray = NDArray[np.float64]
-
-SCALINGS = ("none", "diagonal", "orthonormal")
 
 
 @dataclass(frozen=True)
@@ -129,6 +142,7 @@ class NlpSolution:
     iterations: int
     solve_time_s: float
     objective: float
+    solve_cpu_s: float = 0.0  # process CPU time of the solve (wall time inflates under load)
 
 
 def coefficient_preconditioner(basis: str, order: int, scaling: str) -> FloatArray:
@@ -275,9 +289,7 @@ class TrajectoryNlp:
         self._maps: list[tuple[FloatArray, FloatArray]] = []
         for rows in (rows_pos, rows_pos, rows_pos, rows_yaw):
             cp = rows @ precond
-            _, sing, vt = np.linalg.svd(cp)
-            rank = int(np.sum(sing > sing[0] * 1e-13))
-            null = vt[rank:].T
+            null = scipy.linalg.null_space(cp, rcond=1e-13)
             self._maps.append((precond @ np.linalg.pinv(cp), precond @ null))
         self.n_free = [f.shape[1] for _, f in self._maps]
         self.n_x = int(sum(self.n_free))
@@ -390,8 +402,21 @@ class TrajectoryNlp:
             nlp,
             {"print_time": False, "iteration_callback": self._stop, **ipopt_options},
         )
-        self._f = ca.Function("f", [x, par], [objective, ca.gradient(objective, x)])
-        self._g = ca.Function("g", [x, par], [g, ca.jacobian(g, x)])
+        # SLSQP's functions are built on its first use (cached below): IPOPT never calls them,
+        # and the constraint Jacobian alone was 0.9 s of every structure built
+        self._slsqp_exprs = (x, par, objective, g)
+
+    @functools.cached_property
+    def _f(self) -> ca.Function:
+        """Objective and its gradient (SLSQP), built once on first use."""
+        x, par, objective, _ = self._slsqp_exprs
+        return ca.Function("f", [x, par], [objective, ca.gradient(objective, x)])
+
+    @functools.cached_property
+    def _g(self) -> ca.Function:
+        """Constraints and their Jacobian (SLSQP), built once on first use."""
+        x, par, _, g = self._slsqp_exprs
+        return ca.Function("g", [x, par], [g, ca.jacobian(g, x)])
 
     # -- bounds and parameters ------------------------------------------------------------
 
@@ -476,6 +501,7 @@ class TrajectoryNlp:
         limit is fixed when the problem is built). ``should_stop`` is polled once per
         iteration by either solver; when it returns true the solve stops, unsuccessful.
         """
+        cpu0 = time.process_time()
         p = self._params(req)
         x0 = self._to_x(guess, p)
         lbg, ubg = self._bounds(req)
@@ -499,6 +525,7 @@ class TrajectoryNlp:
             iterations=iterations,
             solve_time_s=elapsed,
             objective=fval,
+            solve_cpu_s=time.process_time() - cpu0,
         )
 
     def _solve_ipopt(

@@ -31,6 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from quad_msgs_py.errors import QuadError
@@ -49,6 +50,7 @@ from quad_planner.geometry import (
     polyline_guess,
     smooth_path,
 )
+from quad_planner.necessary import enclosed_reason, projected_motion_reason
 from quad_planner.nlp import (
     NlpKey,
     NlpRequest,
@@ -73,6 +75,9 @@ __all__ = [
 ]
 
 BACKENDS = ("ipopt", "slsqp")
+#: ``solver_status`` of a request a necessary condition (:mod:`quad_planner.necessary`)
+#: proved infeasible before any solve.
+PROVEN_INFEASIBLE = "proven infeasible"
 
 
 class PlannerError(QuadError):
@@ -175,6 +180,9 @@ class PlanResult:
     trajectory: ReferenceTrajectory | None = None
     plan: FlatPlan | None = None
     solve_time_s: float = 0.0
+    solve_cpu_s: float = (
+        0.0  # process CPU time of the solves (what a loaded machine does not inflate)
+    )
     iterations: int = 0
     solver_status: str = ""
     cost: float = math.nan  # eq. 29 [m/s], on the dense grid
@@ -335,9 +343,7 @@ def _fit_target(  # noqa: PLR0917
         c_mat = np.array(rows)
         d_vec = np.array(vals)
         particular = np.linalg.lstsq(c_mat, d_vec, rcond=None)[0]
-        _, sing, vt = np.linalg.svd(c_mat)
-        rank = int(np.sum(sing > sing[0] * 1e-12))
-        null = vt[rank:].T
+        null = scipy.linalg.null_space(c_mat, rcond=1e-12)
         if null.shape[1]:
             z = np.linalg.lstsq(mats @ null, target - mats @ particular, rcond=None)[0]
             particular = particular + null @ z
@@ -464,6 +470,7 @@ class _Outcome:
     refinements: int
     solve_time_s: float
     iterations: int
+    solve_cpu_s: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -588,6 +595,10 @@ class Planner:
         reason = self._precheck(mission, start_flat, inflated_w, lower - tol_plan)
         if reason is not None:
             return replace(base, reason=reason, solver_status="not attempted")
+        t_check = np.linspace(0.0, horizon, max(math.ceil(horizon / cfg.check_dt_s), 1) + 1)
+        reason = self._necessary(mission, start_flat, inflated_w, order, t_check, tol_plan)
+        if reason is not None:
+            return replace(base, reason=reason, solver_status=PROVEN_INFEASIBLE)
 
         # From here on every position is relative to the start: the NLP, its initial guess
         # and the dense check see the same numbers wherever the request is in the world
@@ -642,7 +653,7 @@ class Planner:
                 gravity_mps2=self.vehicle.gravity_mps2,
             ),
             l_ref=max(float(np.linalg.norm(goal)), 1.0),
-            t_check=np.linspace(0.0, horizon, max(math.ceil(horizon / cfg.check_dt_s), 1) + 1),
+            t_check=t_check,
             cancel=cancel,
         )
         guess = _fit_guess(
@@ -673,6 +684,7 @@ class Planner:
             backend=used_backend,
             plan=plan,
             solve_time_s=sum(o.solve_time_s for _, _, o in outcomes),
+            solve_cpu_s=sum(o.solve_cpu_s for _, _, o in outcomes),
             iterations=sum(o.iterations for _, _, o in outcomes),
             solver_status=solution.status,
             cost=report.cost_mps,
@@ -799,6 +811,7 @@ class Planner:
         fence_margin = cfg.obstacle_margin_m
         terminal_margin = _TERMINAL_MARGIN
         total_time = 0.0
+        total_cpu = 0.0
         total_iter = 0
         report: CheckReport | None = None
         solution: NlpSolution | None = None
@@ -831,6 +844,7 @@ class Planner:
             left = None if deadline is None else max(deadline - time.perf_counter(), 0.0)
             solution = problem.nlp.solve(req, guess, backend, left, problem.cancel)
             total_time += solution.solve_time_s
+            total_cpu += solution.solve_cpu_s
             total_iter += solution.iterations
             derivs = bases.evaluate(
                 problem.key.basis,
@@ -878,7 +892,7 @@ class Planner:
                     else:
                         shaft_margin[inflated.index_shafts.index(idx)] += grow + 0.005
         assert solution is not None and report is not None
-        return _Outcome(solution, report, refinements, total_time, total_iter)
+        return _Outcome(solution, report, refinements, total_time, total_iter, total_cpu)
 
     def _near_geofence(self, waypoints: FloatArray, fence: Geofence) -> bool:
         """Whether the geofence can matter: the guess' box, grown by half its size (>= 5 m)."""
@@ -935,6 +949,52 @@ class Planner:
                 f"at least {need:.3g} s are needed"
             )
         return None
+
+    def _necessary(  # noqa: PLR0917
+        self,
+        mission: MissionSpec,
+        start: StartFlat,
+        inflated: InflatedObstacles,
+        order: int,
+        t_check: FloatArray,
+        tol_plan: float,
+    ) -> str | None:
+        """A reason from the necessary conditions of :mod:`quad_planner.necessary`, or None.
+
+        Run after the pre-checks, before any NLP is built or solved (about a millisecond):
+        the projected-motion LP and the ring of columns round the goal.
+        """
+        cfg = self.config
+        pos = start.pos_derivs[0]
+        goal = np.array(mission.goal_w_m, dtype=float)
+        rel = np.vstack([np.zeros(3), start.pos_derivs[1:]])
+        reason = projected_motion_reason(
+            order,
+            mission.horizon_s,
+            t_check,
+            rel,
+            goal - pos,
+            tol_plan,
+            mission.end_at_rest,
+            self.tilt_max_rad,
+            cfg.thrust_min_mps2,
+            self.thrust_max_mps2,
+            self.vehicle.gravity_mps2,
+        )
+        if reason is not None or not len(inflated.cylinders):
+            return reason
+        # The farthest the plan moves horizontally between two check points: its horizontal
+        # acceleration is at most u1_max sin r, so |v_xy(t)| <= |v0_xy| + a t, and when it
+        # ends at rest also <= a (T - t): at most (|v0_xy| + a T) / 2 then.
+        speed = float(np.linalg.norm(start.pos_derivs[1, :2]))
+        accel = self.thrust_max_mps2 * math.sin(min(self.tilt_max_rad, math.pi / 2))
+        peak = speed + accel * mission.horizon_s
+        if mission.end_at_rest:
+            peak = 0.5 * peak
+        step = peak * float(np.max(np.diff(t_check)))
+        return enclosed_reason(
+            inflated.cylinders, inflated.index_cylinders, pos[:2], goal[:2], tol_plan, step
+        )
 
     def minimum_horizon_s(self, mission: MissionSpec, start: StartFlat) -> float:
         """The pre-check's necessary horizon [s]: no plan exists with a shorter ``T``.

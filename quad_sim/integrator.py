@@ -24,7 +24,6 @@ from typing import Any, cast
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from quad_msgs_py.vehicle import VehicleParams
 from quad_sim.model import (
@@ -36,6 +35,16 @@ from quad_sim.model import (
     rigid_body_rhs,
     steady_rotor_speed,
 )
+
+__all__ = [
+    "GRADING",
+    "IN_SIZE",
+    "ReferenceIntegrator",
+    "SegmentIntegrator",
+    "cached_segment_function",
+    "segment_function",
+    "substeps_for",
+]
 
 
 def substeps_for(duration_s: float, max_step_s: float) -> int:
@@ -231,6 +240,8 @@ class ReferenceIntegrator:
 
         def f(t: float, x: np.ndarray) -> np.ndarray:
             return np.asarray(rhs(x, volts, wind_a + slope * t, above_z_m), dtype=float).ravel()
+
+        from scipy.integrate import solve_ivp  # here: 0.8 s of every sim node's imports
 
         sol = solve_ivp(
             f,

@@ -8,10 +8,11 @@ import math
 import numpy as np
 import pytest
 
+from quad_msgs_py.errors import ConfigError
 from quad_msgs_py.mission import MissionCatalog, WindSpec, parse_mission, with_overrides
 from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import VehicleParams
-from quad_sim.core import SimConfig, Simulation, hover_command
+from quad_sim.core import SimConfig, Simulation, hover_command, load_sim_config
 from quad_sim.wind import DrydenGusts, along_wind_rotation, dryden_autocorrelation
 
 
@@ -106,6 +107,50 @@ def test_voltage_noise_has_configured_sigma_and_is_held_per_tick(
     np.testing.assert_allclose(corr - np.eye(4), 0.0, atol=0.06)
 
 
+def test_common_mode_noise_is_one_supply_sample_on_all_four_motors(
+    vehicle: VehicleParams, config: SimConfig
+) -> None:
+    sigma = 0.05
+    cfg = dataclasses.replace(
+        config,
+        voltage_noise_sigma_V=sigma,
+        voltage_noise_mode="common",
+        gusts=False,
+        wind_drift=False,
+    )
+    sim = Simulation(vehicle, cfg, seed=4, initial=VehicleState.hover((0, 0, 100)))
+    cmd = hover_command(vehicle)
+    n = 2000
+    noise = np.empty((n, 4))
+    for k in range(n):
+        noise[k] = sim.voltage_noise_V
+        sim.advance(cmd, 0.1)
+    # the same sample on every motor, resampled each tick with the configured sigma
+    np.testing.assert_array_equal(noise, np.repeat(noise[:, :1], 4, axis=1))
+    np.testing.assert_allclose(noise[:, 0].std(), sigma, rtol=0.06)
+    assert abs(autocorrelation(noise[:, :1], np.array([1]))[0]) < 0.06
+    # a thrust disturbance only: equal rotors stay equal, so the attitude is untouched
+    np.testing.assert_allclose(sim.state.euler_rad, 0.0, atol=1e-9)
+
+
+def test_presets_give_the_sim_settings() -> None:
+    from quad_sim.disturbances import load_presets
+
+    presets = load_presets()
+    assert presets.default == "realistic"
+    paper, realistic = presets.get("paper"), presets.get("realistic")
+    base = load_sim_config()
+    assert realistic.sim_config(base) == base  # the default preset is config/sim.yaml's
+    cfg = paper.sim_config(base)
+    assert cfg.voltage_noise and cfg.voltage_noise_mode == "common"
+    assert cfg.voltage_noise_sigma_V == 0.01 and cfg.wind_drift and cfg.gusts
+    assert not presets.get("wind").sim_config(base).voltage_noise
+    with pytest.raises(ConfigError, match=r"voltage_noise\.mode: expected one of"):
+        paper.with_value("voltage_noise.mode", "both")
+    with pytest.raises(ConfigError, match="disturbances: expected one of"):
+        presets.get("calm")
+
+
 def test_voltage_noise_off_gives_exact_commands(vehicle: VehicleParams, calm: SimConfig) -> None:
     sim = Simulation(vehicle, calm, seed=4)
     sim.advance(hover_command(vehicle), 0.3)
@@ -143,3 +188,16 @@ def test_disturbance_switches(
     assert np.linalg.norm(no_drift.wind_w_mps) > 0.0
     none = Simulation(vehicle, config.without_disturbances(), well, initial=start)
     np.testing.assert_array_equal(none.wind_w_mps, np.zeros(3))
+
+
+def test_a_diverged_state_does_not_stop_the_gust_filter() -> None:
+    """A tumbling vehicle's airspeed overflows; the gusts then decorrelate within a step
+    instead of the filter raising (which stopped the sim and lost the run)."""
+    import math
+
+    from quad_sim.wind import MAX_AIRSPEED_MPS, correlation_time_s
+
+    for airspeed in (math.inf, math.nan, 1e300):
+        t_corr = correlation_time_s(2.0, airspeed, 1.0)
+        assert t_corr == 2.0 / MAX_AIRSPEED_MPS
+    assert correlation_time_s(2.0, 0.1, 1.0) == 2.0
