@@ -34,6 +34,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from quad_analysis.metrics import FlightMetrics, flight_metrics
+from quad_campaign.between import (
+    between_ticks,
+    judge_reads_speed,
+    round_trip_keeps_finite,
+    undecoded,
+)
 from quad_lqr.controller import TrackingController
 from quad_lqr.gains import ControllerProfile
 from quad_lqr.ticks import CommandKind, TickActions, TickCore
@@ -57,6 +63,8 @@ SETTLE_MARGIN_S = 15.0
 #: Controllers after tick 0 kept per process (one per plan and profile).
 MAX_TEMPLATES = 16
 _TEMPLATES: dict[tuple[str, str, float, float, bytes], tuple[TickCore, tuple[Any, ...]]] = {}
+#: The decoded state between ticks that the recorder's rows leave out (only positions).
+_NAN9 = np.full(9, math.nan)
 #: The LQR node's tolerance of a state stamped just before a tick (quad_lqr.node.STAMP_EPS_S).
 STAMP_EPS_S = 1e-6
 
@@ -118,6 +126,7 @@ def fly(
     goal = mission.goal_w_m
     end_sim_s = mission.horizon_s + SETTLE_MARGIN_S + 5.0
     w_max = vehicle.rotor_speed_max_rad_s
+    plan_end_s = trajectory.end_stamp_s
 
     stamps: list[float] = []
     rows: list[FloatArray] = []
@@ -143,9 +152,20 @@ def fly(
             cmds.append(np.asarray(cmd.rotor_speed_cmd_rad_s, dtype=float))
 
     def publish() -> VehicleState:
-        """``/clock(t)`` then ``state(t)``: the LQR core's timer on the grid, then the state."""
-        state = state_as_received(sim.state)
+        """``/clock(t)`` then ``state(t)``: the LQR core's timer on the grid, then the state.
+
+        Between ticks the state goes undecoded where no reader can tell (:mod:`.between`).
+        """
+        raw = sim.state
         now_ns = round(sim.time_s * 1e9)
+        if between_ticks(core, now_ns) and round_trip_keeps_finite(raw):
+            state = undecoded(raw)
+            if not judge_reads_speed(state, goal, mission.tolerance_m, plan_end_s):
+                stamps.append(state.stamp_s)
+                rows.append(np.concatenate([state.pos_w_m, _NAN9]))
+                deliver(core.on_state(state, now_ns))
+                return state
+        state = state_as_received(raw)
         stamps.append(state.stamp_s)
         rows.append(state.as_vector())
         if now_ns % core.period_ns == 0 and stamps[:-1]:
@@ -190,7 +210,6 @@ def fly(
     gate.on_mission(mission, sim.time_s)
     flown = gate.on_trajectory(stamp_as_received(received.start_stamp_s))
     sim.set_mission(flown if flown is not None else mission)
-    plan_end_s = trajectory.end_stamp_s
 
     outcome = ""
     end_stamp = math.inf
