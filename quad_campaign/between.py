@@ -52,6 +52,7 @@ from quad_msgs_py.encode import stamp_as_received
 from quad_msgs_py.types import VehicleState
 
 __all__ = [
+    "MAX_ABS",
     "MAX_PITCH_RAD",
     "MAX_RATE_RAD_S",
     "MAX_SPEED_MPS",
@@ -65,6 +66,8 @@ __all__ = [
 MAX_SPEED_MPS: Final = 299.0
 #: Pitch [rad] (80 deg) within which ``W(eta)`` is far from singular (det = cos(theta) > 0.17).
 MAX_PITCH_RAD: Final = math.radians(80.0)
+#: Any state component beyond this takes the full round trip (keeps every product finite).
+MAX_ABS: Final = 1e9
 #: Euler rates [rad/s] small enough that no product in the round trip overflows.
 MAX_RATE_RAD_S: Final = 1e6
 
@@ -84,12 +87,15 @@ def between_ticks(core: TickCore, now_ns: int) -> bool:
 def round_trip_keeps_finite(state: VehicleState) -> bool:
     """True when ``state`` is finite, and so is its round trip, with a speed below 300 m/s
     either way (module docstring)."""
-    if not state.is_finite():
+    # One max over the whole state: NaN and inf fail the comparison, so this is is_finite()
+    # with bounds (a conservative guard: its own rounding is far inside the margins).
+    if not (math.isfinite(state.stamp_s) and float(np.abs(state.as_vector()).max()) < MAX_ABS):
         return False
+    vx, vy, vz = state.vel_w_mps.tolist()
     return bool(
         abs(float(state.euler_rad[1])) < MAX_PITCH_RAD
-        and float(np.max(np.abs(state.euler_rate_rad_s))) < MAX_RATE_RAD_S
-        and float(np.linalg.norm(state.vel_w_mps)) < MAX_SPEED_MPS
+        and float(np.abs(state.euler_rate_rad_s).max()) < MAX_RATE_RAD_S
+        and math.sqrt(vx * vx + vy * vy + vz * vz) < MAX_SPEED_MPS
     )
 
 
