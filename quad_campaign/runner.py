@@ -18,6 +18,8 @@ the same states, bit for bit (``tests/campaign/test_graph.py``):
    each chunk ``/clock(t)`` (the LQR core's timer on the tick grid) then ``state(t)`` (the
    core's state callback); its commands go through their message to the gate. The planner
    judges every state after the plan's end (:func:`quad_planner.protocol.judge_arrival`).
+   States between ticks skip the ``Odometry`` round trip where it provably changes nothing
+   any reader decides (:mod:`quad_campaign.between`); their rows keep only positions.
 4. The run ends as the orchestrator ends it: at the first reached, failed or collision event,
    or when sim time passes the horizon + ``SETTLE_MARGIN_S`` + 5 s; states after that stamp
    are not part of the flight. Metrics are :mod:`quad_analysis.metrics`' on those states.
