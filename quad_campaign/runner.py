@@ -47,6 +47,7 @@ from quad_lqr.gains import ControllerProfile
 from quad_lqr.ticks import CommandKind, TickActions, TickCore
 from quad_msgs_py.admit import admit_command
 from quad_msgs_py.encode import stamp_as_received, state_as_received
+from quad_msgs_py.guard import InputError
 from quad_msgs_py.mission import MissionSpec
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
 from quad_msgs_py.vehicle import VehicleParams
@@ -153,6 +154,16 @@ def fly(
             cmd_stamps.append(cmd.stamp_s)
             cmds.append(np.asarray(cmd.rotor_speed_cmd_rad_s, dtype=float))
 
+    def offer(state: VehicleState, now_ns: int) -> None:
+        """The state to the LQR core; one its stream refuses (a tumbling vehicle past the
+        300 m/s sanity gate) is dropped as the node's guard drops it (a `rejected` event),
+        and the core's watchdog flies the failsafe on the last state it took."""
+        try:
+            actions = core.on_state(state, now_ns)
+        except InputError:
+            return
+        deliver(actions)
+
     def publish() -> VehicleState:
         """``/clock(t)`` then ``state(t)``: the LQR core's timer on the grid, then the state.
 
@@ -165,14 +176,14 @@ def fly(
             if not judge_reads_speed(state, goal, mission.tolerance_m, plan_end_s):
                 stamps.append(state.stamp_s)
                 rows.append(np.concatenate([state.pos_w_m, _NAN9]))
-                deliver(core.on_state(state, now_ns))
+                offer(state, now_ns)
                 return state
         state = state_as_received(raw)
         stamps.append(state.stamp_s)
         rows.append(state.as_vector())
         if now_ns % core.period_ns == 0 and stamps[:-1]:
             deliver(core.on_timer(now_ns))
-        deliver(core.on_state(state, now_ns))
+        offer(state, now_ns)
         return state
 
     # t = 0: state(0); the LQR commands tick 0 from it at once (no plan yet: it holds)
