@@ -220,7 +220,11 @@ def _check_against_bag(got: list[tuple[str, bytes, int]], bag: Path) -> int:
     states = 0
     for topic, data, log_ns in got:
         stamp = _stamp_ns(topic, data)
-        assert log_ns == stamp, f"{topic}: logged at {log_ns}, stamped {stamp}"
+        # logged at the sim's /clock, which a lockstep sim publishes once per 0.1 s tick: a
+        # state between ticks is logged at its tick's start
+        assert stamp - 100_000_000 < log_ns <= stamp, (
+            f"{topic}: logged at {log_ns}, stamped {stamp}"
+        )
         assert recorded[(topic, stamp)] == data, f"{topic} at {stamp}: not the bag's bytes"
         if topic == topics.STATE:
             states += 1

@@ -55,7 +55,17 @@ def test_wheel_installed_in_a_fresh_venv_runs_a_mission_from_elsewhere(tmp_path:
     with zipfile.ZipFile(wheel) as archive:
         shipped = set(archive.namelist())
     packages = sorted(p.parent.name for p in REPO.glob("quad_*/__init__.py"))
-    assert len(packages) == 7
+    # every package the wheel declares (pyproject [tool.setuptools] packages) is in the checkout
+    assert packages == [
+        "quad_analysis",
+        "quad_bag",
+        "quad_bringup",
+        "quad_campaign",
+        "quad_lqr",
+        "quad_msgs_py",
+        "quad_planner",
+        "quad_sim",
+    ]
     for package in packages:  # PEP 561: inline types reach mypy users of the wheel
         assert f"{package}/py.typed" in shipped, package
 
