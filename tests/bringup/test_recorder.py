@@ -38,7 +38,13 @@ from quad_msgs_py import convert, topics
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent, VehicleState
 
 REPO = Path(__file__).resolve().parents[2]
-LATCHED = (topics.TRAJECTORY, topics.PLANNED_PATH, topics.MARKERS, topics.MISSION_ACCEPTED)
+LATCHED = (
+    topics.TRAJECTORY,
+    topics.PLANNED_PATH,
+    topics.MARKERS,
+    topics.MISSION_ACCEPTED,
+    topics.OBSTACLES_ACCEPTED,
+)
 #: What the recorder records: the contract but the request topics (the planner's alone).
 RECORDED_TYPES = {
     name: kind for name, kind in topics.TOPIC_TYPES.items() if name not in topics.REQUEST_TOPICS
@@ -82,6 +88,9 @@ def graph_samples() -> dict[str, Any]:
     collision.point.x = 3.0
     return {
         topics.MISSION_ACCEPTED: convert.mission_to_msg("name: well"),
+        topics.OBSTACLES_ACCEPTED: convert.mission_to_msg(
+            "[{sphere: {center: [2, 0, 1], radius: 0.5}}]"
+        ),
         topics.TRAJECTORY: convert.trajectory_to_msg(traj),
         topics.STATE: convert.state_to_msg(state),
         topics.ACTUATOR_CMD: convert.command_to_msg(
