@@ -73,14 +73,13 @@ def test_domain_locks_are_exclusive() -> None:
     again.release()
 
 
-@pytest.mark.ros
-def test_child_stop_escalates_from_sigint_to_sigterm(tmp_path: Path) -> None:
-    # a child that ignores SIGINT (like a node stuck in a callback) is stopped by SIGTERM
-    script = tmp_path / "stubborn.py"
+def _write_stubborn_child(script: Path) -> None:
+    """A child module that ignores SIGINT (like a node stuck in a callback), says "up", and
+    sleeps: only SIGTERM stops it."""
     script.write_text(
         textwrap.dedent(
             """
-            import signal, sys, time
+            import signal, time
             signal.signal(signal.SIGINT, signal.SIG_IGN)
             # children start with SIGINT/SIGTERM blocked until their handlers exist
             # (quad_msgs_py.lifecycle); a quad node unblocks them in StopSignals.install
@@ -90,6 +89,12 @@ def test_child_stop_escalates_from_sigint_to_sigterm(tmp_path: Path) -> None:
             """
         )
     )
+
+
+@pytest.mark.ros
+def test_child_stop_escalates_from_sigint_to_sigterm(tmp_path: Path) -> None:
+    # a child that ignores SIGINT (like a node stuck in a callback) is stopped by SIGTERM
+    _write_stubborn_child(tmp_path / "stubborn.py")
     sys.path.insert(0, str(tmp_path))
     child = Child(
         "stubborn", "stubborn", [], tmp_path / "stubborn.log", env={"PYTHONPATH": str(tmp_path)}
@@ -116,18 +121,7 @@ def test_child_stop_escalates_from_sigint_to_sigterm(tmp_path: Path) -> None:
 def test_children_stopped_together_take_the_slowest_stop_not_the_sum(tmp_path: Path) -> None:
     # two children that need SIGTERM (they ignore SIGINT): one after the other that is twice
     # the SIGINT stage (5 s each); together, once
-    script = tmp_path / "stubborn2.py"
-    script.write_text(
-        textwrap.dedent(
-            """
-            import signal, time
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
-            print("up", flush=True)
-            time.sleep(60)
-            """
-        )
-    )
+    _write_stubborn_child(tmp_path / "stubborn2.py")
     env = {"PYTHONPATH": str(tmp_path)}
     kids = [Child(n, "stubborn2", [], tmp_path / f"{n}.log", env=env) for n in ("a", "b")]
     for kid in kids:
