@@ -409,7 +409,10 @@ class SimNode(GuardedNode):
             if change is HoldChange.HOLDING:
                 reason = f"no actuator command for {age_s:.2f} s of sim time"
                 self.get_logger().warning(f"{reason}: holding sim time at {self.sim.time_s:.3f} s")
-                metrics: dict[str, Any] = {"action": "sim time held until a command arrives"}
+                metrics: dict[str, Any] = {
+                    "action": "sim time held until a command arrives",
+                    "last_command_s": self.gate.latest_command_stamp_s,
+                }
                 status = StatusEvent(change.value, name, self.sim.time_s, SOURCE, reason, metrics)
             else:
                 self.get_logger().info(

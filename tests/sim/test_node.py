@@ -228,14 +228,22 @@ def test_wind_follows_the_mission_in_realtime(graph: Any) -> None:
     # every tick (the sim holds when commands stop, below).
     hover = hover_command(load_vehicle())
 
+    answered: set[float] = set()
+
     def commanding(until_s: float, speeds: np.ndarray = hover) -> Any:
         def step() -> bool:
+            # one command per tick, as the LQR node sends them (a command on every spin
+            # floods the sim's queue and its backlog reads as a controller far behind)
             t = driver.latest_clock()
-            driver.command(math.floor(t * 10.0 + 1e-9) / 10.0, speeds)
+            tick = math.floor(t * 10.0 + 1e-9) / 10.0
+            if tick not in answered:
+                answered.add(tick)
+                driver.command(tick, speeds)
             return t >= until_s
 
         return step
 
+    answered.add(0.0)
     driver.command(0.0, hover)
     t0 = time.monotonic()
     assert spin_until(ex, commanding(2.0), timeout_s=5.0)
@@ -246,20 +254,36 @@ def test_wind_follows_the_mission_in_realtime(graph: Any) -> None:
     assert abs(driver.states[-1].pos_w_m[2]) < 0.02  # carried by the vertical gusts only
     # Climbing on commands, then silence (the controller died): the sim does not fly the
     # last command open loop, it holds sim time 5 control periods on, and says so.
+    # (This in-process "controller" answers the latest clock it has seen; on a loaded machine
+    # it can lag the sim by more than the 0.5 s timeout and the sim holds mid-climb, as it
+    # must. So the hold is judged against the last command the sim reports it had, not
+    # against what this loop believes it sent.)
     assert spin_until(ex, commanding(3.0, hover * 1.02), timeout_s=5.0)
-    last = math.floor(driver.latest_clock() * 10.0 + 1e-9) / 10.0
-    driver.command(last, hover * 1.02)
-    assert spin_until(ex, lambda: any(e.event == "failsafe" for e in driver.events), 5.0)
+    last = max(answered)
+
+    def failsafes() -> list[Any]:
+        return [e for e in driver.events if e.event == "failsafe"]
+
+    def recoveries() -> int:
+        return sum(1 for e in driver.events if e.event == "recovered")
+
+    # silent from here: the next hold is the last (a hold already on may yet be lifted by a
+    # command still in flight)
+    assert spin_until(ex, lambda: len(failsafes()) > recoveries(), 5.0)
     spin_for(ex, 0.5)
+    failsafe = failsafes()[-1]
+    assert failsafe.source == "quad_sim" and "no actuator command" in (failsafe.reason or "")
+    had = failsafe.metrics["last_command_s"]
+    assert had <= last + 1e-9
     held = driver.latest_clock()
-    assert last + 0.5 <= held <= last + 0.5 + 0.1 + 1e-6
+    assert held == pytest.approx(failsafe.stamp_s)
+    assert had + 0.5 <= held <= had + 0.5 + 0.1 + 1e-6  # 5 control periods on, one tick slack
     spin_for(ex, 0.5)
     assert driver.latest_clock() == held  # held, the state re-published meanwhile
-    failsafe = next(e for e in driver.events if e.event == "failsafe")
-    assert failsafe.source == "quad_sim" and "no actuator command" in (failsafe.reason or "")
     # A command again (a restarted controller answering the held state): flying on.
+    resumed = recoveries()
     assert spin_until(ex, commanding(held + 0.5), timeout_s=5.0)
-    assert any(e.event == "recovered" for e in driver.events)
+    assert recoveries() > resumed
     climb = [s.pos_w_m[2] for s in driver.states if s.stamp_s > 2.5]
     assert climb[-1] > 0.01
 
