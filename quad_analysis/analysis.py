@@ -173,6 +173,21 @@ def _recorder_notes(
     return partial, notes
 
 
+#: the topics :func:`load_run` converts; every other topic is only counted
+_CONVERTED = frozenset(
+    {
+        topics.STATE,
+        topics.ACTUATOR_CMD,
+        topics.TRAJECTORY,
+        topics.STATUS,
+        topics.MISSION_ACCEPTED,
+        topics.MISSION,
+        topics.WIND,
+        topics.COLLISION,
+    }
+)
+
+
 def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
     """Read a bag into :class:`RunData`; never fails on a truncated file (marks it partial).
 
@@ -194,9 +209,11 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
     events: list[StatusEvent] = []
     missions: list[str] = []
     bad: list[str] = []
-    for item in quad_bag.read_bag(bag):
+    for item in quad_bag.read_bag(bag, decode=_CONVERTED):
         counts[item.topic] = counts.get(item.topic, 0) + 1
         msg = item.msg
+        if msg is None:
+            continue  # counted only (/clock, /tf, path, markers)
         try:
             if item.topic == topics.STATE:
                 s = state_from_decoded(msg)

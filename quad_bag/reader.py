@@ -99,17 +99,27 @@ def read_bag_raw(
 
 
 def read_bag(
-    path: str | os.PathLike[str], topics: Iterable[str] | None = None
+    path: str | os.PathLike[str],
+    topics: Iterable[str] | None = None,
+    *,
+    decode: Iterable[str] | None = None,
 ) -> Iterator[BagMessage]:
     """Decoded messages ``(topic, msgtype, log_time_ns, msg)`` in log-time order.
 
     Decoding uses the definitions stored in the bag (mcap-ros2-support), so it needs no ROS
     install; ``msg`` has the fields of the ROS message as attributes
-    (``msg.pose.pose.position.x``, ``msg.header.stamp.sec``).
+    (``msg.pose.pose.position.x``, ``msg.header.stamp.sec``). With ``decode``, only those
+    topics' messages are decoded; the others come with ``msg=None`` (a reader that counts
+    every topic but converts a few: decoding is most of a read, 40-110 us per message in
+    pure Python, and the recorder's derived ``/tf`` alone is as many messages as the states).
     """
     mcap = find_mcap(Path(path))
     factory = DecoderFactory()
+    decoded = _selected(decode)
     for schema, channel, message in _iter_records(mcap, _selected(topics)):
+        if decoded is not None and channel.topic not in decoded:
+            yield BagMessage(channel.topic, schema.name if schema else "", message.log_time, None)
+            continue
         decoder = factory.decoder_for(channel.message_encoding, schema)
         if decoder is None or schema is None:
             raise BagError(

@@ -51,7 +51,6 @@ from quad_sim.disturbances import load_presets
 
 __all__ = [
     "BAGS_DIR",
-    "END_GRACE_S",
     "FASTDDS_PROFILES",
     "GRAPH_PROBE_S",
     "GRAPH_SETTLE_S",
@@ -85,7 +84,6 @@ READY_TIMEOUT_S = 60.0
 #: (DDS discovery on one machine takes well under a second)
 GRAPH_PROBE_S = 2.0
 GRAPH_SETTLE_S = 0.2
-END_GRACE_S = 0.3
 #: wall seconds the witness gets to catch up with the event that ended the run
 WITNESS_CATCH_UP_S = 5.0
 #: sim seconds after the horizon before a run that has not reached its goal is failed
@@ -323,6 +321,7 @@ class _Run:
         self.flight_started = math.nan
         self.stopping: set[str] = set()  # roles asked to stop: their exit is no death
         self.sim_s_at_end_seen = math.nan
+        self.catch_up_to_s = math.nan  # the stamp of the event that ended a flight
 
     # --- the sequence ------------------------------------------------------------------------
 
@@ -436,10 +435,12 @@ class _Run:
         self.log(f"[quad] mission sent: {self.opts.mission!r}")
         end_sim_s = spec.horizon_s + SETTLE_MARGIN_S + 5.0
         ended: list[Outcome] = []
+        cpu_at_planned: dict[str, float] = {}
 
         def finished() -> bool:
-            if any(e.event == "planned" for e in monitor.events):
+            if not self.clock.has("planned") and any(e.event == "planned" for e in monitor.events):
                 self.clock.mark("planned")
+                cpu_at_planned.update(self._cpu_by_role())
             outcome = ending_outcome(monitor.events, topics.MISSION)
             if outcome is None and monitor.latest_sim_time_s() > end_sim_s:
                 detail = f"not reached {end_sim_s:.1f} s after start"
@@ -452,6 +453,11 @@ class _Run:
             wall = self.opts.wall_timeout_s
             ended.append(Outcome(End.WALL_TIMEOUT, f"wall timeout after {wall:.0f} s"))
         self.clock.mark("ended")
+        # CPU seconds each process spent on the flight (planned -> the ending event): what
+        # bounds the lockstep flight on a machine with fewer cores than busy processes
+        for role, cpu in self._cpu_by_role().items():
+            if role in cpu_at_planned:
+                self.clock.record(f"cpu_flight_{role}", cpu - cpu_at_planned[role])
         # how far the witness' stream was past the ending event when the event was seen
         self.sim_s_at_end_seen = monitor.latest_sim_time_s() - ended[0].stamp_s
         if not self.opts.realtime:
@@ -461,16 +467,13 @@ class _Run:
             self.stopping.add("lqr")
         self.clock.span("plan", "mission_sent", "planned")
         self.clock.span("flight", "planned" if self.clock.has("planned") else "mission_sent")
-        # let in-flight reliable messages (the ending event itself) reach every subscriber
-        # before their publishers are torn down
-        self._spin_until(lambda: False, END_GRACE_S)
         # The witness may lag the stream it watches (a burst of states is still queued when
-        # the ending event arrives): the flight metrics need its states up to that event.
-        end_stamp = ended[0].stamp_s
-        if math.isfinite(end_stamp):
-            self._spin_until(lambda: monitor.latest_sim_time_s() >= end_stamp, WITNESS_CATCH_UP_S)
+        # the ending event arrives): the flight metrics need its states up to that event. It
+        # catches up while the nodes stop (_teardown), not before: that wait was 0.3-0.8 s of
+        # every run (at most WITNESS_CATCH_UP_S). No grace for in-flight messages either: a
+        # stopping node waits until its publications are acknowledged (quad_msgs_py.node).
+        self.catch_up_to_s = ended[0].stamp_s
         self.result.flight_wall_time_s = self.clock.now_s() - self.flight_started
-        self.clock.span("stop", "ended")
         return ended[0]
 
     def _teardown(self) -> None:
@@ -484,7 +487,18 @@ class _Run:
         # the nodes together (the witness spinning meanwhile sees their last messages), then
         # the recorder, so it has everything
         nodes = [self.children[r] for r in STOP_ORDER if r in self.children and r != "recorder"]
-        self.result.children.update(stop_together(nodes, lambda: self.session.spin_once(0.02)))
+        took: dict[str, float] = {}
+        codes = stop_together(nodes, lambda: self.session.spin_once(0.02), took)
+        self.result.children.update(codes)
+        for role, seconds in took.items():
+            self.clock.record(f"stop_{role}", seconds)
+        self.clock.mark("nodes_stopped")
+        end_stamp, monitor = self.catch_up_to_s, self.monitor
+        if math.isfinite(end_stamp):  # what is still queued for the witness is takeable
+            deadline = time.monotonic() + WITNESS_CATCH_UP_S
+            while monitor.latest_sim_time_s() < end_stamp and time.monotonic() < deadline:
+                self.session.spin_once(0.02)
+        self.clock.span("witness_catch_up", "nodes_stopped")
         self.session.spin_once(0.05)
         self.clock.mark("recorder_stop")
         recorder = self.children.get("recorder")
@@ -572,6 +586,15 @@ class _Run:
             self.clock.record("discovery", graph_ready - last_ready)
 
     # --- helpers -----------------------------------------------------------------------------
+
+    def _cpu_by_role(self) -> dict[str, float]:
+        """CPU seconds used so far by each running child and by this process."""
+        out = {"orchestrator": time.process_time()}
+        for role, child in self.children.items():
+            cpu = child.cpu_seconds()
+            if cpu is not None:
+                out[role] = cpu
+        return out
 
     def _spawn(self, role: str) -> None:
         self.spawned_s[role] = time.time()

@@ -156,15 +156,19 @@ class RestartBudget:
 
 
 def stop_together(
-    children: Sequence[Child], idle: Callable[[], None] = lambda: time.sleep(0.02)
+    children: Sequence[Child],
+    idle: Callable[[], None] = lambda: time.sleep(0.02),
+    took_s: dict[str, float] | None = None,
 ) -> dict[str, int | None]:
     """Stop several children at once: each stage of ``STOP_SEQUENCE`` goes to every child
     still running, then waits (at most the stage's timeout) for all of them, calling
     ``idle`` meanwhile (e.g. to keep a witness spinning). Exit codes by child name.
 
     One after the other, the stops add up (each node takes a few tenths of a second to tear
-    down, seconds on a loaded machine); together they take the slowest one.
+    down, seconds on a loaded machine); together they take the slowest one. ``took_s``, if
+    given, gets each child's seconds from the first signal to its exit being seen.
     """
+    start = time.monotonic()
     for sig, timeout in STOP_SEQUENCE:
         running = [c for c in children if c.popen is not None and c.popen.poll() is None]
         if not running:
@@ -176,6 +180,10 @@ def stop_together(
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and any(c.poll() is None for c in running):
             idle()
+            if took_s is not None:
+                for c in running:
+                    if c.name not in took_s and c.poll() is not None:
+                        took_s[c.name] = time.monotonic() - start
     return {c.name: (c.popen.wait() if c.popen is not None else None) for c in children}
 
 

@@ -37,6 +37,7 @@ __all__ = [
     "STOP_SIGNALS",
     "StopSignals",
     "ignore_stop_signals",
+    "stop_requested",
     "stop_signals_blocked",
 ]
 
@@ -46,6 +47,16 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 #: the orchestrator starts every process at once, so their imports overlap, and the nodes
 #: join once the recorder's subscriptions exist, so nothing they publish goes unrecorded
 START_GATE_ENV = "QUAD_START_GATE"
+
+
+#: set by the first stop asked of any :class:`StopSignals` of this process
+_PROCESS_STOP = threading.Event()
+
+
+def stop_requested() -> bool:
+    """Whether this process has been asked to stop (by a signal or :meth:`StopSignals.request`):
+    a callback that loops over a backlog (a drained subscription) ends its loop then."""
+    return _PROCESS_STOP.is_set()
 
 
 class StopSignals:
@@ -77,6 +88,7 @@ class StopSignals:
         if self.reason is None:
             self.reason = reason
         self._event.set()
+        _PROCESS_STOP.set()
 
     @property
     def requested(self) -> bool:

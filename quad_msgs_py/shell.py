@@ -32,6 +32,7 @@ from std_msgs.msg import String
 from quad_msgs_py import convert, topics
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.guard import CallbackGuard, Incident, incident_event
+from quad_msgs_py.lifecycle import stop_requested
 from quad_msgs_py.types import StatusEvent
 
 __all__ = ["GuardedNode", "message_class", "qos_policies"]
@@ -124,7 +125,9 @@ class GuardedNode(Node):
         far more per message than a short callback (a wait set or an event each): a node that
         only follows a stream (the planner's states) keeps up with a lockstep flight then.
         ``drain_while`` is asked before each further take: False leaves the rest queued for
-        the executor's next round (e.g. once the stream is ahead of the node's clock)."""
+        the executor's next round (e.g. once the stream is ahead of the node's clock). A
+        stopping process takes no more: a planner behind a lockstep flight had seconds of
+        states queued at the stop, and drained them all before it saw the signal."""
         wrapped = self.guard.wrap(topic, callback, throttle=topic not in self._unthrottled)
         if not drain:
             return super().create_subscription(msg_type, topic, wrapped, *args, **kwargs)
@@ -134,7 +137,7 @@ class GuardedNode(Node):
         def drained(msg: Any) -> None:
             wrapped(msg)
             for _ in range(DRAIN_MAX):
-                if not drain_while():
+                if stop_requested() or not drain_while():
                     return
                 try:
                     with subs[0].handle:

@@ -30,7 +30,6 @@ from collections import deque
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linprog
 
 from quad_planner.bases import basis_derivs
 from quad_planner.check import LENGTH_TOL_M
@@ -124,6 +123,8 @@ def projected_motion_reason(  # noqa: PLR0917 (the numbers of one request)
     cost = np.zeros(n + 1)
     cost[-1] = 1.0
     bounds = [(None, None)] * n + [(0.0, None)]
+    from scipy.optimize import linprog  # lazy, as in quad_planner.nlp.null_space
+
     res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq_full, b_eq=b_eq, bounds=bounds)
     if res.status != 0:  # the LP itself failed (never seen): prove nothing
         return None

@@ -59,9 +59,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
-from scipy import optimize
 
 from quad_planner.bases import basis_derivs
 from quad_planner.config import SCALINGS
@@ -75,6 +73,7 @@ __all__ = [
     "TrajectoryNlp",
     "coefficient_preconditioner",
     "ipopt_options",
+    "null_space",
 ]
 
 
@@ -143,6 +142,16 @@ class NlpSolution:
     solve_time_s: float
     objective: float
     solve_cpu_s: float = 0.0  # process CPU time of the solve (wall time inflates under load)
+
+
+def null_space(a: FloatArray, rcond: float) -> FloatArray:
+    """``scipy.linalg.null_space``, with scipy imported on the first call, not at module
+    import: scipy.linalg and scipy.optimize are 0.4 CPU-s (1-2 s on a loaded machine) of a
+    planner node's start, paid before the node could join the graph; now its worker thread
+    pays them while the graph is still being discovered."""
+    import scipy.linalg
+
+    return np.asarray(scipy.linalg.null_space(a, rcond=rcond), dtype=float)
 
 
 def coefficient_preconditioner(basis: str, order: int, scaling: str) -> FloatArray:
@@ -289,7 +298,7 @@ class TrajectoryNlp:
         self._maps: list[tuple[FloatArray, FloatArray]] = []
         for rows in (rows_pos, rows_pos, rows_pos, rows_yaw):
             cp = rows @ precond
-            null = scipy.linalg.null_space(cp, rcond=1e-13)
+            null = null_space(cp, rcond=1e-13)
             self._maps.append((precond @ np.linalg.pinv(cp), precond @ null))
         self.n_free = [f.shape[1] for _, f in self._maps]
         self.n_x = int(sum(self.n_free))
@@ -592,6 +601,8 @@ class TrajectoryNlp:
             if time.perf_counter() - started > max_time_s:
                 timed_out["flag"] = True
                 raise StopIteration
+
+        from scipy import optimize  # lazy, as in null_space
 
         res = optimize.minimize(
             fun,

@@ -31,7 +31,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from quad_msgs_py.errors import QuadError
@@ -58,6 +57,7 @@ from quad_planner.nlp import (
     NlpSolution,
     TrajectoryNlp,
     ipopt_options,
+    null_space,
 )
 
 FloatArray = NDArray[np.float64]
@@ -343,7 +343,7 @@ def _fit_target(  # noqa: PLR0917
         c_mat = np.array(rows)
         d_vec = np.array(vals)
         particular = np.linalg.lstsq(c_mat, d_vec, rcond=None)[0]
-        null = scipy.linalg.null_space(c_mat, rcond=1e-12)
+        null = null_space(c_mat, rcond=1e-12)
         if null.shape[1]:
             z = np.linalg.lstsq(mats @ null, target - mats @ particular, rcond=None)[0]
             particular = particular + null @ z
