@@ -73,7 +73,7 @@ __all__ = [
 
 
 if TYPE_CHECKING:
-    from quad_bringup.monitor_node import Expectation, MonitorNode
+    from quad_bringup.monitor_node import Expectation, MonitorNode, MonitorSession
 
 REPO_DIR = Path(__file__).resolve().parent.parent
 #: bags/ of the checkout; an installed quad (no checkout around it) writes ./bags
@@ -265,8 +265,6 @@ class _Run:
     """
 
     def __init__(self, opts: RunOptions, log: Log) -> None:
-        from quad_bringup.monitor_node import MonitorSession
-
         self.opts, self.log = opts, log
         self.clock = PhaseClock()
         self.started_epoch_s = time.time()
@@ -315,13 +313,27 @@ class _Run:
         for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
             if key in env:
                 os.environ[key] = env[key]
-        self.session = MonitorSession(self.domain_id)
-        self.monitor = self.session.node
+        self._session: MonitorSession | None = None  # the witness: see _start_processes
         self.budget = RestartBudget(RESPAWN_LIMIT, RESPAWN_WINDOW_S)
         self.flight_started = math.nan
         self.stopping: set[str] = set()  # roles asked to stop: their exit is no death
         self.sim_s_at_end_seen = math.nan
         self.catch_up_to_s = math.nan  # the stamp of the event that ended a flight
+
+    @property
+    def session(self) -> MonitorSession:
+        """The witness' session, created on first use: a private run creates it just after
+        spawning the processes (rclpy and a DDS participant in this process, 0.2-0.4 s, then
+        overlap the nodes' imports instead of delaying them); a shared domain's probe, first."""
+        if self._session is None:
+            from quad_bringup.monitor_node import MonitorSession
+
+            self._session = MonitorSession(self.domain_id)
+        return self._session
+
+    @property
+    def monitor(self) -> MonitorNode:
+        return self.session.node
 
     # --- the sequence ------------------------------------------------------------------------
 
@@ -380,6 +392,9 @@ class _Run:
             if role in self.children:
                 self._spawn(role)
         self.clock.mark("nodes_spawned")
+        # The witness joins now, while the nodes import: it counts from graph ready and the
+        # nodes join only once the recorder is ready, so it misses nothing it must see
+        self.clock.record("witness_start", self._time(lambda: self.session))
         if recording:
             assert self.bag_dir is not None
             summary_file = self.bag_dir / "recorder_summary.json"
@@ -586,6 +601,12 @@ class _Run:
             self.clock.record("discovery", graph_ready - last_ready)
 
     # --- helpers -----------------------------------------------------------------------------
+
+    def _time(self, step: Callable[[], object]) -> float:
+        """Wall seconds ``step`` took."""
+        t0 = time.perf_counter()
+        step()
+        return time.perf_counter() - t0
 
     def _cpu_by_role(self) -> dict[str, float]:
         """CPU seconds used so far by each running child and by this process."""
