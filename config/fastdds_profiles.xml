@@ -14,7 +14,11 @@
     user's process already knows the planner's subscription it publishes at once, before the
     planner has matched its writer, so the planner drops the sample and gets it again only by
     asking; with 70 ms it often asked after the writer's 0.1 s keep-alive had ended (5 senders
-    at a time: 35 of 40 answered; with 1 ms: 40 of 40, and 50 of 50).
+    at a time: 35 of 40 answered; with 1 ms: 40 of 40, and 50 of 50);
+  * writers send a heartbeat every 50 ms instead of every 3 s while samples are unacknowledged:
+    readers acknowledge only in answer to one, and a stopping node waits (at most 1 s) until
+    its publications are acknowledged, so every node of `quad run` waited the full second
+    (measured: LQR, planner, sim 1.01-1.04 s each; with 50 ms: 0.01-0.10 s).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -38,5 +42,13 @@
         </initialAcknackDelay>
       </times>
     </data_reader>
+    <data_writer profile_name="quad_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>50000000</nanosec>
+        </heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>
