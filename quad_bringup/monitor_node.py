@@ -76,7 +76,12 @@ class MonitorNode(GuardedNode):
         self._mission_pub = self.create_publisher(String, topics.MISSION, convert.QOS_EVENTS)
         # the orchestrator's own events (respawned children) go where every node's go
         self.create_subscription(String, topics.STATUS, self._on_status, convert.QOS_EVENTS)
-        self.create_subscription(Odometry, topics.STATE, self._on_state, deep(topics.STATE))
+        # Drained (quad_msgs_py.shell): the streams' backlogs are taken in one callback, not
+        # one wait-set round each; a witness on rounds lagged a lockstep flight by 8-20 s of
+        # sim time and then needed up to 4 s to catch up with the ending event
+        self.create_subscription(
+            Odometry, topics.STATE, self._on_state, deep(topics.STATE), drain=True
+        )
         self.create_subscription(
             MultiDOFJointTrajectory,
             topics.TRAJECTORY,
@@ -93,6 +98,7 @@ class MonitorNode(GuardedNode):
                 self._counter(name),
                 deep(name),
                 raw=True,
+                drain=True,
             )
 
     # --- callbacks -------------------------------------------------------------------

@@ -11,7 +11,7 @@
    :func:`default_executor`'s: rclpy's ``EventsExecutor`` where it works.
 4. In order: ``on_stop(node, reason)``, its publications acknowledged (at most
    ``FLUSH_TIMEOUT_S``), executor shutdown, ``destroy_node``, context shutdown;
-   exit 0 (without finalising the interpreter if a daemon thread is still in native code).
+   exit 0, without finalising the interpreter (it only frees memory: 0.5-0.8 s under load).
    An exception out of a callback (a bug; the nodes guard their callbacks) is logged with its
    traceback, the node is torn down the same way, and the exit code is 1.
 """
@@ -21,7 +21,6 @@ from __future__ import annotations
 import inspect
 import os
 import sys
-import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -159,11 +158,12 @@ def run_node(
         rclpy.try_shutdown()
         # from here the process only exits: a late signal must not turn that into -SIGTERM
         ignore_stop_signals()
-    if threading.active_count() > 1:
-        # A daemon thread is still inside native code (the planner's worker in IPOPT, which
-        # cannot be interrupted): finalising the interpreter under it can crash (seen: SIGSEGV,
-        # SIGABRT at exit). Everything is torn down and flushed; leave without finalising.
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
-    return code
+    # Everything is torn down and flushed: leave without finalising the interpreter. What it
+    # would do is free memory, and that took 0.5-0.8 s per node on a loaded machine (measured
+    # from the end of this function to the exit the orchestrator sees: LQR 0.47, sim 0.57,
+    # planner 0.81 s), which every `quad run` waited for before stopping the recorder. And a
+    # daemon thread may still be inside native code (the planner's worker in IPOPT, which
+    # cannot be interrupted): finalising under it can crash (seen: SIGSEGV, SIGABRT at exit).
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
