@@ -43,10 +43,16 @@ def sha256_hex(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
+#: The README's flags. ``--keep-alive 1``: ros2cli's default 0.1 s ends the sender before a
+#: busy planner has matched it, and then the sample is gone (the ``--keep-alive 0.1`` runs in
+#: the README's "Sending missions"); a later extra argument overrides it.
+README_FLAGS = ("--once", "--keep-alive", "1")
+
+
 def sender_argv(text: str, sender: str) -> list[str]:
     """The README's command line for ``text`` (``data`` quoted in YAML single quotes)."""
     values = "{data: '" + text.replace("'", "''") + "'}"
-    tail = ["--once", "/quad/mission", "std_msgs/msg/String", values]
+    tail = [*README_FLAGS, "/quad/mission", "std_msgs/msg/String", values]
     if sender == "ros2":
         return ["ros2", "topic", "pub", *tail]
     return [sys.executable, "-m", "tests.bringup.ros2_topic_pub", *tail]

@@ -33,15 +33,17 @@ def test_fifty_requests_from_new_processes_are_each_answered_once(
     README's form: each request gets exactly one answer naming it by digest, of the right
     kind, and the bag has the accepted copies but no subscription to the raw request topic.
 
-    Sequential, as a user sends them (about 60 s). Five senders at once lost 1 of 50 in 2 of
-    2 runs here: a sender that already knows the planner publishes at once, and if the
-    planner's reader has not matched that writer within the CLI's 0.1 s keep-alive the
-    sample is gone (``python -m tests.bringup.mission_delivery --count 50 --parallel 5``)."""
+    Two senders at a time (about 60 s). A sender that already knows the planner publishes
+    the moment its writer matches; if the planner's reader has not matched that writer
+    before the sender exits, the sample is gone. With ros2cli's default 0.1 s keep-alive
+    that lost 1 of 50 sequential requests in one CI run and about 2 % with five senders at a
+    time on a loaded machine, hence the README's ``--keep-alive 1`` (numbers in the README,
+    ``python -m tests.bringup.mission_delivery --count 50 --parallel 5 -- --keep-alive 0.1``)."""
     count = 50
     bag = tmp_path / "bag"
     serve, domain = start_serve(bag, domain_id=serve_domain)
     try:
-        result = deliver(domain, count, sender=SENDER)
+        result = deliver(domain, count, sender=SENDER, parallel=2)
     finally:
         code = stop_serve(serve)
     assert code == 0
