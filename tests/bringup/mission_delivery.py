@@ -199,6 +199,8 @@ class Delivery:
     sender_codes: list[int]
     send_wall_s: float
     events: list[dict[str, Any]]
+    #: requests unanswered after the first pass and sent again (``deliver(resend=True)``)
+    resent: list[int] = field(default_factory=list)
 
     @property
     def answered(self) -> int:
@@ -219,11 +221,14 @@ def deliver(
     extra_args: tuple[str, ...] = (),
     mixed: bool = True,
     parallel: int = 1,
+    resend: bool = False,
 ) -> Delivery:
     """Send ``count`` requests back to back, each from a new process, and count the answers.
 
     ``parallel`` > 1 starts the senders in waves of that many processes at once (one new
     process per request still; more discovery traffic at a time, less wall time).
+    ``resend``: a request still unanswered ``settle_s`` after the last send is sent once
+    more, as a user who sees no answer on ``/quad/status`` does (listed in ``resent``).
     """
     tally = Tally()
     listener = StatusListener(domain_id, tally)
@@ -231,34 +236,50 @@ def deliver(
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     texts = [request_text(i, mixed) for i in range(count)]
     codes: list[int] = []
+    resent: list[int] = []
     try:
         deadline = time.monotonic() + 20.0
         while listener.publishers() < 1 and time.monotonic() < deadline:
             time.sleep(0.05)
         time.sleep(0.5)  # the listener's subscription matched the status publishers
+
+        def send(batch: list[str]) -> list[int]:
+            out: list[int] = []
+            for start in range(0, len(batch), parallel):
+                wave = [
+                    subprocess.Popen(
+                        sender_argv(text, sender) + list(extra_args),
+                        cwd=REPO,
+                        env=env,
+                        stdout=subprocess.DEVNULL,
+                        stderr=subprocess.DEVNULL,
+                    )
+                    for text in batch[start : start + parallel]
+                ]
+                out.extend(proc.wait(timeout=60) for proc in wave)
+            return out
+
+        def settle() -> None:
+            deadline = time.monotonic() + settle_s
+            while time.monotonic() < deadline:
+                if len(tally.answers(texts, match)) == count:
+                    break
+                time.sleep(0.1)
+            time.sleep(0.5)  # a late duplicate would show up here
+
         t0 = time.monotonic()
-        for start in range(0, count, parallel):
-            wave = [
-                subprocess.Popen(
-                    sender_argv(text, sender) + list(extra_args),
-                    cwd=REPO,
-                    env=env,
-                    stdout=subprocess.DEVNULL,
-                    stderr=subprocess.DEVNULL,
-                )
-                for text in texts[start : start + parallel]
-            ]
-            codes.extend(proc.wait(timeout=60) for proc in wave)
+        codes = send(texts)
         send_wall_s = time.monotonic() - t0
-        deadline = time.monotonic() + settle_s
-        while time.monotonic() < deadline:
-            if len(tally.answers(texts, match)) == count:
-                break
-            time.sleep(0.1)
-        time.sleep(0.5)  # a late duplicate would show up here
+        settle()
+        answered = tally.answers(texts, match)
+        resent = [i for i in range(count) if answered.get(i, 0) == 0] if resend else []
+        if resent:
+            codes += send([texts[i] for i in resent])
+            settle()
     finally:
         listener.close()
-    return Delivery(texts, dict(tally.answers(texts, match)), codes, send_wall_s, tally.events)
+    answers = dict(tally.answers(texts, match))
+    return Delivery(texts, answers, codes, send_wall_s, tally.events, resent)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -33,21 +33,25 @@ def test_fifty_requests_from_new_processes_are_each_answered_once(
     README's form: each request gets exactly one answer naming it by digest, of the right
     kind, and the bag has the accepted copies but no subscription to the raw request topic.
 
-    Two senders at a time (about 60 s). A sender that already knows the planner publishes
-    the moment its writer matches; if the planner's reader has not matched that writer
-    before the sender exits, the sample is gone. With ros2cli's default 0.1 s keep-alive
-    that lost 1 of 50 sequential requests in one CI run and about 2 % with five senders at a
-    time on a loaded machine, hence the README's ``--keep-alive 1`` (numbers in the README,
-    ``python -m tests.bringup.mission_delivery --count 50 --parallel 5 -- --keep-alive 0.1``)."""
+    Two senders at a time (about 60 s). DDS does not promise the one sample of a process
+    that exits: a sender that already knows the planner publishes the moment its writer
+    matches, and if the planner's reader has not matched that writer before the sender is
+    gone, the sample is lost. Measured with five senders at a time at load average 8-14
+    (``python -m tests.bringup.mission_delivery --count 50 --parallel 5 [-- --keep-alive
+    0.1]``): ros2cli's default 0.1 s keep-alive lost 4 of 400, ``--keep-alive 1`` (the
+    README's form) 1 of 350; one at a time with 0.1 s, 1 of 50 in one CI run. So, as the
+    README tells a user, a request with no answer is sent once more; at most one of the 50
+    may need it, and every request ends answered exactly once."""
     count = 50
     bag = tmp_path / "bag"
     serve, domain = start_serve(bag, domain_id=serve_domain)
     try:
-        result = deliver(domain, count, sender=SENDER, parallel=2)
+        result = deliver(domain, count, sender=SENDER, parallel=2, resend=True)
     finally:
         code = stop_serve(serve)
     assert code == 0
-    assert result.sender_codes == [0] * count
+    assert result.sender_codes == [0] * (count + len(result.resent))
+    assert len(result.resent) <= 1, f"{SENDER}: unanswered at the first send {result.resent}"
     missed = [i for i in range(count) if i not in result.answers]
     assert result.answered == count, f"{SENDER}: unanswered requests {missed}"
     assert result.duplicated == 0, result.answers
