@@ -72,6 +72,7 @@ __all__ = [
     "NlpSolution",
     "TrajectoryNlp",
     "coefficient_preconditioner",
+    "import_scipy",
     "ipopt_options",
     "null_space",
 ]
@@ -142,6 +143,18 @@ class NlpSolution:
     solve_time_s: float
     objective: float
     solve_cpu_s: float = 0.0  # process CPU time of the solve (wall time inflates under load)
+
+
+def import_scipy() -> None:
+    """Import what :func:`null_space`, SLSQP and the necessary-condition LP need: the planner
+    node runs this in a thread of its own at start, so the imports overlap its wait for the
+    recorder and its node's construction instead of delaying either (measured: done inside
+    the first plan instead, they made that plan 0.9 s slower under load; done before the
+    node, they delay the node joining the graph by as much)."""
+    import scipy.linalg
+    import scipy.optimize
+
+    del scipy
 
 
 def null_space(a: FloatArray, rcond: float) -> FloatArray:

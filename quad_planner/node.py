@@ -70,6 +70,7 @@ from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.config import load_node_defaults, load_planner_config
+from quad_planner.nlp import import_scipy
 from quad_planner.planner import FlatPlan, Planner, PlanResult
 from quad_planner.protocol import Outcome, choose_start, judge_arrival
 from quad_planner.replan import (
@@ -748,6 +749,8 @@ def main(args: list[str] | None = None) -> int:
     # One thread: the callbacks are short (planning runs in the node's own worker thread),
     # and rclpy's MultiThreadedExecutor cost 0.84 CPU-s/s (this one 0.10) in an idle quad
     # serve, for the 50 Hz state stream alone.
+    # scipy (0.4 CPU-s) imports while the node waits for the recorder (quad_planner.nlp)
+    threading.Thread(target=import_scipy, name="import-scipy", daemon=True).start()
     return run_node(PlannerNode, name="quad_planner", args=args)
 
 
