@@ -62,6 +62,7 @@ __all__ = [
     "RESPAWN_WINDOW_S",
     "SETTLE_MARGIN_S",
     "STOP_ORDER",
+    "VERDICT_WAIT_S",
     "WITNESS_CATCH_UP_S",
     "DomainBusyError",
     "RunOptions",
@@ -86,6 +87,8 @@ GRAPH_PROBE_S = 2.0
 GRAPH_SETTLE_S = 0.2
 #: wall seconds the witness gets to catch up with the event that ended the run
 WITNESS_CATCH_UP_S = 5.0
+#: wall seconds a flight past its sim-time backstop waits for the planner's verdict
+VERDICT_WAIT_S = 5.0
 #: sim seconds after the horizon before a run that has not reached its goal is failed
 SETTLE_MARGIN_S = 15.0
 NODES = {  # role -> (module, node name forced by remapping)
@@ -451,15 +454,25 @@ class _Run:
         end_sim_s = spec.horizon_s + SETTLE_MARGIN_S + 5.0
         ended: list[Outcome] = []
         cpu_at_planned: dict[str, float] = {}
+        verdict_deadline = math.inf  # wall (monotonic) time the timeout waits for a verdict
 
         def finished() -> bool:
+            nonlocal verdict_deadline
             if not self.clock.has("planned") and any(e.event == "planned" for e in monitor.events):
                 self.clock.mark("planned")
                 cpu_at_planned.update(self._cpu_by_role())
             outcome = ending_outcome(monitor.events, topics.MISSION)
             if outcome is None and monitor.latest_sim_time_s() > end_sim_s:
-                detail = f"not reached {end_sim_s:.1f} s after start"
-                outcome = Outcome(End.TIMEOUT, detail, monitor.latest_sim_time_s())
+                # The stream is past the backstop, but the planner's verdict on an earlier
+                # state (its 'failed' 10 s after the horizon) may still be on its way: the
+                # planner can lag a lockstep flight by seconds of sim time (measured up to
+                # 47 s on a loaded machine). Stop the flight and give the verdict time.
+                if verdict_deadline == math.inf:
+                    verdict_deadline = time.monotonic() + VERDICT_WAIT_S
+                    self._stop_lockstep_flight()
+                elif time.monotonic() > verdict_deadline:
+                    detail = f"not reached {end_sim_s:.1f} s after start"
+                    outcome = Outcome(End.TIMEOUT, detail, monitor.latest_sim_time_s())
             if outcome is not None:
                 ended.append(outcome)
             return outcome is not None
@@ -475,11 +488,7 @@ class _Run:
                 self.clock.record(f"cpu_flight_{role}", cpu - cpu_at_planned[role])
         # how far the witness' stream was past the ending event when the event was seen
         self.sim_s_at_end_seen = monitor.latest_sim_time_s() - ended[0].stamp_s
-        if not self.opts.realtime:
-            # lockstep: the sim steps only on the LQR's commands, so stopping the LQR now
-            # stops the flight at the event instead of seconds of sim time later
-            self.children["lqr"].interrupt()
-            self.stopping.add("lqr")
+        self._stop_lockstep_flight()
         self.clock.span("plan", "mission_sent", "planned")
         self.clock.span("flight", "planned" if self.clock.has("planned") else "mission_sent")
         # The witness may lag the stream it watches (a burst of states is still queued when
@@ -490,6 +499,13 @@ class _Run:
         self.catch_up_to_s = ended[0].stamp_s
         self.result.flight_wall_time_s = self.clock.now_s() - self.flight_started
         return ended[0]
+
+    def _stop_lockstep_flight(self) -> None:
+        """Lockstep: the sim steps only on the LQR's commands, so stopping the LQR stops the
+        flight now instead of seconds of sim time later. Realtime: nothing."""
+        if not self.opts.realtime and "lqr" not in self.stopping:
+            self.children["lqr"].interrupt()
+            self.stopping.add("lqr")
 
     def _teardown(self) -> None:
         """Stop the children in order, keep the witness' last view, release the domain."""
