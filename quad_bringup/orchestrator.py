@@ -293,8 +293,14 @@ class _Run:
         self.children = _children(opts, opts.mission, self.run_dir, self.bag_dir, env)
         if self.bag_dir is not None:
             gate = {START_GATE_ENV: str(self.bag_dir / "recorder_summary.json")}
+            # Not the planner of a run: it publishes only in answer to a mission, which this
+            # run sends once the recorder has matched everything, and its start (imports, the
+            # NLP structure) is the longest path to `planned` (measured: gated, it waited
+            # 0.33-0.39 s for the recorder). A serve's planner takes missions from anyone at
+            # any time, so it waits like the others.
+            ungated = ("recorder",) if opts.serve else ("recorder", "planner")
             for role, child in self.children.items():
-                if role != "recorder":
+                if role not in ungated:
                     child.env = {**env, **gate}
         self.spawned_s: dict[str, float] = {}  # role -> epoch of its spawn
         self.result = RunResult(
