@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -80,6 +81,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     return _load(args[0])(args[1:])
 
 
+#: commands that have released everything when they return (children reaped, bag closed,
+#: witness closed): they leave without finalising the interpreter, which only frees memory
+#: and took 0.3 s of every `quad run` here (rclpy, numpy, CasADi loaded)
+FAST_EXIT = ("run", "serve")
+
+
 def entry() -> None:
     """The ``quad`` executable: :func:`main`, then exit with its code."""
     try:
@@ -88,6 +95,11 @@ def entry() -> None:
         # only exiting from here: a late SIGINT/SIGTERM must not kill a command that has
         # finished while the interpreter finalises (see quad_msgs_py.lifecycle)
         ignore_stop_signals()
+    command = sys.argv[1] if len(sys.argv) > 1 else DEFAULT_ARGV[0]
+    if command in FAST_EXIT:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     sys.exit(code)
 
 
