@@ -155,6 +155,15 @@ class RestartBudget:
         return len(self._times.get(name, []))
 
 
+def _note_exits(children: Sequence[Child], start: float, took_s: dict[str, float] | None) -> None:
+    """Seconds since ``start`` for each child whose exit is seen now for the first time."""
+    if took_s is None:
+        return
+    for c in children:
+        if c.name not in took_s and c.poll() is not None:
+            took_s[c.name] = time.monotonic() - start
+
+
 def stop_together(
     children: Sequence[Child],
     idle: Callable[[], None] = lambda: time.sleep(0.02),
@@ -180,10 +189,8 @@ def stop_together(
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and any(c.poll() is None for c in running):
             idle()
-            if took_s is not None:
-                for c in running:
-                    if c.name not in took_s and c.poll() is not None:
-                        took_s[c.name] = time.monotonic() - start
+            _note_exits(running, start, took_s)
+        _note_exits(running, start, took_s)  # an exit the loop's condition saw first
     return {c.name: (c.popen.wait() if c.popen is not None else None) for c in children}
 
 

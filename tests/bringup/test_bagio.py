@@ -111,6 +111,13 @@ def test_write_then_read_with_bagio_rosbags_and_mcap(tmp_path: Path) -> None:
     assert [m.msg.pose.pose.position.x for m in decoded] == [0.5 * i for i in range(20)]
     assert decoded[7].msg.header.stamp.nanosec == 700_000_000
     assert decoded[7].msgtype == "nav_msgs/msg/Odometry"
+    # decode=: every message of every topic, in the same order; only the named ones decoded
+    some = list(quad_bag.read_bag(bag_dir, decode=[topics.STATE]))
+    assert [(m.topic, m.log_time_ns) for m in some] == [(m.topic, m.log_time_ns) for m in raw]
+    assert all((m.msg is None) == (m.topic != topics.STATE) for m in some)
+    assert [m.msg.pose.pose.position.x for m in some if m.msg is not None] == [
+        0.5 * i for i in range(20)
+    ]
 
     # rosbags, rosbag2 reader: metadata, counts, bytes.
     with Reader(bag_dir) as reader:

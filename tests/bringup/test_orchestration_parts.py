@@ -139,8 +139,11 @@ def test_children_stopped_together_take_the_slowest_stop_not_the_sum(tmp_path: P
         spins.append(1)
         time.sleep(0.02)
 
-    codes = stop_together(kids, idle)
+    took: dict[str, float] = {}
+    codes = stop_together(kids, idle, took)
     elapsed = time.monotonic() - t0
     assert codes == {"a": -signal.SIGTERM, "b": -signal.SIGTERM}
     assert 5.0 <= elapsed < 9.0 and spins  # one SIGINT stage, not two; idle was called
+    # each child's time to its exit: past the SIGINT stage, within the whole stop
+    assert set(took) == {"a", "b"} and all(5.0 <= t <= elapsed for t in took.values())
     assert all(k.cpu_seconds() is None for k in kids)
