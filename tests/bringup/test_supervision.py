@@ -98,7 +98,10 @@ def test_serve_restarts_a_killed_lqr_and_the_mission_recovers(
         recovered = first("recovered", "quad_sim", killed)
         reached = first("reached", "planner", killed)
         assert held is not None and respawned is not None and recovered is not None
-        assert reached is not None, [e for _, e in events]
+        assert reached is not None, "\n".join(  # a string: pytest shows it whole
+            f"{t - killed:+.2f} s {e['event']} {e.get('source')} {e.get('reason') or ''}"
+            for t, e in events
+        )
         print(
             f"after SIGKILL of the LQR: sim held at +{held - killed:.2f} s, respawned at "
             f"+{respawned - killed:.2f} s, flight recovered at +{recovered - killed:.2f} s, "
