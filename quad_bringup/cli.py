@@ -33,6 +33,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "main_serve",
         "run the graph in realtime and wait for missions",
     ),
+    "send": (
+        "quad_bringup.send_node",
+        "main",
+        "send a mission to a running graph and wait for its answer (re-sends if none)",
+    ),
     "plan": ("quad_planner.cli", "main", "plan a mission offline and print the result"),
     "stability": (
         "quad_lqr.stability_cli",

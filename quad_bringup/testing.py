@@ -120,6 +120,7 @@ class QuadGraph:
         self._ready_timeout_s = ready_timeout_s
         self._nodes: InProcessNodes | None = None
         self._lock: DomainLock | None = None
+        self._running_domain = -1
         self.catalog = load_catalog()
         self.vehicle = load_vehicle()
         from quad_sim.config import load_sim_config
@@ -159,6 +160,7 @@ class QuadGraph:
         if domain is None:
             self._lock = acquire_domain()
             domain = self._lock.domain_id
+        self._running_domain = domain
         try:
             nodes = self._nodes = InProcessNodes(self._params, domain)
             if not self.spin_until(lambda: not nodes.not_ready(), self._ready_timeout_s):
@@ -186,6 +188,14 @@ class QuadGraph:
                 self._temp_dir = None
 
     # --- plumbing for tests that add their own nodes ---------------------------------------
+
+    @property
+    def domain_id(self) -> int:
+        """The ROS domain the running graph is in. Another process reaches it there (for
+        ``ros2 topic pub`` or ``quad send --domain N``) with the graph's discovery range:
+        ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless you set one."""
+        self._running()
+        return self._running_domain
 
     @property
     def context(self) -> Any:

@@ -11,8 +11,14 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
+from hypothesis import settings
 
 from quad_bringup.domain import acquire_domain
+
+# Property tests judge correctness, not speed: hypothesis' default 200 ms deadline per example
+# is a timed assertion, and on a loaded 2-core machine a conversion example took longer.
+settings.register_profile("quad", deadline=None)
+settings.load_profile("quad")
 
 # A domain of our own for the whole session, locked like `quad run` locks its domains, so
 # concurrent test sessions and the runs they start never share one.
