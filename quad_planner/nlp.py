@@ -332,6 +332,18 @@ class TrajectoryNlp:
         pos_c = coef[:, 0:3]
         yaw_c = coef[:, 3]
 
+        # Every nonlinear term reads a few linear images of the coefficients at one sampled
+        # time (position, acceleration, yaw, velocity, jerk): those images are lifted to
+        # symbols ``q = A z + b(p)`` (``A`` constant) so that the Hessian of the Lagrangian is
+        # assembled as ``A^T H_q A`` with ``H_q`` block-diagonal per sampled time
+        # (:meth:`_lifted_hessian`) instead of CasADi's dense symbolic sum over every point.
+        lifted: list[tuple[ca.SX, ca.SX]] = []
+
+        def lift(expr: ca.SX, name: str) -> ca.SX:
+            sym = ca.SX.sym(name, expr.shape[0], expr.shape[1])
+            lifted.append((ca.vec(sym), ca.vec(expr)))
+            return sym
+
         g_list: list[ca.SX] = []
         self._groups: list[tuple[str, int]] = []
 
@@ -340,14 +352,13 @@ class TrajectoryNlp:
             self._groups.append((name, int(expr.numel())))
 
         b1 = basis_derivs(key.basis, key.order, [1.0], 1)[0]
-        p_end = ca.mtimes(ca.DM(b1), pos_c).T
+        p_end = lift(ca.mtimes(ca.DM(b1), pos_c).T, "p_end")
         add("terminal", ca.sumsqr(p_end - goal))
 
         tau_c = np.arange(1, n_c + 1) / n_c
         bc = basis_derivs(key.basis, key.order, tau_c, 3)
-        pos = ca.mtimes(ca.DM(bc[0]), pos_c)
-        acc = ca.mtimes(ca.DM(bc[2]), pos_c) / horizon**2
-        psi = ca.mtimes(ca.DM(bc[0]), yaw_c)
+        acc = lift(ca.mtimes(ca.DM(bc[2]), pos_c), "acc_tau") / horizon**2
+        psi = lift(ca.mtimes(ca.DM(bc[0]), yaw_c), "psi")
         fx, fy, fz = acc[:, 0], acc[:, 1], acc[:, 2] + settings.gravity_mps2
         cos_psi, sin_psi = ca.cos(psi), ca.sin(psi)
         ha = cos_psi * fx + sin_psi * fy  # thrust vector in the yaw frame, Rz(-psi) f
@@ -359,7 +370,7 @@ class TrajectoryNlp:
         # Obstacles on a finer grid: a path must not jump over a corner between two points.
         n_o = settings.obstacle_points
         tau_o = np.arange(1, n_o + 1) / n_o
-        pos = ca.mtimes(ca.DM(basis_derivs(key.basis, key.order, tau_o, 1)[0]), pos_c)
+        pos = lift(ca.mtimes(ca.DM(basis_derivs(key.basis, key.order, tau_o, 1)[0]), pos_c), "pos")
         for i, sph in enumerate(spheres):
             d2 = ca.sum2((pos - ca.repmat(sph[0:3].T, n_o, 1)) ** 2)
             add(f"sphere{i}", ca.sqrt(d2 + 1e-12) - sph[3])
@@ -376,23 +387,30 @@ class TrajectoryNlp:
             add(f"shaft{i}", smax)
         if key.geofence:
             add("geofence", pos)
-        g = ca.vertcat(*g_list)
-        self.n_g = int(g.numel())
+        g_q = ca.vertcat(*g_list)
+        self.n_g = int(g_q.numel())
 
         # Cost (eq. 29) by Gauss-Legendre quadrature on [0, 1], plus the smoothness term.
         nodes, weights = np.polynomial.legendre.leggauss(settings.quadrature_points)
         w_q = ca.DM(0.5 * weights)
         bq = basis_derivs(key.basis, key.order, 0.5 * (nodes + 1.0), 4)
-        vel_tau = ca.mtimes(ca.DM(bq[1]), pos_c)  # dp/dtau = T v
+        vel_tau = lift(ca.mtimes(ca.DM(bq[1]), pos_c), "vel_tau")  # dp/dtau = T v
         pw = settings.cost_weights
         speed2 = (
             pw[0] * vel_tau[:, 0] ** 2 + pw[1] * vel_tau[:, 1] ** 2 + pw[2] * vel_tau[:, 2] ** 2
         )
         eps = eps_speed * horizon
         cost = ca.dot(w_q, ca.sqrt(speed2 + eps * eps) - eps) / horizon
-        jerk_tau = ca.mtimes(ca.DM(bq[3]), coef)
+        jerk_tau = lift(ca.mtimes(ca.DM(bq[3]), coef), "jerk_tau")
         energy = ca.dot(w_q, ca.sum2(vel_tau**2))
-        objective = cost + smooth_scale * ca.dot(w_q, ca.sum2(jerk_tau**2)) + energy_scale * energy
+        objective_q = (
+            cost + smooth_scale * ca.dot(w_q, ca.sum2(jerk_tau**2)) + energy_scale * energy
+        )
+
+        q_sym = ca.vertcat(*(sym for sym, _ in lifted))
+        q_lin = ca.vertcat(*(expr for _, expr in lifted))
+        g, objective = ca.substitute([g_q, objective_q], [q_sym], [q_lin])
+        hess_lag = self._lifted_hessian(x, par, q_sym, q_lin, objective_q, g_q)
 
         nlp = {"x": x, "p": par, "f": objective, "g": g}
         self._stop = _StopCallback(self.n_x, self.n_g, self.n_params)
@@ -400,11 +418,57 @@ class TrajectoryNlp:
             "planner",
             "ipopt",
             nlp,
-            {"print_time": False, "iteration_callback": self._stop, **ipopt_options},
+            {
+                "print_time": False,
+                "iteration_callback": self._stop,
+                "hess_lag": hess_lag,
+                **ipopt_options,
+            },
         )
         # SLSQP's functions are built on its first use (cached below): IPOPT never calls them,
         # and the constraint Jacobian alone was 0.9 s of every structure built
         self._slsqp_exprs = (x, par, objective, g)
+
+    def _lifted_hessian(  # noqa: PLR0917
+        self,
+        x: ca.SX,
+        par: ca.SX,
+        q_sym: ca.SX,
+        q_lin: ca.SX,
+        objective_q: ca.SX,
+        g_q: ca.SX,
+    ) -> ca.Function:
+        """IPOPT's Hessian of the Lagrangian, ``A^T H_q A`` (the same matrix, fewer operations).
+
+        ``q = A z + b(p)`` are the lifted sample values (``A`` constant: the horizon enters
+        only through ``b`` and inside the nonlinear terms), and every term of the cost and
+        the constraints depends on the ``q`` of one sampled time, so ``H_q`` is
+        block-diagonal. CasADi's own Hessian of the expressions in ``z`` is a dense symbolic
+        sum over every point (657k operations on the well, 44 % of a solve: issue 14); here
+        ``H_q`` is a few thousand and the two sparse products are compiled loops.
+        """
+        jac = ca.jacobian(q_lin, x)
+        if ca.depends_on(jac, ca.vertcat(x, par)):  # pragma: no cover - linear by construction
+            raise AssertionError("lifted samples must be linear in z with constant slope")
+        a_mat = ca.Function("lift_slope", [par], [jac])(np.zeros(self.n_params))
+        lam_f = ca.SX.sym("lam_f")
+        lam_g = ca.SX.sym("lam_g", self.n_g)
+        h_q = ca.hessian(lam_f * objective_q + ca.dot(lam_g, g_q), q_sym)[0]
+        hess_q = ca.Function("hess_q", [q_sym, par, lam_f, lam_g], [h_q])
+        lift_fn = ca.Function("lift", [x, par], [q_lin])
+        xm = ca.MX.sym("x", self.n_x)
+        pm = ca.MX.sym("p", self.n_params)
+        lfm = ca.MX.sym("lam_f")
+        lgm = ca.MX.sym("lam_g", self.n_g)
+        hq = hess_q(lift_fn(xm, pm), pm, lfm, lgm)
+        hess = ca.mtimes(a_mat.T, ca.mtimes(hq, a_mat))
+        return ca.Function(
+            "nlp_hess_l",
+            [xm, pm, lfm, lgm],
+            [ca.triu(hess)],
+            ["x", "p", "lam_f", "lam_g"],
+            ["hess_gamma_x_x"],
+        )
 
     @functools.cached_property
     def _f(self) -> ca.Function:
