@@ -31,6 +31,10 @@ missions:
   well:                # "to (10,0,0), then down a mineshaft of radius 2 m to (10,0,-5) in 25 s"
     goal: [10.0, 0.0, -5.0]
     horizon: 25.0
+    # Planner setting, not the paper's: order M = 14 (the default is 12). The shaft's corner
+    # costs a degree-12 plan 0.8 % over the best-known optimum, M = 14 0.2 %, with every basis
+    # within Table 1 (11 IPOPT iterations each; `quad bench plan`, issue 14).
+    order: 14
     obstacles:
       - shaft: {center: [10.0, 0.0], radius: 2.0, top: 0.0}
     wind: {drift: [0.05, 0.0, 0.0], gust_sigma: 0.01, gust_length: 5.0, above_z: 0.0}

@@ -23,8 +23,11 @@ from quad_planner.flatness import reference_from_flat
 from quad_planner.geometry import inflate
 from quad_planner.infeasible import ring_request
 from quad_planner.planner import Planner, PlanResult, load_planner_config, predict_start
+from quad_planner.reference import load_best_known
 
 PAPER_MISSIONS = ("vertical", "obstacle", "well")
+#: Issue 14: a paper mission's plan costs at most this times the best-known optimum.
+BEST_KNOWN_FACTOR = 1.005
 
 
 @pytest.fixture(scope="module")
@@ -84,10 +87,11 @@ def test_every_basis_plans_every_paper_mission_with_ipopt(
     spec = _mission(f"{{name: {name}, basis: {basis}}}", catalog, vehicle)
     result = planner.plan(spec, VehicleState.hover(), 0.1)
     _assert_good(result, spec, planner)
-    assert result.order == planner.config.default_order[basis]
+    assert result.order == planner.config.order_for(basis, spec.order)
     assert result.trajectory is not None and result.trajectory.start_stamp_s == 0.1
     assert result.solver_status == "Solve_Succeeded"
     assert result.cost_ratio < 1.06
+    assert result.cost <= BEST_KNOWN_FACTOR * load_best_known()[name]
     assert result.iterations <= PAPER_TABLE_1[basis][name]  # Table 1: fmincon's count
 
 
@@ -96,13 +100,17 @@ def test_laguerre_meets_table_1_and_the_cost_bound(
     planner: Planner, catalog: MissionCatalog, vehicle: VehicleParams, name: str
 ) -> None:
     """The paper's basis: IPOPT iterations no more than fmincon's, cost within 5 % of the
-    shortest admissible path (solve times are measured by `quad bench plan`)."""
+    shortest admissible path and within 0.5 % of the best-known optimum (solve times are
+    measured by `quad bench plan`). A plan more than 0.1 % below the best-known one means
+    the reference data is stale (`python -m quad_planner.reference --write`)."""
     spec = _mission(name, catalog, vehicle)
     result = planner.plan(spec, VehicleState.hover(), 0.0)
     assert result.ok, result.reason
     assert result.basis == "laguerre"
     assert result.iterations <= PAPER_TABLE_1["laguerre"][name]
     assert 1.0 - 1e-3 <= result.cost_ratio <= 1.05
+    best = load_best_known()[name]
+    assert best * (1.0 - 1e-3) <= result.cost <= BEST_KNOWN_FACTOR * best
 
 
 def test_repeat_plans_reuse_the_problem_structure(
