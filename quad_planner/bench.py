@@ -37,6 +37,7 @@ from quad_planner.robustness import run as run_requests
 __all__ = [
     "MISSIONS",
     "PAPER_TABLE_1",
+    "cost_side_by_side",
     "main",
     "robustness",
     "robustness_text",
@@ -161,6 +162,28 @@ def side_by_side(rows: list[dict[str, Any]], backend: str) -> str:
     return "\n".join(lines)
 
 
+def cost_side_by_side(rows: list[dict[str, Any]], backend: str) -> str:
+    """Cost / best-known optimum (and / lower bound) per basis (rows) and mission (columns)."""
+    cells = {(r["basis"], r["mission"]): r for r in rows if r["backend"] == backend}
+    missions = [m for m in MISSIONS if any(k[1] == m for k in cells)]
+    head = f"{'cost/best (/bound)':18s} " + " ".join(f"{m + ' ' + backend:>20s}" for m in missions)
+    lines = [head]
+    for basis in BASES:
+        if not any(k[0] == basis for k in cells):
+            continue
+        parts = []
+        for m in missions:
+            r = cells.get((basis, m))
+            text = (
+                ""
+                if r is None
+                else f"{_fmt(r['cost_best_known'], '.4f')} ({_fmt(r['cost_ratio'], '.4f')})"
+            )
+            parts.append(f"{text:>20s}")
+        lines.append(f"{basis:18s} " + " ".join(parts))
+    return "\n".join(lines)
+
+
 def robustness(count: int, seed: int, backend: str) -> Summary:
     """Generate and plan ``count`` requests of the robustness suite."""
     planner = Planner(load_vehicle(), load_planner_config())
@@ -247,6 +270,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for backend in dict.fromkeys(r["backend"] for r in rows):
         print()
         print(side_by_side(rows, backend))
+        print()
+        print(cost_side_by_side(rows, backend))
     print(
         "\n(timings are medians on this machine after one warm-up solve, wall clock and cpu ms"
         " (process CPU time of the solves); first ms:"

@@ -45,6 +45,9 @@ def test_quad_bench_plan_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert quad(argv) == 0
     text = capsys.readouterr().out
     assert "vertical paper/ipopt" in text and "33 /" in text
+    # cost / best-known (cost / bound) beside it, from the same rows
+    ratio = f"{rows[0]['cost_best_known']:.4f} ({rows[0]['cost_ratio']:.4f})"
+    assert "cost/best (/bound)" in text and ratio in text
 
 
 def test_quad_plan_from_any_start(capsys: pytest.CaptureFixture[str]) -> None:
