@@ -411,6 +411,7 @@ class TrajectoryNlp:
         q_lin = ca.vertcat(*(expr for _, expr in lifted))
         g, objective = ca.substitute([g_q, objective_q], [q_sym], [q_lin])
         hess_lag = self._lifted_hessian(x, par, q_sym, q_lin, objective_q, g_q)
+        self._hess_lag = hess_lag  # kept for the test against CasADi's own Hessian
 
         nlp = {"x": x, "p": par, "f": objective, "g": g}
         self._stop = _StopCallback(self.n_x, self.n_g, self.n_params)
