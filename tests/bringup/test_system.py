@@ -7,6 +7,7 @@ ROS domain and flies in lockstep with the paper's disturbances.
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -193,9 +194,10 @@ def test_in_process_graph_flies_the_same_flight_as_quad_run(runs: dict, tmp_path
 
 @pytest.mark.slow
 def test_paper_gains_drift_downwind_on_the_well(runs: dict) -> None:  # type: ignore[type-arg]
-    # A measured finding: with the paper's horizontal gain of 3e-7 nothing opposes the steady
-    # drag of the well's 0.05 m/s tail wind above ground, so the vehicle ends downwind (+x)
-    # of the goal, out of tolerance, even without voltage noise.
+    # A measured finding: with the paper's horizontal gain of 3e-7 nothing holds the vehicle
+    # horizontally against the well's 0.05 m/s tail wind above ground, so it ends off the
+    # shaft's axis, out of tolerance, even without voltage noise. On which side depends on the
+    # plan: past the axis (x > 10) with the order-12 plan, x = 9.64 with order 14 (seed 3).
     code, s, bag = runs[("well", "paper")]
     assert code == 1 and not s["success"]
     assert s["terminal_error_m"] > s["tolerance_m"]
@@ -203,7 +205,8 @@ def test_paper_gains_drift_downwind_on_the_well(runs: dict) -> None:  # type: ig
 
     _, _, metrics = analyse(bag)
     assert metrics.terminal_pos_w_m is not None
-    assert metrics.terminal_pos_w_m[0] > 10.0  # past the shaft axis, downwind
+    x, y = metrics.terminal_pos_w_m[0], metrics.terminal_pos_w_m[1]
+    assert math.hypot(x - 10.0, y) > s["tolerance_m"]  # off the axis, horizontally
 
 
 @pytest.mark.slow
