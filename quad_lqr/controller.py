@@ -40,8 +40,10 @@ __all__ = [
     "MODES",
     "STAMP_EPS_S",
     "HoldTarget",
+    "PreparedTrajectory",
     "Source",
     "TrackingController",
+    "TrajectoryBasis",
 ]
 
 
@@ -83,6 +85,28 @@ class _HoldSource:
 Source = Feedforward | _HoldSource
 
 
+@dataclass(frozen=True)
+class TrajectoryBasis:
+    """What a trajectory's feedforward is built on (:meth:`TrackingController.trajectory_basis`)."""
+
+    requested: ReferenceTrajectory  # as received
+    traj: ReferenceTrajectory  # shifted to the next tick if it came late while holding
+    shift_s: float
+    grid_anchor_s: float
+    continue_from: Feedforward | None
+    revision: int
+
+
+@dataclass(frozen=True)
+class PreparedTrajectory:
+    """A built trajectory, to install (:meth:`TrackingController.install_trajectory`)."""
+
+    feedforward: Feedforward
+    end: HoldTarget
+    shift_s: float
+    basis: TrajectoryBasis
+
+
 class TrackingController:
     """LQR trajectory follower at ``rate_hz`` (paper eq. 5) for one vehicle and profile."""
 
@@ -106,6 +130,8 @@ class TrackingController:
         self._model = HeldTorqueModel(vehicle, rotor_drag=profile.nominal_rotor_drag)
         # Scheduled trajectories with the hold target of their end, sorted by start.
         self._pending: list[tuple[Feedforward, HoldTarget]] = []
+        #: counts the changes of what a new trajectory continues from (see trajectory_basis)
+        self._revision = 0
         self._active: tuple[Feedforward, HoldTarget] | None = None
         self._hold: HoldTarget | None = None
         self._hold_source: _HoldSource | None = None
@@ -155,8 +181,10 @@ class TrackingController:
     def set_trajectory(self, traj: ReferenceTrajectory) -> float:
         """Fly ``traj`` from its ``start_stamp_s`` on, replacing the current one then.
 
-        The hold-consistent feedforward is built here, on this controller's tick grid
-        (anchored at the last tick seen, else at multiples of the period).
+        The hold-consistent feedforward is built here, on this controller's tick grid (the
+        phase of the last tick seen, else multiples of the period). The same as
+        ``install(build_trajectory(trajectory_basis(traj)))``: the node builds off its
+        executor with those three (see :meth:`trajectory_basis`).
 
         A trajectory that arrives late (its start at or before the last tick) while the
         vehicle is *holding* is shifted to start at the next tick: the plan starts where the
@@ -167,37 +195,93 @@ class TrackingController:
         receiving the latched plan mid-flight: shifting it would fly the mission again from
         its start). Returns the shift applied [s] (0 when on time).
         """
-        shift = 0.0
+        prepared = self.build_trajectory(self.trajectory_basis(traj))
+        installed = self.install_trajectory(prepared)
+        assert installed
+        return prepared.shift_s
+
+    def trajectory_basis(self, traj: ReferenceTrajectory) -> TrajectoryBasis:
+        """What the feedforward of ``traj`` is built on, taken from this controller now
+        (cheap; the slow part is :meth:`build_trajectory`, which reads nothing mutable).
+
+        Building takes 50-100 ms for the well's 25 s plan (its held model integrated over
+        250 holds), time the LQR node must not spend on its executor: it takes the basis,
+        builds in a worker thread and installs with :meth:`install_trajectory`, which
+        refuses a basis that went stale meanwhile (another trajectory installed or taken
+        over, the vehicle moved on while holding) so that the worker builds again.
+        """
+        shift = self._late_shift_s(traj)
+        shifted = replace(traj, start_stamp_s=traj.start_stamp_s + shift) if shift else traj
+        return TrajectoryBasis(
+            requested=traj,
+            traj=shifted,
+            shift_s=shift,
+            grid_anchor_s=self._grid_phase_s(),
+            continue_from=self._in_force_at(shifted.start_stamp_s),
+            revision=self._revision,
+        )
+
+    def _late_shift_s(self, traj: ReferenceTrajectory) -> float:
+        """The shift of a trajectory that came late while holding (:meth:`set_trajectory`)."""
         if (
             self._last_stamp is not None
             and self._mode in ("idle", "hold")
             and traj.start_stamp_s <= self._last_stamp + STAMP_EPS_S
             and self._waits_at_start(traj, self._last_stamp)
         ):
-            shift = self._last_stamp + self.dt_s - traj.start_stamp_s
-            traj = replace(traj, start_stamp_s=self._last_stamp + self.dt_s)
-        anchor = 0.0 if self._last_stamp is None else self._last_stamp
+            return self._last_stamp + self.dt_s - traj.start_stamp_s
+        return 0.0
+
+    def _grid_phase_s(self) -> float:
+        """The phase of the tick grid (the last tick seen modulo the period), exact in ns:
+        the grid of a feedforward does not depend on which tick it was built after."""
+        if self._last_stamp is None:
+            return 0.0
+        period_ns = round(self.dt_s * 1e9)
+        return (round(self._last_stamp * 1e9) % period_ns) * 1e-9
+
+    def build_trajectory(self, basis: TrajectoryBasis) -> PreparedTrajectory:
+        """The feedforward of ``basis.traj`` (pure: safe in another thread than ``step``)."""
+        traj = basis.traj
         ff = build_feedforward(
             self.profile.feedforward,
             traj,
             self.vehicle,
             self.dt_s,
             self.K_nominal,
-            grid_anchor_s=anchor,
+            grid_anchor_s=basis.grid_anchor_s,
             rotor_drag=self.profile.nominal_rotor_drag,
             u1_limits_mps2=(self.u1_min, self.u1_max),
             euler_acc_max_rad_s2=self.acc_max,
-            continue_from=self._in_force_at(traj.start_stamp_s),
+            continue_from=basis.continue_from,
         )
         end = HoldTarget(
             (float(traj.pos_w_m[-1, 0]), float(traj.pos_w_m[-1, 1]), float(traj.pos_w_m[-1, 2])),
             float(traj.euler_rad[-1, 2]),
             "trajectory_end",
         )
+        return PreparedTrajectory(ff, end, basis.shift_s, basis)
+
+    def basis_is_current(self, basis: TrajectoryBasis) -> bool:
+        """Whether :meth:`trajectory_basis` would give the same basis now."""
+        return basis.revision == self._revision and self._late_shift_s(basis.requested) == (
+            basis.shift_s
+        )
+
+    def install_trajectory(self, prepared: PreparedTrajectory) -> bool:
+        """Schedule a built trajectory; False (nothing changed) if its basis is stale.
+
+        Atomic between two :meth:`step` calls: the new trajectory takes over at the first
+        tick at or after its start, until then the current reference is flown.
+        """
+        if not self.basis_is_current(prepared.basis):
+            return False
+        ff = prepared.feedforward
         # A trajectory replaces every one scheduled to start at or after its own start.
         self._pending = [p for p in self._pending if p[0].start_stamp_s < ff.start_stamp_s]
-        self._pending.append((ff, end))
-        return shift
+        self._pending.append((ff, prepared.end))
+        self._revision += 1
+        return True
 
     def _in_force_at(self, stamp_s: float) -> Feedforward | None:
         """The trajectory's feedforward that would fly at ``stamp_s`` (None: a hold)."""
@@ -213,9 +297,11 @@ class TrackingController:
         if due:
             self._active = due[-1]
             self._pending = self._pending[len(due) :]
+            self._revision += 1
         if self._active is not None and stamp_s > self._active[0].end_stamp_s + STAMP_EPS_S:
             self._set_hold(self._active[1])
             self._active = None
+            self._revision += 1
         if self._active is not None:
             return self._active[0]
         assert self._hold_source is not None

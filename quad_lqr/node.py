@@ -26,7 +26,15 @@ command (bumpless) and publishes ``recovered``.
 
 **Trajectories.** Each one received is scheduled: it replaces the current one at its
 ``start_stamp_s`` (no jump in command, see the controller). Before the first and after the
-last the vehicle holds its position.
+last the vehicle holds its position. Decoding and building one is slow (the well's 25 s,
+2501-point plan: 0.1-0.26 s to deserialise, 0.13-0.29 s to convert and check, 0.05-0.1 s
+for the feedforward, on the loaded 2-core machine), and on the executor it starved the
+ticks: in realtime every replan put the LQR and the sim into failsafe (states 0.42-0.46 s
+old). So the callback only checks the byte count, reads the start stamp from the bytes and
+registers the trajectory with the core; a worker thread decodes, checks and builds it, and
+installs it under the node's lock between two ticks. A tick at or after its start waits for
+it (in lockstep always, in realtime at most ``BUILD_WAIT_S``; see the core); until it is in
+force the current trajectory is flown.
 
 The rules above are :class:`quad_lqr.ticks.TickCore` (pure, clock-injected, unit-tested
 without DDS); this module converts messages, reads the clock and publishes what it returns.
@@ -35,7 +43,10 @@ without DDS); this module converts messages, reads the clock and publishes what 
 from __future__ import annotations
 
 import math
+import queue
 import sys
+import threading
+import time
 from typing import Any
 
 from nav_msgs.msg import Odometry
@@ -44,7 +55,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from quad_lqr.controller import TrackingController
+from quad_lqr.controller import PreparedTrajectory, TrackingController
+from quad_lqr.errors import ControllerError
 from quad_lqr.gains import load_profile, read_controller_config
 from quad_lqr.ticks import (
     CommandKind,
@@ -57,6 +69,7 @@ from quad_lqr.ticks import (
 )
 from quad_msgs_py import convert, topics
 from quad_msgs_py.admit import admit_trajectory_bytes, admitted_trajectory
+from quad_msgs_py.cdr import leading_stamp_ns
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode
@@ -64,6 +77,11 @@ from quad_msgs_py.types import ActuatorCommand, StatusEvent
 from quad_msgs_py.vehicle import load_vehicle
 
 SOURCE = "quad_lqr"
+#: builds that found their basis stale before one is built under the lock (a late plan
+#: while holding in realtime moves its start every tick, and could otherwise chase it)
+MAX_STALE_BUILDS = 2
+#: how long stopping waits for a build under way [s]
+BUILD_JOIN_S = 2.0
 
 
 class LqrNode(GuardedNode):
@@ -98,6 +116,13 @@ class LqrNode(GuardedNode):
         self.tick_lateness_s: list[float] = []
         self.command_log: list[ActuatorCommand] = []
         self.keep_log = False
+        #: wall time [s] of each trajectory from its callback to installed (for measurements)
+        self.build_wall_s: list[float] = []
+        # The executor's callbacks and the build worker both drive the core under this lock
+        # (each holds it for one core call and its publishing, so commands stay in order).
+        self._lock = threading.Lock()
+        self._builds: queue.Queue[tuple[int, bytes, float, str, float] | None] = queue.Queue()
+        self._builder = threading.Thread(target=self._build_loop, name="lqr-build", daemon=True)
 
         qos = convert.TOPIC_QOS
         self.cmd_pub = self.create_publisher(
@@ -119,6 +144,7 @@ class LqrNode(GuardedNode):
         self.watch_single_publisher([topics.STATE])
         self.timer: Any = None
         self._align_timer: Any = None
+        self._builder.start()
         self._start_timer()
         d = self.controller.design
         self.get_logger().info(
@@ -174,24 +200,84 @@ class LqrNode(GuardedNode):
         except ValueError:
             state = unusable_state(convert.time_from_msg(msg.header.stamp))
         # A state the stream refuses raises InputError: the guard reports it as `rejected`.
-        self._perform(self.ticks.on_state(state, self._now_ns()))
+        with self._lock:
+            self._perform(self.ticks.on_state(state, self._now_ns()))
 
     def _on_trajectory(self, data: bytes) -> None:
         # Checked before anything changes: a refused plan leaves the current one in force
         # (the guard reports it as `rejected` on /quad/status).
         admit_trajectory_bytes(len(data))
-        msg = deserialize_message(data, MultiDOFJointTrajectory)
-        traj = admitted_trajectory(msg, self._now_ns() * 1e-9, self.mission)
-        shift = self.ticks.on_trajectory(traj)
-        self.trajectories_accepted += 1
-        if shift > 0.0:
-            self.get_logger().warning(
-                f"trajectory arrived {shift:.3f} s late while holding: starts at the next tick"
+        stamp_ns = leading_stamp_ns(data)
+        with self._lock:
+            now_s = self._now_ns() * 1e-9
+            token = self.ticks.begin_trajectory(None if stamp_ns is None else stamp_ns * 1e-9)
+        self._builds.put((token, data, now_s, self.mission, time.perf_counter()))
+
+    # --- the build worker ---------------------------------------------------------------
+
+    def _build_loop(self) -> None:
+        while True:
+            item = self._builds.get()
+            if item is None:
+                return
+            token, data, now_s, mission, wall0 = item
+            prepared: PreparedTrajectory | None = None
+            try:
+                prepared = self._build(data, now_s, mission)
+            except Exception as exc:  # refused (InputError, ValueError) or a bug: reported
+                self.guard.handle(topics.TRAJECTORY, exc)
+            try:
+                self._install(token, prepared)
+            except Exception as exc:  # a bug in one plan must not stop the worker
+                self.guard.handle(topics.TRAJECTORY, exc)
+                with self._lock:
+                    self.ticks.building.pop(token, None)
+                continue
+            if prepared is None:
+                continue
+            self.build_wall_s.append(time.perf_counter() - wall0)
+            traj = prepared.basis.traj
+            if prepared.shift_s > 0.0:
+                self.get_logger().warning(
+                    f"trajectory arrived {prepared.shift_s:.3f} s late while holding: "
+                    "starts at the next tick"
+                )
+            self.get_logger().info(
+                f"trajectory {traj.mission!r}: {traj.num_samples} samples, "
+                f"{traj.start_stamp_s:.3f} -> {traj.end_stamp_s:.3f} s, in force "
+                f"{self.build_wall_s[-1]:.3f} s after it came"
             )
-        self.get_logger().info(
-            f"trajectory {traj.mission!r}: {traj.num_samples} samples, "
-            f"{traj.start_stamp_s:.3f} -> {traj.end_stamp_s:.3f} s"
-        )
+
+    def _build(self, data: bytes, now_s: float, mission: str) -> PreparedTrajectory:
+        """Decode, check and build one trajectory (off the executor, without the lock but
+        for taking the basis)."""
+        msg = deserialize_message(data, MultiDOFJointTrajectory)
+        traj = admitted_trajectory(msg, now_s, mission)
+        controller = self.controller
+        for _ in range(MAX_STALE_BUILDS):
+            with self._lock:
+                basis = controller.trajectory_basis(traj)
+            prepared = controller.build_trajectory(basis)
+            with self._lock:
+                if controller.basis_is_current(basis):
+                    return prepared
+        with self._lock:  # rare: the basis kept moving; build where it cannot
+            return controller.build_trajectory(controller.trajectory_basis(traj))
+
+    def _install(self, token: int, prepared: PreparedTrajectory | None) -> None:
+        with self._lock:
+            try:
+                actions = self.ticks.end_trajectory(token, prepared, self._now_ns())
+            except ControllerError:  # went stale since _build checked: build under the lock
+                assert prepared is not None
+                rebuilt = self.controller.build_trajectory(
+                    self.controller.trajectory_basis(prepared.basis.requested)
+                )
+                actions = self.ticks.end_trajectory(token, rebuilt, self._now_ns())
+                prepared = rebuilt
+            if prepared is not None:
+                self.trajectories_accepted += 1
+            self._perform(actions)
 
     def _on_status(self, msg: String) -> None:
         try:
@@ -206,7 +292,8 @@ class LqrNode(GuardedNode):
         if self.keep_log:
             k = now_ns // self.period_ns
             self.tick_lateness_s.append((now_ns - k * self.period_ns) * 1e-9)
-        self._perform(self.ticks.on_timer(now_ns))
+        with self._lock:
+            self._perform(self.ticks.on_timer(now_ns))
 
     # --- publishing ---------------------------------------------------------------------
 
@@ -228,6 +315,12 @@ class LqrNode(GuardedNode):
                 metrics=dict(action.metrics),
             )
             self.publish_status(status)
+
+    def destroy_node(self) -> None:
+        self._builds.put(None)
+        if self._builder.is_alive():
+            self._builder.join(timeout=BUILD_JOIN_S)
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -13,6 +13,9 @@ the graph, so it reproduces a lockstep run bit for bit.
     core.on_state(state, now_ns) -> TickActions       # a state arrived (InputError: refused)
     core.on_timer(now_ns)        -> TickActions       # the periodic timer fired
     core.on_trajectory(traj)     -> float             # an admitted plan; the shift applied [s]
+    # the same, built off the caller's thread (the node's worker; module docstring):
+    token = core.begin_trajectory(start_stamp_s)      # received, not yet decoded or built
+    core.end_trajectory(token, prepared, now_ns) -> TickActions  # built (None: refused)
     first_timer_delay_ns(now_ns, period_ns) -> int    # 0: start the periodic timer now
 
 ``TickActions.actions`` is an ordered tuple of :class:`TickCommand` (publish
@@ -39,6 +42,12 @@ Inspection: ``in_failsafe``, ``last_tick``, ``last_sent``, ``latest_state``,
 * *Stream*: states go through :class:`~quad_msgs_py.admit.StateStream` first (a refused one
   raises :class:`~quad_msgs_py.guard.InputError` and changes nothing); a resync emits a
   ``warning``.
+* *A trajectory being built* (between ``begin_trajectory`` and ``end_trajectory``): a due
+  tick at or after its start waits for it (the new plan takes over at its own start, the
+  reference continuous there), but at most ``build_wait_s`` of the clock past the tick:
+  in lockstep the clock does not move while the tick waits, so the build always wins and a
+  run does not depend on thread timing; in realtime a slow build is installed after its
+  start (the current trajectory flies on until then) rather than the tick go late.
 * *Re-arm*: a state arriving while the clock is behind the last commanded tick (another
   ``/clock`` publisher, a restarted sim) re-arms the grid (``last_tick = now_tick - 1``) and
   emits a ``warning``.
@@ -63,13 +72,14 @@ from typing import Any, Final
 
 import numpy as np
 
-from quad_lqr.controller import TrackingController
+from quad_lqr.controller import PreparedTrajectory, TrackingController
 from quad_lqr.errors import ControllerError
 from quad_msgs_py import topics
 from quad_msgs_py.admit import StateStream
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
 
 __all__ = [
+    "BUILD_WAIT_S",
     "STAMP_EPS_S",
     "CommandKind",
     "Notice",
@@ -83,6 +93,8 @@ __all__ = [
 
 #: A state this close before a tick counts as stamped at the tick [s].
 STAMP_EPS_S: Final = 1e-6
+#: How long past a tick its command may wait for a trajectory being built [s] (realtime).
+BUILD_WAIT_S: Final = 0.05
 #: A timer created less than this after a grid point counts as on the grid [ns].
 ON_GRID_NS: Final = 1_000_000
 
@@ -168,7 +180,12 @@ def unusable_state(stamp_s: float) -> VehicleState:
 class TickCore:
     """The tick / due / watchdog / failsafe / re-arm / repeat protocol (module docstring)."""
 
-    def __init__(self, controller: TrackingController, watchdog_periods: float) -> None:
+    def __init__(
+        self,
+        controller: TrackingController,
+        watchdog_periods: float,
+        build_wait_s: float = BUILD_WAIT_S,
+    ) -> None:
         if not (math.isfinite(watchdog_periods) and watchdog_periods > 0.0):
             raise ControllerError(
                 f"watchdog_periods: expected a positive number, got {watchdog_periods}"
@@ -185,6 +202,10 @@ class TickCore:
         self.in_failsafe = False
         self.failsafe_since_s = 0.0
         self.commands_sent = 0
+        self.build_wait_ns = round(build_wait_s * 1e9)
+        #: trajectories received and not yet built: token -> start stamp [s]
+        self.building: dict[int, float] = {}
+        self._tokens = 0
 
     # --- ticks --------------------------------------------------------------------------
 
@@ -200,6 +221,34 @@ class TickCore:
     def on_trajectory(self, traj: ReferenceTrajectory) -> float:
         """Schedule an admitted trajectory; the shift applied to its start [s] (0: on time)."""
         return self.controller.set_trajectory(traj)
+
+    def begin_trajectory(self, start_stamp_s: float | None) -> int:
+        """A trajectory starting at ``start_stamp_s`` arrived and is being built elsewhere
+        (None: its start cannot be read yet, so every tick waits for it); its token."""
+        self._tokens += 1
+        self.building[self._tokens] = -math.inf if start_stamp_s is None else start_stamp_s
+        return self._tokens
+
+    def end_trajectory(
+        self, token: int, prepared: PreparedTrajectory | None, now_ns: int
+    ) -> TickActions:
+        """The build of ``token`` is over: install ``prepared`` (None: the trajectory was
+        refused) and command a tick that waited for it.
+
+        Raises :class:`ControllerError` if ``prepared`` was built on a basis that went stale
+        (nothing changes; build it again from a new basis and call again)."""
+        if prepared is not None and not self.controller.install_trajectory(prepared):
+            raise ControllerError("trajectory basis went stale while building: build again")
+        self.building.pop(token, None)
+        out: list[TickCommand | TickEvent] = []
+        self._try_fulfil(out, now_ns)
+        return TickActions(tuple(out))
+
+    def _waits_for_build(self, k: int, now_ns: int) -> bool:
+        """Tick ``k`` waits: a trajectory starting at or before it is still being built."""
+        if not self.building or now_ns >= k * self.period_ns + self.build_wait_ns:
+            return False
+        return min(self.building.values()) <= self.tick_stamp_s(k) + STAMP_EPS_S
 
     def on_state(self, state: VehicleState, now_ns: int) -> TickActions:
         """A state arrived while the clock reads ``now_ns``.
@@ -231,7 +280,7 @@ class TickCore:
             # The clock may have passed a tick the timer has not reported yet (a timer
             # created off the tick phase): the tick is due all the same.
             self._mark_due(now_ns // self.period_ns)
-            self._try_fulfil(out)
+            self._try_fulfil(out, now_ns)
         return TickActions(tuple(out))
 
     def on_timer(self, now_ns: int) -> TickActions:
@@ -250,7 +299,7 @@ class TickCore:
             )
             self._failsafe(k, reason, age, out)
         else:
-            self._try_fulfil(out)
+            self._try_fulfil(out, now_ns)
         return TickActions(tuple(out))
 
     # --- the protocol -------------------------------------------------------------------
@@ -280,12 +329,14 @@ class TickCore:
         self.due_tick = k if self.due_tick is None else max(self.due_tick, k)
         return True
 
-    def _try_fulfil(self, out: list[TickCommand | TickEvent]) -> None:
+    def _try_fulfil(self, out: list[TickCommand | TickEvent], now_ns: int) -> None:
         k, state = self.due_tick, self.latest_state
         if k is None or state is None:
             return
         if state.stamp_s < self.tick_stamp_s(k) - STAMP_EPS_S:
             return  # wait for the state of this tick
+        if self._waits_for_build(k, now_ns):
+            return  # wait for the trajectory that takes over at this tick
         self._command(k, state, out)
 
     def _command(self, k: int, state: VehicleState, out: list[TickCommand | TickEvent]) -> None:

@@ -18,10 +18,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quad_lqr.controller import TrackingController
+from quad_lqr.controller import PreparedTrajectory, TrackingController
 from quad_lqr.errors import ControllerError
 from quad_lqr.gains import load_profile
 from quad_lqr.ticks import (
+    BUILD_WAIT_S,
     STAMP_EPS_S,
     CommandKind,
     Notice,
@@ -394,3 +395,83 @@ def test_trajectory_replaced_at_its_start_without_a_jump() -> None:
     assert steps[switch] <= np.percentile(others, 90) + 5.0, (steps[switch], others)
     assert loop.core.controller.mode == "hold"  # B ended at 5.5 s
     np.testing.assert_allclose(loop.sim.state.pos_w_m, [1.0, 1.0, 0.5], atol=0.1)
+
+
+def _build(core: TickCore, traj: ReferenceTrajectory) -> PreparedTrajectory:
+    """What the node's worker does for ``traj``: basis (under the lock), then build."""
+    return core.controller.build_trajectory(core.controller.trajectory_basis(traj))
+
+
+def test_a_tick_at_the_start_of_a_trajectory_being_built_waits_for_it() -> None:
+    """Lockstep: the clock stays at the takeover tick until the worker's build is in; the
+    command is then the one of the synchronous path (the twin) and the reference is
+    continuous in position and velocity at the switch."""
+    loop = Loop()
+    flat_a = PolyFlat(_rest((0.0, 0.0, 0.0)), _rest((2.0, 0.0, 1.0)), 4.0)
+    loop.core.on_trajectory(flat_a.reference(start_stamp_s=0.5))
+    loop.twin.set_trajectory(flat_a.reference(start_stamp_s=0.5))
+    for k in range(20):
+        loop.tick(k)
+    flat_b = PolyFlat(flat_a.derivs(2.5 - 0.5)[:, 0, :], _rest((1.0, 1.0, 0.5)), 3.0)
+    traj_b = flat_b.reference(start_stamp_s=2.5)
+    token = loop.core.begin_trajectory(traj_b.start_stamp_s)
+    for k in range(20, 25):  # before its start: ticks go on, flown on A
+        loop.tick(k)
+    prepared = _build(loop.core, traj_b)  # the worker builds while tick 25 is due
+    now = 25 * loop.period_ns
+    state = loop.state_at(2.5)
+    assert not loop.core.on_timer(now).commands
+    assert not loop.core.on_state(state, now).commands  # waits for the build
+    cmd = _only_command(loop.core.end_trajectory(token, prepared, now))
+    loop.twin.set_trajectory(traj_b)
+    np.testing.assert_array_equal(
+        cmd.command.rotor_speed_cmd_rad_s, loop.twin.step(state).rotor_speed_cmd_rad_s
+    )
+    assert loop.core.controller.active_feedforward is prepared.feedforward
+    # the reference at the switch: B's first sample is A's reference there
+    ref_a = loop.core.controller.active_feedforward.sampler.traj
+    old = flat_a.reference(start_stamp_s=0.5)
+    i = round((ref_a.start_stamp_s - old.start_stamp_s) / float(old.t_s[1] - old.t_s[0]))
+    np.testing.assert_allclose(ref_a.pos_w_m[0], old.pos_w_m[i], atol=1e-9)
+    np.testing.assert_allclose(ref_a.vel_w_mps[0], old.vel_w_mps[i], atol=1e-9)
+
+
+def test_realtime_a_slow_build_does_not_make_the_tick_late() -> None:
+    """Past BUILD_WAIT_S of the clock the tick is commanded on the current trajectory; the
+    late build is installed afterwards and takes over at the next tick."""
+    core = _core()
+    core.on_state(VehicleState.hover(), 0)
+    flat = PolyFlat(_rest((0.0, 0.0, 0.0)), _rest((0.0, 0.0, 1.0)), 3.0)
+    traj = flat.reference(start_stamp_s=0.1)
+    token = core.begin_trajectory(0.1)
+    tick = _ns(0.1)
+    state = replace(VehicleState.hover(), stamp_s=0.1)
+    assert not core.on_timer(tick).commands
+    assert not core.on_state(state, tick + _ns(BUILD_WAIT_S) - 1).commands
+    late = _only_command(core.on_state(state, tick + _ns(BUILD_WAIT_S)))
+    assert late.tick == 1 and core.controller.mode == "hold"
+    assert not core.end_trajectory(token, _build(core, traj), tick + _ns(0.08)).commands
+    assert not core.building
+    core.on_timer(_ns(0.2))
+    core.on_state(replace(state, stamp_s=0.2), _ns(0.2))
+    assert core.controller.mode == "track"
+
+
+def test_a_refused_trajectory_frees_the_tick_and_a_stale_basis_is_refused() -> None:
+    core = _core()
+    core.on_state(VehicleState.hover(), 0)
+    flat = PolyFlat(_rest((0.0, 0.0, 0.0)), _rest((0.0, 0.0, 1.0)), 3.0)
+    first, second = flat.reference(start_stamp_s=0.5), flat.reference(start_stamp_s=0.3)
+    unread = core.begin_trajectory(None)  # its start could not be read: every tick waits
+    core.on_timer(_ns(0.1))
+    assert not core.on_state(replace(VehicleState.hover(), stamp_s=0.1), _ns(0.1)).commands
+    assert _only_command(core.end_trajectory(unread, None, _ns(0.1))).tick == 1
+    stale = _build(core, first)
+    core.on_trajectory(second)  # installed meanwhile: the basis of `first` is stale
+    token = core.begin_trajectory(0.5)
+    with pytest.raises(ControllerError, match="stale"):
+        core.end_trajectory(token, stale, _ns(0.1))
+    assert token in core.building  # nothing changed: build again
+    fresh = _build(core, first)
+    core.end_trajectory(token, fresh, _ns(0.1))
+    assert fresh.basis.continue_from is not None  # it continues `second`'s model
