@@ -158,6 +158,11 @@ class TrackingController:
         return self._mode
 
     @property
+    def last_stamp_s(self) -> float | None:
+        """The stamp of the last command (None before the first)."""
+        return self._last_stamp
+
+    @property
     def active_feedforward(self) -> Feedforward | None:
         """The feedforward of the trajectory being flown (None while holding)."""
         return None if self._active is None else self._active[0]

@@ -118,6 +118,8 @@ class LqrNode(GuardedNode):
         self.keep_log = False
         #: wall time [s] of each trajectory from its callback to installed (for measurements)
         self.build_wall_s: list[float] = []
+        #: how far past its start each trajectory was installed [s of the clock] (0: in time)
+        self.install_late_s: list[float] = []
         # The executor's callbacks and the build worker both drive the core under this lock
         # (each holds it for one core call and its publishing, so commands stay in order).
         self._lock = threading.Lock()
@@ -244,8 +246,13 @@ class LqrNode(GuardedNode):
                 )
             self.get_logger().info(
                 f"trajectory {traj.mission!r}: {traj.num_samples} samples, "
-                f"{traj.start_stamp_s:.3f} -> {traj.end_stamp_s:.3f} s, in force "
-                f"{self.build_wall_s[-1]:.3f} s after it came"
+                f"{traj.start_stamp_s:.3f} -> {traj.end_stamp_s:.3f} s, installed "
+                f"{self.build_wall_s[-1]:.3f} s (wall) after it came, "
+                + (
+                    "before its start"
+                    if self.install_late_s[-1] == 0.0
+                    else f"{self.install_late_s[-1]:.3f} s after its start (taking over now)"
+                )
             )
 
     def _build(self, data: bytes, now_s: float, mission: str) -> PreparedTrajectory:
@@ -277,6 +284,9 @@ class LqrNode(GuardedNode):
                 prepared = rebuilt
             if prepared is not None:
                 self.trajectories_accepted += 1
+                last = self.controller.last_stamp_s
+                start = prepared.basis.traj.start_stamp_s
+                self.install_late_s.append(0.0 if last is None else max(last - start, 0.0))
             self._perform(actions)
 
     def _on_status(self, msg: String) -> None:
