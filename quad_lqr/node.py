@@ -273,6 +273,7 @@ class LqrNode(GuardedNode):
 
     def _install(self, token: int, prepared: PreparedTrajectory | None) -> None:
         with self._lock:
+            last = self.controller.last_stamp_s  # the tick before the install
             try:
                 actions = self.ticks.end_trajectory(token, prepared, self._now_ns())
             except ControllerError:  # went stale since _build checked: build under the lock
@@ -284,7 +285,6 @@ class LqrNode(GuardedNode):
                 prepared = rebuilt
             if prepared is not None:
                 self.trajectories_accepted += 1
-                last = self.controller.last_stamp_s
                 start = prepared.basis.traj.start_stamp_s
                 self.install_late_s.append(0.0 if last is None else max(last - start, 0.0))
             self._perform(actions)

@@ -44,7 +44,8 @@ Inspection: ``in_failsafe``, ``last_tick``, ``last_sent``, ``latest_state``,
   ``warning``.
 * *A trajectory being built* (between ``begin_trajectory`` and ``end_trajectory``): a due
   tick at or after its start waits for it (the new plan takes over at its own start, the
-  reference continuous there), but at most ``build_wait_s`` of the clock past the tick:
+  reference continuous there; one whose start had passed when it came makes no tick wait),
+  but at most ``build_wait_s`` of the clock past the tick:
   in lockstep the clock does not move while the tick waits, so the build always wins and a
   run does not depend on thread timing; in realtime a slow build is installed after its
   start (the current trajectory flies on until then) rather than the tick go late.
@@ -226,7 +227,11 @@ class TickCore:
         """A trajectory starting at ``start_stamp_s`` arrived and is being built elsewhere
         (None: its start cannot be read yet, so every tick waits for it); its token."""
         self._tokens += 1
-        self.building[self._tokens] = -math.inf if start_stamp_s is None else start_stamp_s
+        start = -math.inf if start_stamp_s is None else start_stamp_s
+        last = self.last_tick
+        if start_stamp_s is not None and last is not None and start <= self.tick_stamp_s(last):
+            start = math.inf  # late already: no tick waits for it (it takes over when built)
+        self.building[self._tokens] = start
         return self._tokens
 
     def end_trajectory(

@@ -77,10 +77,14 @@ from quad_planner.replan import (
     Handover,
     ReplanConfig,
     Trigger,
+    Verdict,
     due_trigger,
     first_violation,
     handover_start,
+    hover_reference,
     remaining_mission,
+    replan_verdict,
+    stopping_point,
 )
 
 __all__ = [
@@ -100,6 +104,9 @@ STATE_QOS = QoSProfile(
     reliability=convert.QOS_STREAM.reliability,
     durability=convert.QOS_STREAM.durability,
 )
+#: a replan must be published this long before its takeover [s] (half a control period: the
+#: LQR must have it before it commands the takeover tick)
+LATE_MARGIN_S = 0.05
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
 WORKER_JOIN_S = 3.0
 NODE_DEFAULTS: dict[str, Any] = {
@@ -584,6 +591,7 @@ class PlannerNode(GuardedNode):
         wall0 = time.perf_counter()
         # an obstacle replan: the plan in force runs through the new obstacle, no guess
         warm = self._warm_start_ok and job.trigger is not Trigger.OBSTACLES
+        too_late = self._late_for(takeover) if job.plan_cut is None else (lambda: False)
         result = self.planner.plan(
             job.spec,
             state,
@@ -591,7 +599,7 @@ class PlannerNode(GuardedNode):
             self.backend,
             start_flat=job.handover.flat,
             warm_start=plan if warm else None,
-            cancel=self._preempt.is_set,
+            cancel=lambda: self._preempt.is_set() or too_late(),
         )
         if job.trigger is Trigger.OBSTACLES:
             self._warm_start_ok = False
@@ -607,34 +615,37 @@ class PlannerNode(GuardedNode):
         with self._lock:
             now_s = self._state.stamp_s if self._state is not None else state.stamp_s
             superseded = self._active is not active
-        if superseded:  # a new mission's plan came first
-            self._status("replan_kept", spec.name, "superseded by a newer plan", **metrics)
-            return
-        if not result.ok or result.trajectory is None or result.plan is None:
-            reason = result.reason or "no plan"
-            if job.plan_cut is not None:
-                self._status(
-                    "failed",
-                    spec.name,
-                    f"{job.plan_cut}, and no plan avoids it: {reason}; holding",
-                    **result.metrics(),
-                    **metrics,
-                )
-                self._hold(spec, plan, takeover, job.spec)
-                return
-            self._status("replan_kept", spec.name, reason, **result.metrics(), **metrics)
-            return
+        solved = result.ok and result.trajectory is not None and result.plan is not None
         # the LQR must have it before it commands the takeover tick (realtime: a slow solve)
-        if now_s > takeover - 0.5 * (1.0 / 10.0):
+        late = now_s > takeover - LATE_MARGIN_S
+        verdict = replan_verdict(
+            solved=solved, cut=job.plan_cut is not None, late=late, superseded=superseded
+        )
+        reason = result.reason or "no plan"
+        if reason.startswith("preempted") and not self._preempt.is_set():
+            reason = (
+                f"late: given up at t={self._clock_s():.3f} s for a takeover at {takeover:.3f} s"
+            )
+        elif solved and late:
+            reason = f"late: the vehicle was at t={now_s:.3f} s for a takeover at {takeover:.3f} s"
+        if verdict is Verdict.KEEP:
+            if superseded:  # a new mission's plan came first
+                self._status("replan_kept", spec.name, "superseded by a newer plan", **metrics)
+            else:
+                self._status("replan_kept", spec.name, reason, **result.metrics(), **metrics)
+            return
+        if verdict is Verdict.FAIL_AND_HOLD:
+            holding = self._hold(spec, plan, takeover, job.spec)
             self._status(
-                "replan_kept",
+                "failed",
                 spec.name,
-                f"late: the vehicle was at t={now_s:.3f} s for a takeover at {takeover:.3f} s",
+                f"{job.plan_cut}, and no plan avoids it: {reason}; holding: {holding}",
                 **result.metrics(),
                 **metrics,
             )
             return
         traj = result.trajectory
+        assert traj is not None and result.plan is not None
         self.traj_pub.publish(convert.trajectory_to_msg(traj))
         self.path_pub.publish(self._path(traj))
         self.marker_pub.publish(self._markers(job.spec))
@@ -649,35 +660,65 @@ class PlannerNode(GuardedNode):
             start_stamp_s=takeover,
             from_reference=True,
             replan=True,
+            late_s=max(0.0, now_s - takeover) if late else 0.0,
             **metrics,
         )
 
+    def _clock_s(self) -> float:
+        return float(self.get_clock().now().nanoseconds) * 1e-9
+
+    def _late_for(self, takeover_s: float) -> Callable[[], bool]:
+        """Whether a replan for ``takeover_s`` can no longer be in force in time: polled by
+        the solver, so that a slow solve gives up instead of holding the planner (realtime:
+        IPOPT ran 10 s into its iteration limit round a pop-up sphere, the node starved of
+        the GIL meanwhile). In lockstep the sim holds while the replan is solved, the clock
+        stays before the takeover and this is never true: a run does not depend on wall
+        time."""
+        return lambda: self._clock_s() > takeover_s - LATE_MARGIN_S
+
     def _hold(
         self, spec: MissionSpec, plan: FlatPlan, takeover_s: float, blocked: MissionSpec
-    ) -> None:
-        """No plan avoids the new obstacles: stop where the reference is and hover there."""
+    ) -> str:
+        """No plan avoids the new obstacles: stop where the reference is at the takeover and
+        hover there; if even that stopping plan cannot be made (the vehicle is already too
+        close to the obstacle to stop clear of it), hover where the vehicle is from the next
+        tick. Published before the ``failed`` event (in lockstep the sim resumes on it); the
+        hold, described."""
+        with self._lock:
+            self._outcome_sent = True  # the mission has ended (failed)
+            state = self._state
+        assert state is not None
         ref = plan.start_at(takeover_s)
-        here = ref.pos_derivs[0]
+        here, there, horizon_s = stopping_point(ref)
         stop = replace(
             blocked,
             name=spec.name,
-            goal_w_m=(float(here[0]), float(here[1]), float(here[2])),
-            horizon_s=max(2.0, 2.0 * float(np.linalg.norm(ref.pos_derivs[1]))),
+            goal_w_m=(float(there[0]), float(there[1]), float(there[2])),
+            horizon_s=horizon_s,
         )
-        with self._lock:
-            state = self._state
-        assert state is not None
         result = self.planner.plan(stop, state, takeover_s, self.backend, start_flat=ref)
-        with self._lock:
-            self._outcome_sent = True  # the mission has ended (failed)
         if result.ok and result.trajectory is not None:
-            self.traj_pub.publish(convert.trajectory_to_msg(result.trajectory))
-            self.path_pub.publish(self._path(result.trajectory))
-            self._status("info", spec.name, "holding: a stopping plan to hover in place")
-        else:
-            self._status(
-                "info", spec.name, f"holding at the end of the plan in force ({result.reason})"
+            traj = result.trajectory
+            described = (
+                f"a stopping plan from {np.round(here, 3).tolist()} to hover at "
+                f"{np.round(there, 3).tolist()}"
             )
+        else:
+            start = state.stamp_s + self.start_delay_s
+            traj = hover_reference(
+                state.pos_w_m,
+                float(state.euler_rad[2]),
+                start,
+                mission=spec.name,
+                gravity_mps2=self.vehicle.gravity_mps2,
+            )
+            described = (
+                f"no stopping plan ({result.reason}): hovering at the measured position "
+                f"{np.round(state.pos_w_m, 3).tolist()} from t={start:.3f} s"
+            )
+        self.traj_pub.publish(convert.trajectory_to_msg(traj))
+        self.path_pub.publish(self._path(traj))
+        return described
 
     # --- visualisation ----------------------------------------------------------------
     def _path(self, traj: ReferenceTrajectory) -> Path:

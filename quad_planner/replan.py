@@ -12,6 +12,20 @@ plan in force, and publishes what it decides. No rclpy, no threads.
     handover_start(plan, takeover_s, deviation, cfg)    -> Handover  # start of the replan
     remaining_mission(spec, plan_end_s, takeover_s, cfg) -> MissionSpec | None
     first_violation(plan, from_s, obstacles, inflation_m, dt_s) -> ObstacleHit | None
+    replan_verdict(solved=..., cut=..., late=..., superseded=...) -> Verdict
+    hover_reference(pos_w_m, yaw_rad, start_stamp_s, ...) -> ReferenceTrajectory
+    stopping_point(start) -> (from, to, horizon_s)       # where a stopping plan comes to rest
+
+**Verdict of a replan** (:func:`replan_verdict`): a newer plan came first, or a replan that
+failed or would take over too late while the plan in force is still good, *keeps* the plan
+in force (``replan_kept``). When new obstacles cut the plan in force (``cut``), keeping it
+would fly into them: a replan that avoids them is flown even if late (the LQR takes it over
+at its next tick), and without one the mission has *failed* and the vehicle holds: a
+stopping plan from the reference at the takeover to rest ahead of it (:func:`stopping_point`),
+else (the vehicle already too
+close to stop clear of the obstacle) a stationary reference at the measured position from the
+next tick (:func:`hover_reference`; the LQR brakes to it, bumpless). The plan in force is
+never replaced by a plan that did not pass the planner's checks.
 
 **Triggers** (:class:`Trigger`, each announced by a ``replanning`` status event naming it):
 ``periodic`` every ``period_s`` of sim time (receding horizon); ``deviation`` when the
@@ -50,7 +64,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from quad_msgs_py.mission import MissionSpec, Obstacle
-from quad_msgs_py.types import VehicleState
+from quad_msgs_py.types import ReferenceTrajectory, VehicleState
+from quad_planner.flatness import reference_from_flat
 from quad_planner.geometry import clearances, inflate
 from quad_planner.planner import FlatPlan, StartFlat
 
@@ -62,11 +77,15 @@ __all__ = [
     "ObstacleHit",
     "ReplanConfig",
     "Trigger",
+    "Verdict",
     "clip_norm",
     "due_trigger",
     "first_violation",
     "handover_start",
+    "hover_reference",
     "remaining_mission",
+    "replan_verdict",
+    "stopping_point",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -264,3 +283,58 @@ def first_violation(
         if hit is None or t_abs < hit.time_s:
             hit = ObstacleHit(kind, index, t_abs, float(np.min(clear)))
     return hit
+
+
+class Verdict(enum.Enum):
+    """What becomes of a replan (module docstring)."""
+
+    PUBLISH = "publish"  # the new plan replaces the plan in force at the takeover
+    KEEP = "keep"  # replan_kept: the plan in force stays
+    FAIL_AND_HOLD = "fail_and_hold"  # failed: no plan avoids the obstacles; hold
+
+
+def replan_verdict(*, solved: bool, cut: bool, late: bool, superseded: bool) -> Verdict:
+    """The verdict of a replan: ``solved`` (a plan passed every check), ``cut`` (new
+    obstacles cut the plan in force), ``late`` (it could not be in force at its takeover),
+    ``superseded`` (a newer mission's plan came first)."""
+    if superseded:
+        return Verdict.KEEP
+    if not solved:
+        return Verdict.FAIL_AND_HOLD if cut else Verdict.KEEP
+    if late and not cut:
+        return Verdict.KEEP
+    return Verdict.PUBLISH
+
+
+def hover_reference(
+    pos_w_m: FloatArray,
+    yaw_rad: float,
+    start_stamp_s: float,
+    *,
+    duration_s: float = 2.0,
+    dt_s: float = 0.01,
+    mission: str = "",
+    gravity_mps2: float = 9.81,
+) -> ReferenceTrajectory:
+    """Hover at ``pos_w_m`` with heading ``yaw_rad`` from ``start_stamp_s`` (a stationary
+    reference; the LQR holds its end point afterwards)."""
+    n = round(duration_s / dt_s) + 1
+    t = np.linspace(0.0, duration_s, n)
+    derivs = np.zeros((5, n, 3))
+    derivs[0] = np.asarray(pos_w_m, dtype=float)
+    yaw = np.zeros((3, n))
+    yaw[0] = yaw_rad
+    return reference_from_flat(t, derivs, yaw, start_stamp_s, mission, gravity_mps2)
+
+
+def stopping_point(
+    start: StartFlat, min_horizon_s: float = 2.0
+) -> tuple[FloatArray, FloatArray, float]:
+    """Where a stopping plan from ``start`` comes to rest: ``(start position, rest
+    position, horizon)``. Braking evenly from speed ``v`` over ``T = max(min, 2 v)`` s covers
+    ``v T / 2``; a goal at the start itself (the first version) asks for a turn back, which
+    IPOPT did not find in 300 iterations from 0.3 m/s on the obstacle mission."""
+    pos = np.asarray(start.pos_derivs[0], dtype=float)
+    vel = np.asarray(start.pos_derivs[1], dtype=float)
+    horizon = max(min_horizon_s, 2.0 * float(np.linalg.norm(vel)))
+    return pos, pos + 0.5 * horizon * vel, horizon

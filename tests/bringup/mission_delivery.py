@@ -43,10 +43,11 @@ def sha256_hex(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def sender_argv(text: str, sender: str) -> list[str]:
-    """The README's command line for ``text`` (``data`` quoted in YAML single quotes)."""
+def sender_argv(text: str, sender: str, topic: str = "/quad/mission") -> list[str]:
+    """The README's command line for ``text`` on ``topic`` (``data`` quoted in YAML single
+    quotes)."""
     values = "{data: '" + text.replace("'", "''") + "'}"
-    tail = ["--once", "/quad/mission", "std_msgs/msg/String", values]
+    tail = ["--once", topic, "std_msgs/msg/String", values]
     if sender == "ros2":
         return ["ros2", "topic", "pub", *tail]
     return [sys.executable, "-m", "tests.bringup.ros2_topic_pub", *tail]
@@ -126,12 +127,13 @@ _DRAINERS: dict[int, threading.Thread] = {}
 
 
 def start_serve(
-    bag: Path, log: Any = None, domain_id: int | None = None
+    bag: Path, log: Any = None, domain_id: int | None = None, extra: tuple[str, ...] = ()
 ) -> tuple[subprocess.Popen[str], int]:
     """``quad serve`` (recording to ``bag``) as a subprocess once it serves; and its domain
     (``domain_id``, else the caller's ``ROS_DOMAIN_ID``). ``log`` gets every output line, from
-    start-up to exit (:func:`stop_serve` waits for the last ones)."""
-    cmd = [sys.executable, "-m", "quad_bringup.cli", "serve", "--profile", "tuned"]
+    start-up to exit (:func:`stop_serve` waits for the last ones); ``extra``: more options of
+    ``quad serve`` (``--replan``)."""
+    cmd = [sys.executable, "-m", "quad_bringup.cli", "serve", "--profile", "tuned", *extra]
     if domain_id is not None:
         cmd += ["--domain", str(domain_id)]
     cmd += ["--bag", str(bag)]

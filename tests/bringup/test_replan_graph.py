@@ -60,3 +60,33 @@ def test_popup_obstacle_is_avoided(quad_graph: QuadGraph) -> None:
     _, states = graph.states()
     clearance = np.linalg.norm(states[:, :3] - [3.0, 0.0, 0.0], axis=1) - 1.0
     assert clearance.min() > graph.vehicle.collision_radius_m
+
+
+@pytest.mark.quad_graph(seed=0, parameters=OBSTACLES_ONLY)
+def test_an_unreachable_goal_fails_and_the_vehicle_holds(quad_graph: QuadGraph) -> None:
+    """A sphere on the goal 3 s in: `failed` naming why, and the vehicle stops and hovers
+    clear of it (no failsafe, no collision); the plan in force is replaced only by the
+    checked stopping plan."""
+    graph = quad_graph
+    node = rclpy.node.Node("blocker", context=graph.context)
+    graph.add_node(node)
+    pub = node.create_publisher(String, topics.OBSTACLES, convert.TOPIC_QOS[topics.OBSTACLES])
+    assert graph.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    graph.send_mission({"name": "obstacle", "obstacles": []})
+    graph.wait_for("planned", sim_timeout_s=1.0)
+    graph.spin_until(lambda: graph.sim_time_s >= 3.0, 60.0)
+    pub.publish(String(data="[{sphere: {center: [6.0, 0.0, 0.0], radius: 0.5}}]"))
+    failed = graph.wait_for("failed", sim_timeout_s=5.0)
+    assert failed.reason is not None and "no plan avoids it" in failed.reason
+    assert "goal" in failed.reason and "holding: a stopping plan" in failed.reason, failed.reason
+    graph.spin_until(lambda: graph.sim_time_s >= failed.stamp_s + 6.0, 60.0)
+    kinds = {e.event for e in graph.events}
+    assert "failsafe" not in kinds and "collision" not in kinds and "reached" not in kinds
+    _, states = graph.states()
+    clearance = np.linalg.norm(states[:, :3] - [6.0, 0.0, 0.0], axis=1) - 0.5
+    assert clearance.min() > 1.0  # it stopped well short of the goal
+    _, held = graph.states(since_s=failed.stamp_s + 4.0)
+    assert np.linalg.norm(held[:, 3:6], axis=1).max() < 0.1  # hovering
+    stop = graph.references[-1]
+    assert np.linalg.norm(stop.vel_w_mps[-1]) < 1e-6
+    assert np.linalg.norm(held[-1, :3] - stop.pos_w_m[-1]) < 0.1

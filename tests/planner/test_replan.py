@@ -17,10 +17,14 @@ from quad_planner.replan import (
     DeviationTracker,
     ReplanConfig,
     Trigger,
+    Verdict,
     due_trigger,
     first_violation,
     handover_start,
+    hover_reference,
     remaining_mission,
+    replan_verdict,
+    stopping_point,
 )
 
 VEHICLE = load_vehicle()
@@ -138,3 +142,63 @@ def test_obstacle_messages_parse_like_missions() -> None:
         parse_obstacles("{sphere: {center: [3, 0, 0], radius: 1}}")
     with pytest.raises(MissionError, match="YAML text"):
         parse_obstacles("[{")
+
+
+def test_replan_verdicts() -> None:
+    """Never worse than no replanning: a failed or late replan keeps a good plan in force;
+    only a cut plan fails the mission, and a cut plan's avoiding replan flies even late."""
+    v = replan_verdict
+    assert v(solved=True, cut=False, late=False, superseded=False) is Verdict.PUBLISH
+    assert v(solved=True, cut=False, late=True, superseded=False) is Verdict.KEEP
+    assert v(solved=False, cut=False, late=False, superseded=False) is Verdict.KEEP
+    assert v(solved=True, cut=True, late=True, superseded=False) is Verdict.PUBLISH
+    assert v(solved=False, cut=True, late=False, superseded=False) is Verdict.FAIL_AND_HOLD
+    assert v(solved=True, cut=True, late=False, superseded=True) is Verdict.KEEP
+
+
+def test_an_obstacle_on_the_goal_fails_and_the_vehicle_stops_clear_of_it(
+    vertical: tuple[Planner, FlatPlan],
+) -> None:
+    """The node's failed-and-hold path with its pure pieces: a sphere on the goal of the
+    vertical climb, 2 s in. The rest of the plan is cut, no replan reaches the goal (the
+    reason names it), the verdict is to fail and hold, and the stopping plan (from the
+    reference at the takeover) ends at rest there, clear of the sphere."""
+    planner, plan = vertical
+    spec = parse_mission("vertical", CATALOG, clearance_m=VEHICLE.collision_radius_m)
+    sphere = (Sphere((0.0, 0.0, 5.0), 0.6),)
+    inflation = VEHICLE.collision_radius_m + spec.safety_margin_m
+    hit = first_violation(plan, 2.0, sphere, inflation)
+    assert hit is not None
+    takeover = 2.3
+    rest = remaining_mission(
+        replace(spec, obstacles=spec.obstacles + sphere),
+        plan.start_stamp_s + plan.horizon_s,
+        takeover,
+        ON,
+    )
+    assert rest is not None
+    start = handover_start(plan, takeover, None, ON)
+    failed = planner.plan(rest, VehicleState.hover(), takeover, start_flat=start.flat)
+    assert not failed.ok and failed.trajectory is None and "goal" in (failed.reason or "")
+    verdict = replan_verdict(solved=failed.ok, cut=True, late=False, superseded=False)
+    assert verdict is Verdict.FAIL_AND_HOLD
+    ref = plan.start_at(takeover)
+    here, there, horizon = stopping_point(ref)
+    stop = replace(rest, goal_w_m=tuple(float(c) for c in there), horizon_s=horizon)
+    stopped = planner.plan(stop, VehicleState.hover(), takeover, start_flat=ref)
+    assert stopped.ok and stopped.trajectory is not None
+    traj = stopped.trajectory
+    np.testing.assert_allclose(traj.pos_w_m[0], here, atol=1e-9)  # continuous at the switch
+    np.testing.assert_allclose(traj.vel_w_mps[0], ref.pos_derivs[1], atol=1e-9)
+    np.testing.assert_allclose(traj.vel_w_mps[-1], 0.0, atol=1e-6)  # at rest at its end
+    gap = np.linalg.norm(traj.pos_w_m - sphere[0].center_w_m, axis=1) - sphere[0].radius_m
+    assert gap.min() > VEHICLE.collision_radius_m
+
+
+def test_hover_reference_is_a_stationary_hold() -> None:
+    traj = hover_reference(np.array([1.0, 2.0, 3.0]), 0.5, 7.0, mission="m")
+    assert traj.start_stamp_s == 7.0 and traj.end_stamp_s == pytest.approx(9.0)
+    np.testing.assert_allclose(traj.pos_w_m, np.tile([1.0, 2.0, 3.0], (traj.num_samples, 1)))
+    np.testing.assert_allclose(traj.vel_w_mps, 0.0)
+    np.testing.assert_allclose(traj.euler_rad[:, :2], 0.0, atol=1e-12)
+    np.testing.assert_allclose(traj.euler_rad[:, 2], 0.5)
