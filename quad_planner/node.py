@@ -70,6 +70,8 @@ from quad_msgs_py.shell import GuardedNode
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.config import load_node_defaults, load_planner_config
+from quad_planner.geometry import inflate
+from quad_planner.nlp import NlpKey
 from quad_planner.planner import FlatPlan, Planner, PlanResult
 from quad_planner.protocol import Outcome, choose_start, judge_arrival
 from quad_planner.replan import (
@@ -561,6 +563,31 @@ class PlannerNode(GuardedNode):
             from_reference=from_reference,
             **replan_metrics,
         )
+        if self.replan.enabled and self.replan.obstacles:
+            self._prepare_popup(spec, result)
+
+    def _prepare_popup(self, spec: MissionSpec, result: PlanResult) -> None:
+        """Build the NLP structure of this mission with one sphere more, so that a pop-up
+        obstacle's replan only solves. Realtime (quad serve, loaded 2-core machine), the
+        first replan round a pop-up sphere took 3.4 s from request to plan, 0.32 s of it
+        IPOPT: the rest built the structure, and the vehicle touched the sphere meanwhile.
+        Lockstep runs are unchanged (the sim holds while a replan is solved)."""
+        n_spheres, n_cylinders, n_shafts = inflate(spec.obstacles, 0.0).signature
+        key = NlpKey(
+            str(result.basis),
+            int(result.order),
+            n_spheres + 1,
+            n_cylinders,
+            n_shafts,
+            spec.end_at_rest,
+            geofence=False,  # a pop-up in the open; near the geofence it is built on use
+        )
+        wall0 = time.perf_counter()
+        self.planner.problem(key)
+        self.get_logger().info(
+            f"prepared {spec.name!r} with one more sphere: NLP structure in "
+            f"{time.perf_counter() - wall0:.2f} s"
+        )
 
     def _announce(self, job: _Job, handover: Handover) -> dict[str, Any]:
         """The ``replanning`` event of a mission replan; the metrics its ``planned`` adds."""
@@ -614,7 +641,9 @@ class PlannerNode(GuardedNode):
         }
         with self._lock:
             now_s = self._state.stamp_s if self._state is not None else state.stamp_s
-            superseded = self._active is not active
+            # a newer plan came first, or a newer request (new obstacles, a new mission)
+            # preempted this one after its solver had stopped polling: it is out of date
+            superseded = self._active is not active or self._preempt.is_set()
         solved = result.ok and result.trajectory is not None and result.plan is not None
         # the LQR must have it before it commands the takeover tick (realtime: a slow solve)
         late = now_s > takeover - LATE_MARGIN_S
@@ -630,7 +659,9 @@ class PlannerNode(GuardedNode):
             reason = f"late: the vehicle was at t={now_s:.3f} s for a takeover at {takeover:.3f} s"
         if verdict is Verdict.KEEP:
             if superseded:  # a new mission's plan came first
-                self._status("replan_kept", spec.name, "superseded by a newer plan", **metrics)
+                self._status(
+                    "replan_kept", spec.name, "superseded by a newer plan or request", **metrics
+                )
             else:
                 self._status("replan_kept", spec.name, reason, **result.metrics(), **metrics)
             return

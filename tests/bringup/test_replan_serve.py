@@ -105,10 +105,13 @@ def test_serve_replans_a_popup_obstacle_and_a_goal_change(
         # (a) pop-up obstacle
         _send(domain, "{name: obstacle, obstacles: []}", topics.MISSION)
         i, planned = _wait(tally, 0, _planner("planned"), 60.0)
-        _after_takeoff(planned, 2.0)  # the sender takes ~1 s to start and match
+        # the sender takes 1-5 s to start and match here (loaded machine): started at
+        # take-off, the sphere comes 1-5 s after it, before the vehicle reaches the sphere
+        # (its inflated surface ~5.8 s in)
+        _after_takeoff(planned, 0.0)
         _send(domain, SPHERE, topics.OBSTACLES)
         i, told = _wait(tally, i, lambda e: "extra obstacles" in str(e.get("reason")), 10.0)
-        assert 2.0 <= told["stamp_s"] - planned["start_stamp_s"] <= 6.0, told
+        assert 1.0 <= told["stamp_s"] - planned["start_stamp_s"] <= 5.0, told
         i, popup_end = _wait(tally, i, _ends, 40.0)
         assert popup_end["event"] == "reached", popup_end
         # (b) goal change mid-flight
