@@ -259,7 +259,7 @@ class PlannerNode(GuardedNode):
         # rclpy forbids one call site logging at two severities: one call per severity
         if event in ("rejected", "failed"):
             self.get_logger().warning(text)
-        elif event == "planned":
+        elif event in ("planned", "replanning"):
             self.get_logger().info(f"{text} {metrics}")
         else:
             self.get_logger().info(text)
@@ -696,15 +696,18 @@ class PlannerNode(GuardedNode):
         )
 
     def _clock_s(self) -> float:
-        return float(self.get_clock().now().nanoseconds) * 1e-9
+        """The stamp of the newest state taken (the vehicle's time as this node knows it)."""
+        with self._lock:
+            return 0.0 if self._state is None else self._state.stamp_s
 
     def _late_for(self, takeover_s: float) -> Callable[[], bool]:
-        """Whether a replan for ``takeover_s`` can no longer be in force in time: polled by
-        the solver, so that a slow solve gives up instead of holding the planner (realtime:
-        IPOPT ran 10 s into its iteration limit round a pop-up sphere, the node starved of
-        the GIL meanwhile). In lockstep the sim holds while the replan is solved, the clock
-        stays before the takeover and this is never true: a run does not depend on wall
-        time."""
+        """Whether a replan for ``takeover_s`` can no longer be in force in time (the rule of
+        the late check after the solve): polled by the solver, so that a slow solve gives up
+        instead of holding the planner (realtime: IPOPT ran 10 s into its iteration limit
+        round a pop-up sphere, the node starved of the GIL meanwhile). In lockstep the sim
+        holds while the replan is solved and the states stop before the takeover, so a run
+        does not depend on wall time. (The node's ROS clock is not used: in a `quad run`
+        lockstep flight it read 51.4 s while the states taken were at 9.8 s.)"""
         return lambda: self._clock_s() > takeover_s - LATE_MARGIN_S
 
     def _hold(
