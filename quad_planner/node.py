@@ -546,6 +546,12 @@ class PlannerNode(GuardedNode):
             self._status("failed", spec.name, result.reason or "no plan", **result.metrics())
             return
         traj = result.trajectory
+        if self.replan.enabled and self.replan.obstacles:
+            # before publishing: the sim holds for a first plan, so this costs wall time
+            # only; built after it, the flight ran on without replans meanwhile (the
+            # triggers wait for an idle worker) and a lockstep run depended on wall time
+            # (the paper well, seed 0: into the shaft wall instead of 0.128 m)
+            self._prepare_popup(spec, result)
         self.traj_pub.publish(convert.trajectory_to_msg(traj))
         self.path_pub.publish(self._path(traj))
         self.marker_pub.publish(self._markers(spec))
@@ -563,8 +569,6 @@ class PlannerNode(GuardedNode):
             from_reference=from_reference,
             **replan_metrics,
         )
-        if self.replan.enabled and self.replan.obstacles:
-            self._prepare_popup(spec, result)
 
     def _prepare_popup(self, spec: MissionSpec, result: PlanResult) -> None:
         """Build the NLP structure of this mission with one sphere more, so that a pop-up
