@@ -455,6 +455,10 @@ def test_realtime_a_slow_build_does_not_make_the_tick_late() -> None:
     core.on_timer(_ns(0.2))
     core.on_state(replace(state, stamp_s=0.2), _ns(0.2))
     assert core.controller.mode == "track"
+    # one whose start has passed when it comes makes no tick wait (it takes over when built)
+    core.begin_trajectory(0.1)
+    core.on_timer(_ns(0.3))
+    assert core.on_state(replace(state, stamp_s=0.3), _ns(0.3)).commands
 
 
 def test_a_refused_trajectory_frees_the_tick_and_a_stale_basis_is_refused() -> None:
