@@ -33,6 +33,10 @@ planner:
   coefficient_scaling: diagonal      # none | diagonal | orthonormal (see quad_planner.nlp)
   guess_clearance_m: 0.05     # initial guess: geodesics round obstacles at radius + this
   guess_rim_offset_m: 0.6     # initial guess: over a shaft's rim this far in and up
+  # A measured start at most this far below a shaft's top, outside the shaft, is on the ground
+  # beside it (hovering on the pad dips a few mm): the plan starts on the top plane. The sim
+  # counts such dips as skimming the ground too (config/sim.yaml shaft_top_tolerance_m).
+  ground_snap_m: 0.08
   guess_fillet_m: 0.5         # initial guess: corners rounded with this radius
   # Initial guess: end this fraction of the NLP's terminal ball short of the goal, on the
   # side the path comes from (where the optimum ends). Ending at the goal left the terminal

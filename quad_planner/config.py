@@ -45,6 +45,7 @@ _NUMBER_KEYS = (
     "margin_ramp_s",
     "guess_clearance_m",
     "guess_rim_offset_m",
+    "ground_snap_m",
     "guess_fillet_m",
     "guess_terminal_fraction",
     "shaft_rounding_m",
@@ -102,6 +103,7 @@ class PlannerConfig:
     margin_ramp_s: float = 1.0
     guess_clearance_m: float = 0.05
     guess_rim_offset_m: float = 0.6
+    ground_snap_m: float = 0.08
     guess_fillet_m: float = 0.5
     guess_terminal_fraction: float = 0.8
     shaft_rounding_m: float = 1.0

@@ -71,6 +71,7 @@ __all__ = [
     "PlannerError",
     "StartFlat",
     "load_planner_config",
+    "onto_ground",
     "predict_start",
 ]
 
@@ -123,6 +124,26 @@ def predict_start(
         [p + v * h + a * h**2 / 2 + j * h**3 / 6, v + a * h + j * h**2 / 2, a + j * h, j]
     )
     return StartFlat(moved, np.array([yaw[0] + yaw[1] * h, yaw[1]]))
+
+
+def onto_ground(start: StartFlat, inflated: InflatedObstacles, snap_m: float) -> StartFlat:
+    """A start just below a shaft's top plane, outside the shaft, moved onto the plane.
+
+    Below its top a shaft is the only free space, so a vehicle hovering on the pad beside it
+    (the well's start, z = top = 0) that dips a few millimetres under the plane measures
+    as "inside the ground" and no path exists from there. Within ``snap_m`` it is on the
+    ground: the plan starts on the plane, not moving down into it, and the LQR takes up the
+    few millimetres. A start deeper than that is left for the pre-check to refuse.
+    """
+    pos = start.pos_derivs[0]
+    for cx, cy, r_in, top in inflated.shafts:
+        outside = math.hypot(pos[0] - cx, pos[1] - cy) > r_in
+        if outside and top - snap_m <= pos[2] < top:
+            derivs = start.pos_derivs.copy()
+            derivs[0, 2] = top
+            derivs[1:, 2] = np.maximum(derivs[1:, 2], 0.0)
+            return StartFlat(derivs, start.yaw_derivs)
+    return start
 
 
 @dataclass(frozen=True)
@@ -581,6 +602,7 @@ class Planner:
         inflated_w = inflate(
             mission.obstacles, self.vehicle.collision_radius_m + mission.safety_margin_m
         )
+        start_flat = onto_ground(start_flat, inflated_w, cfg.ground_snap_m)
         base = PlanResult(
             ok=False, reason=None, mission=mission.name, basis=basis, order=order, backend=backend
         )

@@ -380,3 +380,18 @@ def test_predicted_start_extrapolates_the_flat_state() -> None:
     ahead = predict_start(moving, 0.2)
     np.testing.assert_allclose(ahead.pos_derivs[0], [0.2, -0.1, 1.04])  # level: no acceleration
     np.testing.assert_allclose(ahead.yaw_derivs, [0.06, 0.3])
+
+
+def test_a_start_dipped_just_below_the_rim_plane_plans_from_the_ground(
+    planner: Planner, catalog: MissionCatalog, vehicle: VehicleParams
+) -> None:
+    """Hovering on the well's pad (z = top = 0) under motor noise dips a few mm below the
+    shaft's top plane; that was refused as "start: inside obstacles[0] (shaft)" in realtime
+    serve. Within ``ground_snap_m`` it plans from the plane; deeper is still refused."""
+    well = _mission("name: well", catalog, vehicle)
+    dipped = planner.plan(well, VehicleState.hover((0.0, 0.0, -0.005)), 0.0)
+    _assert_good(dipped, well, planner)
+    assert dipped.trajectory is not None
+    assert dipped.trajectory.pos_w_m[0, 2] == pytest.approx(0.0, abs=1e-12)
+    deep = planner.plan(well, VehicleState.hover((0.0, 0.0, -0.2)), 0.0)
+    assert not deep.ok and deep.reason is not None and deep.reason.startswith("start: inside")
