@@ -29,6 +29,14 @@ the plan's end):
   of norm 1, and ``W(eta)`` of ``omega_b = W eta_dot`` has determinant ``cos(theta)``, so
   with ``|theta|`` below :data:`MAX_PITCH_RAD` (80 deg) and bounded rates both solves are
   well conditioned.
+* **No reader reads its attitude's numbers**, only their finiteness, so the state between
+  ticks is built from the sim's :class:`~quad_sim.core.Readout` without the Euler-rate solve
+  (:func:`between_state`: the rates in closed form, ``W(eta)^-1 omega_b``), and the guard
+  decides on the body rates where a bound settles it (:func:`readout_keeps_finite`: with
+  ``|theta| < 80 deg`` each row of ``|W^-1|`` sums to at most ``1 + sqrt(2) tan 80 deg < 9.1``,
+  so body rates below :data:`MAX_BODY_RATE_RAD_S` give Euler rates below
+  :data:`MAX_RATE_RAD_S`); elsewhere it solves, so it decides exactly as
+  :func:`round_trip_keeps_finite` on the sim's full state.
 * **The planner's verdict** (:func:`~quad_planner.protocol.judge_arrival`) reads the stamp
   and position, and the speed only when the position is within the goal's tolerance
   (:func:`judge_reads_speed`): before the plan's end it returns None on the stamp alone.
@@ -50,16 +58,19 @@ import numpy as np
 from quad_lqr.ticks import TickCore
 from quad_msgs_py.encode import stamp_as_received
 from quad_msgs_py.types import VehicleState
+from quad_sim.core import Readout
 
 __all__ = [
     "MAX_ABS",
+    "MAX_BODY_RATE_RAD_S",
     "MAX_PITCH_RAD",
     "MAX_RATE_RAD_S",
     "MAX_SPEED_MPS",
+    "between_state",
     "between_ticks",
     "judge_reads_speed",
+    "readout_keeps_finite",
     "round_trip_keeps_finite",
-    "undecoded",
 ]
 
 #: Below this speed [m/s] the decoded speed is below the state stream's 300 m/s too.
@@ -70,6 +81,9 @@ MAX_PITCH_RAD: Final = math.radians(80.0)
 MAX_ABS: Final = 1e9
 #: Euler rates [rad/s] small enough that no product in the round trip overflows.
 MAX_RATE_RAD_S: Final = 1e6
+#: Body rates [rad/s] below which the Euler rates are below MAX_RATE_RAD_S for any
+#: ``|theta| < MAX_PITCH_RAD`` (``|W^-1|`` row sums < 9.1, module docstring): no solve needed.
+MAX_BODY_RATE_RAD_S: Final = 1e5
 
 
 def between_ticks(core: TickCore, now_ns: int) -> bool:
@@ -99,6 +113,44 @@ def round_trip_keeps_finite(state: VehicleState) -> bool:
     )
 
 
+def readout_keeps_finite(readout: Readout) -> bool:
+    """:func:`round_trip_keeps_finite` of ``readout.state()``, the same decision, solving
+    for the Euler rates only where the body rates do not settle it (module docstring)."""
+    if not math.isfinite(readout.time_s):
+        return False
+    pos, vel = readout.pos_w_m.tolist(), readout.vel_w_mps.tolist()
+    # NaN fails every comparison: finite and bounded at once
+    if not all(abs(v) < MAX_ABS for v in (*pos, *vel, *readout.euler_rad)):
+        return False
+    vx, vy, vz = vel
+    if not (
+        abs(readout.euler_rad[1]) < MAX_PITCH_RAD
+        and math.sqrt(vx * vx + vy * vy + vz * vz) < MAX_SPEED_MPS
+    ):
+        return False
+    if all(abs(w) < MAX_BODY_RATE_RAD_S for w in readout.body_rates_rad_s.tolist()):
+        return True
+    rates = readout.state().euler_rate_rad_s
+    return bool(float(np.abs(rates).max()) < MAX_RATE_RAD_S)
+
+
+def between_state(readout: Readout) -> VehicleState:
+    """The state a reader gets between ticks: the stamp as a subscriber decodes it, the
+    position and velocity as they are, the Euler angles, the Euler rates in closed form
+    (``W^-1 omega_b``, equal to the sim's solve up to rounding; no reader reads them)."""
+    phi, theta, _ = readout.euler_rad
+    p, q, r = readout.body_rates_rad_s.tolist()
+    sf, cf = math.sin(phi), math.cos(phi)
+    yaw_rate = (q * sf + r * cf) / math.cos(theta)
+    return VehicleState(
+        stamp_as_received(readout.time_s),
+        readout.pos_w_m,
+        readout.vel_w_mps,
+        np.array(readout.euler_rad),
+        np.array([p + yaw_rate * math.sin(theta), q * cf - r * sf, yaw_rate]),
+    )
+
+
 def judge_reads_speed(
     state: VehicleState, goal_w_m: tuple[float, float, float], tolerance_m: float, end_s: float
 ) -> bool:
@@ -108,14 +160,3 @@ def judge_reads_speed(
         return False
     error = float(np.linalg.norm(state.pos_w_m - np.array(goal_w_m)))
     return error <= tolerance_m
-
-
-def undecoded(state: VehicleState) -> VehicleState:
-    """The sim's ``state`` with its stamp as a subscriber decodes it (the rest as it is)."""
-    return VehicleState(
-        stamp_as_received(state.stamp_s),
-        state.pos_w_m,
-        state.vel_w_mps,
-        state.euler_rad,
-        state.euler_rate_rad_s,
-    )

@@ -37,10 +37,10 @@ from numpy.typing import NDArray
 
 from quad_analysis.metrics import FlightMetrics, flight_metrics
 from quad_campaign.between import (
+    between_state,
     between_ticks,
     judge_reads_speed,
-    round_trip_keeps_finite,
-    undecoded,
+    readout_keeps_finite,
 )
 from quad_lqr.controller import TrackingController
 from quad_lqr.gains import ControllerProfile
@@ -169,16 +169,16 @@ def fly(
 
         Between ticks the state goes undecoded where no reader can tell (:mod:`.between`).
         """
-        raw = sim.state
-        now_ns = round(sim.time_s * 1e9)
-        if between_ticks(core, now_ns) and round_trip_keeps_finite(raw):
-            state = undecoded(raw)
+        raw = sim.readout()
+        now_ns = round(raw.time_s * 1e9)
+        if between_ticks(core, now_ns) and readout_keeps_finite(raw):
+            state = between_state(raw)
             if not judge_reads_speed(state, goal, mission.tolerance_m, plan_end_s):
                 stamps.append(state.stamp_s)
                 rows.append(np.concatenate([state.pos_w_m, _NAN9]))
                 offer(state, now_ns)
                 return state
-        state = state_as_received(raw)
+        state = state_as_received(raw.state())
         stamps.append(state.stamp_s)
         rows.append(state.as_vector())
         if now_ns % core.period_ns == 0 and stamps[:-1]:
@@ -248,8 +248,9 @@ def fly(
                     outcome, end_stamp = "stopped", state.stamp_s
                     break
                 continue
-            # the planner's verdict on each state after the plan's end (finite states only)
-            if state.is_finite():
+            # the planner's verdict on each state after the plan's end (finite states only;
+            # before the end it has none, on the stamp alone)
+            if state.stamp_s - plan_end_s >= 0.0 and state.is_finite():
                 arrival = judge_arrival(
                     state,
                     goal,

@@ -95,7 +95,7 @@ class CollisionMonitor:
         for index, obstacle in enumerate(self.obstacles):
             clearance = clearances_m(obstacle, pos_w_m, self.shaft_top_tolerance_m)
             margin = clearance - self.vehicle_radius_m
-            lowest = float(np.min(margin))
+            lowest = float(margin.min())
             self.min_margin_m = min(self.min_margin_m, lowest)
             touching = margin < 0.0
             if not touching.any():
@@ -114,6 +114,7 @@ class CollisionMonitor:
                 )
                 new.append(event)
             self._in_contact[index] = bool(touching[-1])
-        new.sort(key=lambda e: e.time_s)
-        self.events.extend(new)
+        if new:
+            new.sort(key=lambda e: e.time_s)
+            self.events.extend(new)
         return new

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -42,6 +43,7 @@ FloatArray = NDArray[np.float64]
 
 __all__ = [
     "CollisionEvent",
+    "Readout",
     "SimConfig",
     "SimError",
     "Simulation",
@@ -64,6 +66,50 @@ def hover_rotor_speed_rad_s(vehicle: VehicleParams) -> float:
 def hover_command(vehicle: VehicleParams) -> FloatArray:
     """The (4,) rotor-speed command that holds hover (all rotors equal, eqs. 6-9)."""
     return np.full(4, hover_rotor_speed_rad_s(vehicle))
+
+
+def euler_of_quaternion(quat_xyzw: FloatArray) -> tuple[float, float, float]:
+    """:func:`quad_msgs_py.attitude.euler_from_quaternion`, the same operations on scalars.
+
+    The same normalisation, the same rotation-matrix entries in the same order, the same
+    numpy ufuncs (``arcsin``, ``arctan2``) on the same float64 values, so the same bits
+    (``tests/sim/test_readout.py`` compares them); without building the 3x3 matrix and two
+    arrays, which made this read-out most of the cost of a state.
+    """
+    norm = float(np.linalg.norm(quat_xyzw))
+    if not np.isfinite(norm) or norm < 1e-12:
+        raise ValueError(
+            f"quaternion: expected a finite non-zero 4-vector, got {quat_xyzw.tolist()}"
+        )
+    x, y, z, w = quat_xyzw / norm
+    r20 = 2 * (x * z - y * w)
+    theta = -np.arcsin(min(max(r20, -1.0), 1.0))
+    phi = np.arctan2(2 * (y * z + x * w), 1 - 2 * (x * x + y * y))
+    psi = np.arctan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
+    return float(phi), float(theta), float(psi)
+
+
+@dataclass(frozen=True)
+class Readout:
+    """The sim's state at ``time_s`` as the rigid body has it: Euler angles (yaw continuous)
+    and body rates, not yet the Euler rates (:meth:`state` solves for them).
+
+    For a caller that needs the position and velocity of every state but the rates of only
+    some (``quad campaign`` between control ticks): the solve is a third of a read-out.
+    The arrays are the sim's own (read-only views); :meth:`state` copies them.
+    """
+
+    time_s: float
+    pos_w_m: FloatArray
+    vel_w_mps: FloatArray
+    euler_rad: tuple[float, float, float]
+    body_rates_rad_s: FloatArray
+
+    def state(self) -> VehicleState:
+        """The paper's 12-state (eq. 10), exactly :attr:`Simulation.state`."""
+        euler = np.array(self.euler_rad)
+        rates = attitude.euler_rates_from_body_rates(euler, self.body_rates_rad_s)
+        return VehicleState(self.time_s, self.pos_w_m, self.vel_w_mps, euler, rates)
 
 
 def rigid_state_from_vehicle_state(state: VehicleState) -> FloatArray:
@@ -110,6 +156,8 @@ class Simulation:
         self._noise_V = np.zeros(4)
         self._gust_a = np.zeros(3)  # normalised gusts at t_k and t_{k+1}
         self._gust_b = np.zeros(3)
+        # _base_wind at (tick, time): one hold's end is the next hold's start
+        self._wind_memo: tuple[int, float, FloatArray] | None = None
         self.set_mission(mission)
 
     # --- mission -------------------------------------------------------------------------
@@ -135,6 +183,7 @@ class Simulation:
         self._gust_rot = along_wind_rotation(drift)
         above = wind.above_z_m if wind is not None else None
         self._above_z_m = float(above) if above is not None else NO_REGION_Z_M
+        self._wind_memo = None
         self._monitor.check(np.array([self._time_s]), self._x[0:3].reshape(1, 3))
 
     # --- read-outs -------------------------------------------------------------------------
@@ -146,11 +195,16 @@ class Simulation:
     @property
     def state(self) -> VehicleState:
         """The paper's 12-state (eq. 10) with Euler angles, ``stamp_s = time_s``."""
-        quat = self._x[6:10]
-        euler = attitude.euler_from_quaternion(quat)
-        euler[2] = self._unwrap_yaw(float(euler[2]))
-        rates = attitude.euler_rates_from_body_rates(euler, self._x[10:13])
-        return VehicleState(self._time_s, self._x[0:3], self._x[3:6], euler, rates)
+        return self.readout().state()
+
+    def readout(self) -> Readout:
+        """The state now without the Euler-rate solve (:class:`Readout`).
+
+        Like :attr:`state` (one read-out each), it brings the continuous yaw up to date.
+        """
+        phi, theta, psi = euler_of_quaternion(self._x[6:10])
+        x = self._x
+        return Readout(self._time_s, x[0:3], x[3:6], (phi, theta, self._unwrap_yaw(psi)), x[10:13])
 
     @property
     def pos_w_m(self) -> FloatArray:
@@ -195,7 +249,7 @@ class Simulation:
     def advance(self, rotor_speed_cmd_rad_s: ArrayLike, duration_s: float) -> None:
         """Hold the rotor-speed command (ZOH) for ``duration_s`` seconds of sim time."""
         cmd = np.asarray(rotor_speed_cmd_rad_s, dtype=float)
-        if cmd.shape != (4,) or not np.all(np.isfinite(cmd)):
+        if cmd.shape != (4,) or not np.isfinite(cmd).all():
             raise SimError(f"rotor command: expected 4 finite speeds in rad/s, got {cmd!r}")
         if not (math.isfinite(duration_s) and duration_s >= 0.0):
             raise SimError(f"duration: expected a finite non-negative time, got {duration_s}")
@@ -207,15 +261,21 @@ class Simulation:
         k_v = self.vehicle.motor_speed_per_volt_rad_s_per_V
         while t_end - self._time_s > TIME_EPS_S:
             k = self._tick_index(self._time_s)
-            self._ensure_tick(k)
+            if self._tick < k:
+                self._ensure_tick(k)
             seg_end = min(t_end, (k + 1) * period)
             if seg_end - self._time_s <= TIME_EPS_S:  # float residue right at a boundary
                 self._time_s = seg_end
                 continue
             voltage = cmd / k_v + self._noise_V
             dt = seg_end - self._time_s
-            wind_a = self._base_wind(self._time_s)
+            memo = self._wind_memo
+            if memo is not None and memo[0] == self._tick and memo[1] == self._time_s:
+                wind_a = memo[2]  # the last hold ended here, in this tick interval
+            else:
+                wind_a = self._base_wind(self._time_s)
             wind_b = self._base_wind(seg_end)
+            self._wind_memo = (self._tick, seg_end, wind_b)
             x_end, rotor_end, times, positions = self._integrator.step(
                 self._x,
                 self._rotor,

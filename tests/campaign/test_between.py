@@ -9,9 +9,11 @@ import pytest
 
 from quad_campaign import runner
 from quad_campaign.between import (
+    MAX_BODY_RATE_RAD_S,
     MAX_SPEED_MPS,
+    between_state,
+    readout_keeps_finite,
     round_trip_keeps_finite,
-    undecoded,
 )
 from quad_campaign.plans import SharedPlan
 from quad_lqr.gains import load_profile
@@ -21,31 +23,57 @@ from quad_msgs_py.mission import MissionSpec
 from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import VehicleParams
 from quad_sim.config import load_sim_config
+from quad_sim.core import Readout
 from quad_sim.disturbances import load_presets
 
 
-def test_what_the_readers_see_of_a_guarded_state_survives_the_round_trip() -> None:
-    """Over many random states the guard admits: the decoded state has the same stamp and
-    position, is finite, and is below the stream's speed limit exactly when the raw one is."""
+def _readouts(n: int) -> list[Readout]:
     rng = np.random.default_rng(7)
-    admitted = 0
-    for _ in range(3000):
-        state = VehicleState(
-            float(rng.uniform(0.0, 600.0)),
-            rng.normal(0.0, 500.0, 3),
-            rng.normal(0.0, 1.0, 3) * rng.choice([1.0, 100.0, 180.0]),
-            rng.uniform([-np.pi, -1.45, -20.0], [np.pi, 1.45, 20.0]),
-            rng.normal(0.0, 5.0, 3),
+    out = []
+    for _ in range(n):
+        rates = rng.normal(0.0, 5.0, 3) * rng.choice([1.0, MAX_BODY_RATE_RAD_S / 20, 1e6])
+        if rng.random() < 0.02:
+            rates[rng.integers(3)] = np.nan
+        out.append(
+            Readout(
+                float(rng.uniform(0.0, 600.0)),
+                rng.normal(0.0, 500.0, 3),
+                rng.normal(0.0, 1.0, 3) * rng.choice([1.0, 100.0, 180.0]),
+                (
+                    float(rng.uniform(-np.pi, np.pi)),
+                    float(rng.uniform(-1.45, 1.45)),
+                    float(rng.uniform(-20.0, 20.0)),
+                ),
+                rates,
+            )
         )
-        if not round_trip_keeps_finite(state):
+    return out
+
+
+def test_the_guard_decides_as_on_the_full_state_and_the_readers_see_the_same() -> None:
+    """Over many random read-outs (some with body rates past the bound, where the guard
+    solves, some NaN): the guard decides exactly as on the sim's full state; where it admits,
+    the state between ticks and the decoded state have the same stamp and position, both
+    are finite, and the decoded one is below the stream's speed limit."""
+    admitted = solved = 0
+    for readout in _readouts(4000):
+        full = readout.state()
+        keeps = readout_keeps_finite(readout)
+        assert keeps == round_trip_keeps_finite(full)
+        solved += bool(np.abs(readout.body_rates_rad_s).max() >= MAX_BODY_RATE_RAD_S)
+        if not keeps:
             continue
         admitted += 1
-        decoded, short = state_as_received(state), undecoded(state)
+        decoded, short = state_as_received(full), between_state(readout)
         assert decoded.stamp_s == short.stamp_s
         np.testing.assert_array_equal(decoded.pos_w_m, short.pos_w_m)
+        np.testing.assert_array_equal(short.vel_w_mps, full.vel_w_mps)
+        np.testing.assert_allclose(
+            short.euler_rate_rad_s, full.euler_rate_rad_s, rtol=1e-9, atol=1e-9
+        )
         assert decoded.is_finite() and short.is_finite()
         assert float(np.linalg.norm(decoded.vel_w_mps)) < STATE_MAX_SPEED_MPS
-    assert admitted > 1500
+    assert admitted > 1500 and solved > 500
 
 
 @pytest.mark.parametrize(
