@@ -2,10 +2,12 @@
 
 ``quad campaign [--missions vertical,obstacle,well] [--profiles tuned,paper]
 [--disturbances paper,realistic] [--seeds N | --seed-range A:B] [--sweep KEY=V1,V2,...]...
-[--workers N] [--scheduler ADDRESS] [--out DIR] [--resume] [--json]``
+[--replan] [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume] [--json]``
 
 Every mission x profile x preset x sweep combination (a cell) is flown with every seed; one
-run is the closed loop ``quad run`` flies, in-process (:mod:`quad_campaign.runner`). Runs go
+run is the closed loop ``quad run`` flies, in-process (:mod:`quad_campaign.runner`).
+``--replan`` flies every cell with the planner's dual-loop replanning (``quad run --replan``;
+the same as ``--sweep replan=true``); ``--sweep replan=false,true`` compares. Runs go
 to a Dask ``LocalCluster`` of ``--workers`` process workers (one thread each), or to the
 cluster of ``--scheduler tcp://HOST:PORT`` (its workers need this package installed), or with
 ``--workers 0`` run here one by one. Output in ``--out``: ``runs.csv``, ``summary.json`` and
@@ -32,6 +34,7 @@ from quad_campaign.factors import (
     SWEEP_KEYS,
     CampaignError,
     Cell,
+    Sweep,
     parse_seeds,
     parse_sweep,
     resolve_cells,
@@ -81,6 +84,11 @@ def parser() -> argparse.ArgumentParser:
         help="vary one parameter (repeatable; cartesian product). Keys: " + ", ".join(SWEEP_KEYS),
     )
     p.add_argument(
+        "--replan",
+        action="store_true",
+        help="replan as `quad run --replan` does (the same as --sweep replan=true)",
+    )
+    p.add_argument(
         "--workers",
         type=int,
         default=os.cpu_count() or 1,
@@ -109,6 +117,12 @@ class Campaign:
             raise CampaignError(f"--workers: expected 0 or more, got {args.workers}")
         self.args = args
         self.sweeps = [parse_sweep(s) for s in args.sweep]
+        if args.replan:
+            if any(s.key == "replan" for s in self.sweeps):
+                raise CampaignError(
+                    "--replan: expected either --replan or --sweep replan=..., got both"
+                )
+            self.sweeps.append(Sweep("replan", (True,)))
         self.seeds = parse_seeds(args.seeds, args.seed_range)
         vehicle = load_vehicle()
         criteria = load_criteria()
@@ -252,6 +266,7 @@ def _argv(args: argparse.Namespace) -> list[str]:
         f"--disturbances {args.disturbances}",
         f"--seed-range {args.seed_range}" if args.seed_range else f"--seeds {args.seeds or 10}",
         *(f"--sweep {s}" for s in args.sweep),
+        *(["--replan"] if args.replan else []),
     ]
     return parts
 

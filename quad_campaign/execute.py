@@ -21,6 +21,7 @@ from typing import Any
 from quad_analysis.metrics import CRITERIA, CriteriaConfig, criteria_facts, load_criteria
 from quad_campaign.factors import Cell, RunSpec
 from quad_campaign.plans import SharedPlan
+from quad_campaign.replanning import replan_config
 from quad_campaign.runner import LoopSettings, fly
 from quad_msgs_py.vehicle import VehicleParams, load_vehicle
 
@@ -48,9 +49,15 @@ RESULT_COLUMNS = (
 )
 
 
+#: with replanning a factor: the requests of a run and how many kept the plan in force
+REPLAN_COLUMNS = ("replans", "replans_kept")
+
+
 def row_columns(sweep_keys: Sequence[str]) -> list[str]:
-    """The columns of ``runs.csv``: id, factors, seed, verdicts, metrics, error."""
-    return [*BASE_COLUMNS, *sweep_keys, *RESULT_COLUMNS]
+    """The columns of ``runs.csv``: id, factors, seed, verdicts, metrics, error (and the
+    replan counts when ``replan`` is a factor)."""
+    extra = REPLAN_COLUMNS if "replan" in sweep_keys else ()
+    return [*BASE_COLUMNS, *sweep_keys, *RESULT_COLUMNS[:-2], *extra, *RESULT_COLUMNS[-2:]]
 
 
 def run_id(cell: Cell, seed: int) -> str:
@@ -89,6 +96,8 @@ def run_one(
                 seed=seed,
                 settings=settings,
                 cache_key=plan.key,
+                replan=replan_config(True) if cell.replan else None,
+                flat_plan=plan.flat,
             )
             m = flight.metrics
             final = flight.states[-1, 0:3].tolist() if flight.states.size else None
@@ -114,6 +123,8 @@ def run_one(
                 sim_time_s=m.sim_time_s,
                 end_stamp_s=flight.end_stamp_s,
             )
+            if cell.replan:
+                row.update(replans=flight.replans, replans_kept=flight.replans_kept)
     except Exception as exc:  # a run that raises is a row, never a dead campaign
         last = traceback.extract_tb(exc.__traceback__)[-1]
         row.update(

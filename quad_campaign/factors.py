@@ -8,7 +8,9 @@ every sweep, for each mission, profile and disturbance preset, times the seeds. 
 * the mission's wind: ``wind.drift_x``, ``wind.drift_y``, ``wind.drift_z``,
   ``wind.gust_sigma``, ``wind.gust_length`` (they replace the catalogue's values);
 * the mission's own numbers: ``mission.horizon``, ``mission.tolerance``,
-  ``mission.safety_margin``, ``mission.order`` (these change the plan).
+  ``mission.safety_margin``, ``mission.order`` (these change the plan);
+* ``replan`` (false / true): the planner node's dual-loop replanning
+  (:mod:`quad_campaign.replanning`, ``quad run --replan``).
 
 Every cell is built before anything runs (:func:`resolve_cells`), so a bad key or value is
 refused at once by :class:`CampaignError`, naming the key, what was expected and what came.
@@ -31,6 +33,7 @@ from quad_sim.disturbances import PRESET_KEYS, PresetCatalog
 
 __all__ = [
     "MISSION_KEYS",
+    "PLANNER_KEYS",
     "SWEEP_KEYS",
     "WIND_KEYS",
     "CampaignError",
@@ -45,7 +48,8 @@ __all__ = [
 
 WIND_KEYS = ("wind.drift_x", "wind.drift_y", "wind.drift_z", "wind.gust_sigma", "wind.gust_length")
 MISSION_KEYS = ("mission.horizon", "mission.tolerance", "mission.safety_margin", "mission.order")
-SWEEP_KEYS = (*PRESET_KEYS, *WIND_KEYS, *MISSION_KEYS)
+PLANNER_KEYS = ("replan",)
+SWEEP_KEYS = (*PRESET_KEYS, *WIND_KEYS, *MISSION_KEYS, *PLANNER_KEYS)
 
 
 class CampaignError(QuadError):
@@ -117,6 +121,7 @@ class Cell:
     profile: ControllerProfile
     sim_config: SimConfig
     criteria_set: str
+    replan: bool = False  # the planner node's dual-loop replanning
 
     @property
     def factors(self) -> dict[str, Any]:
@@ -194,6 +199,12 @@ def resolve_cells(
     keys = [s.key for s in sweeps]
     if len(set(keys)) != len(keys):
         raise CampaignError(f"--sweep: expected each key once, got {keys}")
+    for planner_sweep in (s for s in sweeps if s.key in PLANNER_KEYS):
+        if not all(isinstance(v, bool) for v in planner_sweep.values):
+            raise CampaignError(
+                f"--sweep {planner_sweep.key}: expected true or false, "
+                f"got {list(planner_sweep.values)}"
+            )
     for name in missions:
         if name not in catalog.missions:
             raise CampaignError(
@@ -237,6 +248,7 @@ def resolve_cells(
                             loaded[profile_name],
                             preset.sim_config(base_sim),
                             str(judged_set(profile_name, preset_name)),
+                            any(k == "replan" and v is True for k, v in sweep),
                         )
                     )
     return cells

@@ -22,7 +22,7 @@ from quad_campaign.stats import cell_summary
 __all__ = ["RunsFile", "read_runs", "summarise", "write_figures", "write_summary"]
 
 BOOL_COLUMNS = ("success", *CRITERIA, "collision", "failsafe")
-INT_COLUMNS = ("seed", "plan_iterations")
+INT_COLUMNS = ("seed", "plan_iterations", "replans", "replans_kept")
 TEXT_COLUMNS = ("run_id", "mission", "profile", "disturbances", "criteria_set", "outcome", "error")
 
 

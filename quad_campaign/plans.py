@@ -18,7 +18,7 @@ from quad_msgs_py.mission import MissionSpec, WindSpec
 from quad_msgs_py.types import ReferenceTrajectory
 from quad_msgs_py.vehicle import VehicleParams
 from quad_planner.config import PlannerConfig
-from quad_planner.planner import Planner
+from quad_planner.planner import FlatPlan, Planner
 from quad_planner.protocol import choose_start
 from quad_sim.config import SimConfig
 from quad_sim.core import Simulation
@@ -38,6 +38,7 @@ class SharedPlan:
     solve_time_s: float
     iterations: int
     wall_time_s: float
+    flat: FlatPlan | None = None  # the planner's own plan (a replan warm-starts from it)
 
 
 def plan_key(mission: MissionSpec, backend: str, start_delay_s: float) -> str:
@@ -90,4 +91,5 @@ def make_plan(
         result.solve_time_s,
         result.iterations,
         wall,
+        result.plan,
     )

@@ -20,7 +20,12 @@ the same states, bit for bit (``tests/campaign/test_graph.py``):
    judges every state after the plan's end (:func:`quad_planner.protocol.judge_arrival`).
    States between ticks skip the ``Odometry`` round trip where it provably changes nothing
    any reader decides (:mod:`quad_campaign.between`); their rows keep only positions.
-4. The run ends as the orchestrator ends it: at the first reached, failed or collision event,
+4. With replanning (``replan``: the planner node's parameters, :mod:`.replanning`), every
+   state also goes, decoded, to the planner node's triggers; a ``replanning`` event pauses
+   the sim's gate at its next tick, where the replan is solved and handed to the LQR core
+   and the gate (or ``replan_kept`` ends the pause). The between-ticks shortcut is off then:
+   the planner reads every state's velocity.
+5. The run ends as the orchestrator ends it: at the first reached, failed or collision event,
    or when sim time passes the horizon + ``SETTLE_MARGIN_S`` + 5 s; states after that stamp
    are not part of the flight. Metrics are :mod:`quad_analysis.metrics`' on those states.
 """
@@ -42,6 +47,7 @@ from quad_campaign.between import (
     judge_reads_speed,
     readout_keeps_finite,
 )
+from quad_campaign.replanning import Replanned, Replanner
 from quad_lqr.controller import TrackingController
 from quad_lqr.gains import ControllerProfile
 from quad_lqr.ticks import CommandKind, TickActions, TickCore
@@ -51,10 +57,12 @@ from quad_msgs_py.guard import InputError
 from quad_msgs_py.mission import MissionSpec
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
 from quad_msgs_py.vehicle import VehicleParams
+from quad_planner.planner import FlatPlan
 from quad_planner.protocol import Outcome, judge_arrival
+from quad_planner.replan import ReplanConfig
 from quad_sim.config import SimConfig
 from quad_sim.core import Simulation
-from quad_sim.lockstep import LockstepGate, LockstepTick, integrate_tick
+from quad_sim.lockstep import Blocked, LockstepGate, LockstepTick, integrate_tick
 
 __all__ = ["SETTLE_MARGIN_S", "Flight", "LoopSettings", "fly"]
 
@@ -97,6 +105,9 @@ class Flight:
     failsafe: bool
     reached: bool
     events: list[dict[str, Any]] = field(default_factory=list)
+    references: list[ReferenceTrajectory] = field(default_factory=list)  # every plan flown
+    replans: int = 0  # replan requests (``replanning`` events)
+    replans_kept: int = 0  # of them answered ``replan_kept`` (the plan in force stayed)
 
 
 def fly(
@@ -111,6 +122,8 @@ def fly(
     settings: LoopSettings | None = None,
     cache_key: str | None = None,
     stop_at_s: float | None = None,
+    replan: ReplanConfig | None = None,
+    flat_plan: FlatPlan | None = None,
 ) -> Flight:
     """Fly ``mission`` along its plan (see the module docstring).
 
@@ -120,7 +133,8 @@ def fly(
     ``trajectory.start_stamp_s`` (:mod:`quad_campaign.plans`). With ``cache_key`` (the
     plan's key) the LQR core after tick 0 is kept per process and copied for later runs.
     ``stop_at_s`` ends the flight at that sim time instead (the end of a recorded run, to
-    compare the same stretch of flight).
+    compare the same stretch of flight). ``replan`` (enabled) replans as the planner node
+    does, from ``flat_plan``, the planner's own plan of ``trajectory``.
     """
     settings = settings or LoopSettings()
     sim = Simulation(vehicle, sim_config, mission, seed=seed)
@@ -130,6 +144,13 @@ def fly(
     end_sim_s = mission.horizon_s + SETTLE_MARGIN_S + 5.0
     w_max = vehicle.rotor_speed_max_rad_s
     plan_end_s = trajectory.end_stamp_s
+    replanner: Replanner | None = None
+    if replan is not None and replan.enabled:
+        if flat_plan is None:
+            raise ValueError("replan: expected the planner's flat plan, got none")
+        replanner = Replanner(replan, mission, flat_plan, trajectory)
+    shortcut = replanner is None
+    references = [received]
 
     stamps: list[float] = []
     rows: list[FloatArray] = []
@@ -171,7 +192,7 @@ def fly(
         """
         raw = sim.readout()
         now_ns = round(raw.time_s * 1e9)
-        if between_ticks(core, now_ns) and readout_keeps_finite(raw):
+        if shortcut and between_ticks(core, now_ns) and readout_keeps_finite(raw):
             state = between_state(raw)
             if not judge_reads_speed(state, goal, mission.tolerance_m, plan_end_s):
                 stamps.append(state.stamp_s)
@@ -230,6 +251,17 @@ def fly(
     seen_collisions = len(sim.collisions)
     while not outcome:
         step = gate.take_tick()
+        if step is Blocked.PLANNING and replanner is not None and replanner.job is not None:
+            # the planner's worker while the sim waits for the replan
+            answer = replanner.solve()
+            if isinstance(answer, Replanned):
+                core.on_trajectory(answer.received)
+                references.append(answer.received)
+                gate.on_trajectory(stamp_as_received(answer.received.start_stamp_s))
+                plan_end_s = answer.trajectory.end_stamp_s
+            else:
+                gate.on_status(answer)
+            continue
         if not isinstance(step, LockstepTick):
             outcome, end_stamp = f"error: the sim's gate is blocked ({step.name})", sim.time_s
             break
@@ -243,6 +275,10 @@ def fly(
                 )
                 end_stamp = first_hit.time_s
                 break
+            if replanner is not None:
+                announced = replanner.on_state(state, round(state.stamp_s * 1e9) * 1e-9)
+                if announced is not None:
+                    gate.on_status(announced)
             if stop_at_s is not None:
                 if state.stamp_s >= stop_at_s - STAMP_EPS_S:
                     outcome, end_stamp = "stopped", state.stamp_s
@@ -283,7 +319,7 @@ def fly(
     ckeep = cmd_arr <= end_stamp
     fm = flight_metrics(
         mission,
-        [received],
+        references,
         stamp_arr,
         state_arr[:, 0:3],
         vehicle.collision_radius_m,
@@ -300,4 +336,7 @@ def fly(
         collisions=len([e for e in sim.collisions if e.time_s <= end_stamp]),
         failsafe=failsafe,
         reached=reached,
+        references=references,
+        replans=0 if replanner is None else replanner.requests,
+        replans_kept=0 if replanner is None else replanner.kept,
     )

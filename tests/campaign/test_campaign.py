@@ -217,3 +217,20 @@ def test_runs_csv_reads_back_what_was_written(tmp_path: Path) -> None:
     assert back == row
     with pytest.raises(CampaignError, match="expected the columns"):
         read_runs(tmp_path / "runs.csv", columns[:-1])
+
+
+def test_replanning_is_a_factor_checked_up_front() -> None:
+    campaign = cli.prepare([*SMALL, "--sweep", "replan=false,true", "--seeds", "2"])
+    assert [c.replan for c in campaign.cells] == [False, True]
+    assert len(set(campaign.keys)) == 1  # the first plan is the same either way
+    cols = campaign.columns
+    assert cols.index("replan") < cols.index("seed") < cols.index("replans") < cols.index("error")
+    assert [c.replan for c in cli.prepare([*SMALL, "--replan"]).cells] == [True]
+    assert "replans" not in cli.prepare(SMALL).columns  # the files of other campaigns stay
+    for argv, words in (
+        ([*SMALL, "--sweep", "replan=maybe"], ["replan", "true or false", "maybe"]),
+        ([*SMALL, "--sweep", "replan=true", "--replan"], ["--replan", "both"]),
+    ):
+        with pytest.raises(CampaignError) as info:
+            cli.prepare(argv)
+        assert all(w in str(info.value) for w in words), str(info.value)

@@ -1,0 +1,71 @@
+"""A campaign run with replanning against the in-process graph flying it (lockstep)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from quad_campaign.plans import SharedPlan, make_plan
+from quad_campaign.replanning import replan_config
+from quad_campaign.runner import fly
+from quad_lqr.gains import load_profile
+from quad_msgs_py.mission import load_catalog, parse_mission
+from quad_msgs_py.vehicle import VehicleParams
+from quad_planner.config import load_planner_config
+from quad_sim.config import load_sim_config
+from quad_sim.disturbances import load_presets
+
+
+def _well(vehicle: VehicleParams) -> tuple[Any, SharedPlan]:
+    mission = parse_mission("well", load_catalog(), clearance_m=vehicle.collision_radius_m)
+    plan = make_plan(
+        vehicle,
+        load_planner_config(),
+        load_sim_config(),
+        mission,
+        backend="ipopt",
+        start_delay_s=0.1,
+    )
+    assert plan.ok and plan.flat is not None
+    return mission, plan
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_replanning_run_flies_what_the_graph_flies(vehicle: VehicleParams) -> None:
+    """The paper well under the paper preset, seed 0, replanning: the same requests at the
+    same stamps, the same plans, bit-identical states and terminal error; both reach."""
+    from quad_bringup.testing import QuadGraph
+
+    with QuadGraph(
+        seed=0, profile="paper", disturbances="paper", parameters={"planner": {"replan": True}}
+    ) as graph:
+        flown = graph.fly("name: well", wall_timeout_s=600.0)
+    mission, plan = _well(vehicle)
+    cfg = load_presets().get("paper").sim_config(load_sim_config())
+    ours = fly(
+        vehicle,
+        mission,
+        trajectory=plan.trajectory,
+        received=plan.received,
+        profile=load_profile("paper"),
+        sim_config=cfg,
+        seed=0,
+        replan=replan_config(True),
+        flat_plan=plan.flat,
+        stop_at_s=float(flown.stamps_s[-1]),
+    )
+    requests = [e.metrics["request_stamp_s"] for e in flown.events if e.event == "replanning"]
+    assert len(requests) == ours.replans >= 20 and ours.replans_kept == 0
+    starts = [r.start_stamp_s for r in flown.references]
+    assert starts == [r.start_stamp_s for r in ours.references]
+    for theirs, mine in zip(flown.references, ours.references, strict=True):
+        np.testing.assert_array_equal(mine.pos_w_m, theirs.pos_w_m)
+        np.testing.assert_array_equal(mine.vel_w_mps, theirs.vel_w_mps)
+    # every state decoded (the planner reads each one: no shortcut between ticks)
+    np.testing.assert_array_equal(ours.stamps_s, flown.stamps_s)
+    np.testing.assert_array_equal(ours.states, flown.states)
+    assert flown.reached
+    assert ours.metrics.terminal_error_m == flown.metrics.terminal_error_m < 0.25
