@@ -3,13 +3,16 @@
 Flies the three paper missions x both profiles x ``--seeds`` seeds under one preset (600 runs
 with the defaults) once per worker count, end to end (Dask LocalCluster start, planning,
 every run, the files), and reports the wall time and the runs per second of the run phase;
-the rows of every worker count must be identical (wall-clock columns aside).
+the rows of every worker count must be identical (wall-clock columns aside). The machine's
+1-minute load average before and after each measurement is printed with it: on shared cores
+the runs/s fall with the other work (measured here: 2.5 to 14.5 runs/s for the same code).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import tempfile
@@ -41,9 +44,11 @@ def measure(workers: int, seeds: int, preset: str, out: Path) -> dict[str, Any]:
         "--no-figures",
         "--no-progress",
     ]
+    load_before = os.getloadavg()[0]
     start = time.monotonic()
     summary, code = cli.run_campaign(cli.prepare(argv), out, log=lambda _t: None)
     wall = time.monotonic() - start
+    load_after = os.getloadavg()[0]
     rows = read_runs(out / "runs.csv")
     run_walls = [r["wall_time_s"] for r in rows if r.get("wall_time_s") is not None]
     return {
@@ -55,6 +60,7 @@ def measure(workers: int, seeds: int, preset: str, out: Path) -> dict[str, Any]:
         "runs_per_s": summary["runs_per_s"],
         "end_to_end_runs_per_s": len(rows) / wall,
         "median_run_s": statistics.median(run_walls) if run_walls else None,
+        "load_average_1min": [load_before, load_after],
         "rows": [{k: v for k, v in r.items() if k not in WALL_COLUMNS} for r in rows],
     }
 
@@ -91,7 +97,8 @@ def main(argv: Sequence[str]) -> int:
                 f"  {r['workers']} worker(s): {r['runs']} runs, "
                 f"end to end {r['end_to_end_s']:.1f} s "
                 f"({r['end_to_end_runs_per_s']:.2f} runs/s), run phase {r['run_phase_s']:.1f} s "
-                f"({r['runs_per_s']:.2f} runs/s), median run {r['median_run_s']:.3f} s"
+                f"({r['runs_per_s']:.2f} runs/s), median run {r['median_run_s']:.3f} s, "
+                f"load average {r['load_average_1min'][0]:.1f} -> {r['load_average_1min'][1]:.1f}"
             )
     return 0 if identical and all(r["exit_code"] == 0 for r in results) else 1
 

@@ -183,7 +183,8 @@ def fly(
             actions = core.on_state(state, now_ns)
         except InputError:
             return
-        deliver(actions)
+        if actions.actions:  # most states (all between ticks) make the core act on nothing
+            deliver(actions)
 
     def publish() -> VehicleState:
         """``/clock(t)`` then ``state(t)``: the LQR core's timer on the grid, then the state.

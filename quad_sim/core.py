@@ -285,9 +285,10 @@ class Simulation:
                 above_z_m=self._above_z_m,
                 duration_s=dt,
             )
-            self._monitor.check(self._time_s + times, positions)
+            if self._monitor.obstacles:
+                self._monitor.check(self._time_s + times, positions)
             self._x, self._rotor, self._time_s = x_end, rotor_end, seg_end
-            qx, qy, qz, qw = x_end[6:10]
+            qx, qy, qz, qw = x_end[6:10].tolist()  # floats: the same arithmetic, faster
             self._unwrap_yaw(math.atan2(2 * (qx * qy + qz * qw), 1 - 2 * (qy * qy + qz * qz)))
 
     def _unwrap_yaw(self, yaw_rad: float) -> float:
