@@ -54,7 +54,9 @@ from quad_planner.replan import (
     due_trigger,
     handover_start,
     remaining_mission,
+    replan_verdict,
 )
+from quad_planner.replan import Verdict as ReplanVerdict
 
 __all__ = ["Replanned", "Replanner", "replan_config"]
 
@@ -200,17 +202,19 @@ class Replanner:
             warm_start=self.plan,
         )
         now_s = self.newest.stamp_s
-        if not result.ok or result.trajectory is None or result.plan is None:
+        solved = result.ok and result.trajectory is not None and result.plan is not None
+        late = now_s > takeover - LATE_FRACTION_OF_TICK * self.control_period_s
+        # the node's own rule; no obstacles arrive mid-flight in a campaign (cut is False), so
+        # a replan is published or kept, never failed-and-held
+        verdict = replan_verdict(solved=solved, cut=False, late=late, superseded=False)
+        if verdict is not ReplanVerdict.PUBLISH or result.trajectory is None or result.plan is None:
             self.kept += 1
-            return self._status("replan_kept", result.reason or "no plan", now_s, **metrics)
-        if now_s > takeover - LATE_FRACTION_OF_TICK * self.control_period_s:
-            self.kept += 1
-            return self._status(
-                "replan_kept",
-                f"late: the vehicle was at t={now_s:.3f} s for a takeover at {takeover:.3f} s",
-                now_s,
-                **metrics,
+            reason = (
+                result.reason or "no plan"
+                if not solved
+                else f"late: the vehicle was at t={now_s:.3f} s for a takeover at {takeover:.3f} s"
             )
+            return self._status("replan_kept", reason, now_s, **metrics)
         traj = result.trajectory
         self.plan, self.trajectory = result.plan, traj
         self.tracker.reset()
