@@ -21,7 +21,7 @@ import math
 import statistics
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from quad_msgs_py.mission import BASES, load_catalog, parse_mission
@@ -141,47 +141,51 @@ def table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def side_by_side(rows: list[dict[str, Any]], backend: str) -> str:
-    """Table 1 layout: iterations, paper / ours, per basis (rows) and mission (columns)."""
+def _basis_by_mission(
+    rows: list[dict[str, Any]],
+    backend: str,
+    title: str,
+    column: Callable[[str], str],
+    cell: Callable[[dict[str, Any]], str],
+) -> str:
+    """A table with a row per basis and a column per mission (those with a result), the
+    text of each cell from its row of results; a missing result is blank."""
     cells = {(r["basis"], r["mission"]): r for r in rows if r["backend"] == backend}
     missions = [m for m in MISSIONS if any(k[1] == m for k in cells)]
-    head = f"{'iterations':10s} " + " ".join(f"{m + ' paper/' + backend:>22s}" for m in missions)
-    lines = [head]
+    heads = [column(m) for m in missions]
+    width = max([len(h) for h in heads] + [20])
+    label = max(len(title), 10)
+    lines = [f"{title:{label}s} " + " ".join(f"{h:>{width}s}" for h in heads)]
     for basis in BASES:
         if not any(k[0] == basis for k in cells):
             continue
-        parts = []
-        for m in missions:
-            r = cells.get((basis, m))
-            if r is None:
-                parts.append(f"{'':>22s}")
-                continue
-            mark = "" if r["ok"] else " (failed)"
-            parts.append(f"{str(r['paper_iterations']) + ' / ' + str(r['iterations']) + mark:>22s}")
-        lines.append(f"{basis:10s} " + " ".join(parts))
+        parts = [
+            f"{'' if (r := cells.get((basis, m))) is None else cell(r):>{width}s}" for m in missions
+        ]
+        lines.append(f"{basis:{label}s} " + " ".join(parts))
     return "\n".join(lines)
+
+
+def side_by_side(rows: list[dict[str, Any]], backend: str) -> str:
+    """Table 1 layout: iterations, paper / ours, per basis (rows) and mission (columns)."""
+    return _basis_by_mission(
+        rows,
+        backend,
+        "iterations",
+        lambda m: f"{m} paper/{backend}",
+        lambda r: f"{r['paper_iterations']} / {r['iterations']}" + ("" if r["ok"] else " (failed)"),
+    )
 
 
 def cost_side_by_side(rows: list[dict[str, Any]], backend: str) -> str:
     """Cost / best-known optimum (and / lower bound) per basis (rows) and mission (columns)."""
-    cells = {(r["basis"], r["mission"]): r for r in rows if r["backend"] == backend}
-    missions = [m for m in MISSIONS if any(k[1] == m for k in cells)]
-    head = f"{'cost/best (/bound)':18s} " + " ".join(f"{m + ' ' + backend:>20s}" for m in missions)
-    lines = [head]
-    for basis in BASES:
-        if not any(k[0] == basis for k in cells):
-            continue
-        parts = []
-        for m in missions:
-            r = cells.get((basis, m))
-            text = (
-                ""
-                if r is None
-                else f"{_fmt(r['cost_best_known'], '.4f')} ({_fmt(r['cost_ratio'], '.4f')})"
-            )
-            parts.append(f"{text:>20s}")
-        lines.append(f"{basis:18s} " + " ".join(parts))
-    return "\n".join(lines)
+    return _basis_by_mission(
+        rows,
+        backend,
+        "cost/best (/bound)",
+        lambda m: f"{m} {backend}",
+        lambda r: f"{_fmt(r['cost_best_known'], '.4f')} ({_fmt(r['cost_ratio'], '.4f')})",
+    )
 
 
 def robustness(count: int, seed: int, backend: str) -> Summary:

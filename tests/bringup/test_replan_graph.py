@@ -42,18 +42,24 @@ def test_goal_change_mid_flight_hands_over_continuously(quad_graph: QuadGraph) -
 OBSTACLES_ONLY = {"planner": {"replan": True, "replan_period_s": 0.0}}
 
 
-@pytest.mark.quad_graph(seed=0, parameters=OBSTACLES_ONLY)
-def test_popup_obstacle_is_avoided(quad_graph: QuadGraph) -> None:
-    """The obstacle mission flown with no obstacle known; the sphere comes 3 s in."""
-    graph = quad_graph
-    node = rclpy.node.Node("popup", context=graph.context)
+def _fly_blind_then_publish(graph: QuadGraph, obstacles: str, at_s: float = 3.0) -> None:
+    """The obstacle mission flown with no obstacle known; ``obstacles`` (YAML) published on
+    ``/quad/obstacles`` once the sim is ``at_s`` into the flight."""
+    node = rclpy.node.Node("obstacle_source", context=graph.context)
     graph.add_node(node)
     pub = node.create_publisher(String, topics.OBSTACLES, convert.TOPIC_QOS[topics.OBSTACLES])
     assert graph.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
     graph.send_mission({"name": "obstacle", "obstacles": []})
     graph.wait_for("planned", sim_timeout_s=1.0)
-    graph.spin_until(lambda: graph.sim_time_s >= 3.0, 60.0)
-    pub.publish(String(data="[{sphere: {center: [3.0, 0.0, 0.0], radius: 1.0}}]"))
+    graph.spin_until(lambda: graph.sim_time_s >= at_s, 60.0)
+    pub.publish(String(data=obstacles))
+
+
+@pytest.mark.quad_graph(seed=0, parameters=OBSTACLES_ONLY)
+def test_popup_obstacle_is_avoided(quad_graph: QuadGraph) -> None:
+    """The obstacle mission flown with no obstacle known; the sphere comes 3 s in."""
+    graph = quad_graph
+    _fly_blind_then_publish(graph, "[{sphere: {center: [3.0, 0.0, 0.0], radius: 1.0}}]")
     graph.wait_for("reached", sim_timeout_s=30.0)  # a collision fails the wait
     triggers = [e.metrics.get("trigger") for e in graph.events if e.event == "replanning"]
     assert "obstacles" in triggers
@@ -68,14 +74,7 @@ def test_an_unreachable_goal_fails_and_the_vehicle_holds(quad_graph: QuadGraph) 
     clear of it (no failsafe, no collision); the plan in force is replaced only by the
     checked stopping plan."""
     graph = quad_graph
-    node = rclpy.node.Node("blocker", context=graph.context)
-    graph.add_node(node)
-    pub = node.create_publisher(String, topics.OBSTACLES, convert.TOPIC_QOS[topics.OBSTACLES])
-    assert graph.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
-    graph.send_mission({"name": "obstacle", "obstacles": []})
-    graph.wait_for("planned", sim_timeout_s=1.0)
-    graph.spin_until(lambda: graph.sim_time_s >= 3.0, 60.0)
-    pub.publish(String(data="[{sphere: {center: [6.0, 0.0, 0.0], radius: 0.5}}]"))
+    _fly_blind_then_publish(graph, "[{sphere: {center: [6.0, 0.0, 0.0], radius: 0.5}}]")
     failed = graph.wait_for("failed", sim_timeout_s=5.0)
     assert failed.reason is not None and "no plan avoids it" in failed.reason
     assert "goal" in failed.reason and "holding: a stopping plan" in failed.reason, failed.reason

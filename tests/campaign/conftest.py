@@ -16,9 +16,9 @@ def vehicle() -> VehicleParams:
     return load_vehicle()
 
 
-@pytest.fixture(scope="session")
-def vertical(vehicle: VehicleParams) -> tuple[MissionSpec, SharedPlan]:
-    mission = parse_mission("vertical", load_catalog(), clearance_m=vehicle.collision_radius_m)
+def catalogue_plan(name: str, vehicle: VehicleParams) -> tuple[MissionSpec, SharedPlan]:
+    """A catalogue mission and its shared plan, as a campaign makes it (0.1 s start delay)."""
+    mission = parse_mission(name, load_catalog(), clearance_m=vehicle.collision_radius_m)
     plan = make_plan(
         vehicle,
         load_planner_config(),
@@ -27,5 +27,15 @@ def vertical(vehicle: VehicleParams) -> tuple[MissionSpec, SharedPlan]:
         backend="ipopt",
         start_delay_s=0.1,
     )
-    assert plan.ok
+    assert plan.ok and plan.flat is not None
     return mission, plan
+
+
+@pytest.fixture(scope="session")
+def vertical(vehicle: VehicleParams) -> tuple[MissionSpec, SharedPlan]:
+    return catalogue_plan("vertical", vehicle)
+
+
+@pytest.fixture(scope="session")
+def well(vehicle: VehicleParams) -> tuple[MissionSpec, SharedPlan]:
+    return catalogue_plan("well", vehicle)

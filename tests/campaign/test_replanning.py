@@ -2,39 +2,24 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pytest
 
-from quad_campaign.plans import SharedPlan, make_plan
+from quad_campaign.plans import SharedPlan
 from quad_campaign.replanning import replan_config
 from quad_campaign.runner import fly
 from quad_lqr.gains import load_profile
-from quad_msgs_py.mission import load_catalog, parse_mission
+from quad_msgs_py.mission import MissionSpec
 from quad_msgs_py.vehicle import VehicleParams
-from quad_planner.config import load_planner_config
 from quad_sim.config import load_sim_config
 from quad_sim.disturbances import load_presets
 
 
-def _well(vehicle: VehicleParams) -> tuple[Any, SharedPlan]:
-    mission = parse_mission("well", load_catalog(), clearance_m=vehicle.collision_radius_m)
-    plan = make_plan(
-        vehicle,
-        load_planner_config(),
-        load_sim_config(),
-        mission,
-        backend="ipopt",
-        start_delay_s=0.1,
-    )
-    assert plan.ok and plan.flat is not None
-    return mission, plan
-
-
 @pytest.mark.ros
 @pytest.mark.slow
-def test_a_replanning_run_flies_what_the_graph_flies(vehicle: VehicleParams) -> None:
+def test_a_replanning_run_flies_what_the_graph_flies(
+    vehicle: VehicleParams, well: tuple[MissionSpec, SharedPlan]
+) -> None:
     """The paper well under the paper preset, seed 0, replanning: the same requests at the
     same stamps, the same plans, bit-identical states and terminal error; both reach."""
     from quad_bringup.testing import QuadGraph
@@ -43,7 +28,7 @@ def test_a_replanning_run_flies_what_the_graph_flies(vehicle: VehicleParams) -> 
         seed=0, profile="paper", disturbances="paper", parameters={"planner": {"replan": True}}
     ) as graph:
         flown = graph.fly("name: well", wall_timeout_s=600.0)
-    mission, plan = _well(vehicle)
+    mission, plan = well
     cfg = load_presets().get("paper").sim_config(load_sim_config())
     ours = fly(
         vehicle,
