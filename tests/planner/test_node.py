@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -64,6 +65,22 @@ def _spin_until(
     while not done() and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
     return done()
+
+
+@contextmanager
+def _planner_rig(ros_context: Any) -> Iterator[tuple[Harness, MultiThreadedExecutor]]:
+    """A planner node and the test harness on one executor, torn down after the test."""
+    planner = PlannerNode(context=ros_context)
+    harness = Harness(context=ros_context)
+    executor = MultiThreadedExecutor(num_threads=3, context=ros_context)
+    executor.add_node(planner)
+    executor.add_node(harness)
+    try:
+        yield harness, executor
+    finally:
+        executor.shutdown()
+        planner.destroy_node()
+        harness.destroy_node()
 
 
 def test_mission_in_plan_out_then_a_bad_request_leaves_the_plan_latched(ros_context: Any) -> None:
@@ -133,12 +150,7 @@ def test_mission_in_plan_out_then_a_bad_request_leaves_the_plan_latched(ros_cont
 
 
 def test_infeasible_request_fails_with_a_reason(ros_context: Any) -> None:
-    planner = PlannerNode(context=ros_context)
-    harness = Harness(context=ros_context)
-    executor = MultiThreadedExecutor(num_threads=3, context=ros_context)
-    executor.add_node(planner)
-    executor.add_node(harness)
-    try:
+    with _planner_rig(ros_context) as (harness, executor):
         assert _spin_until(executor, lambda: harness.mission_pub.get_subscription_count() > 0, 10)
         harness.state_pub.publish(convert.state_to_msg(VehicleState.hover()))
         harness.mission_pub.publish(convert.mission_to_msg("{name: obstacle, horizon: 1.0}"))
@@ -146,10 +158,6 @@ def test_infeasible_request_fails_with_a_reason(ros_context: Any) -> None:
         failed = harness.events[-1]
         assert failed["reason"].startswith("horizon:") and "tilt limit" in failed["reason"]
         assert not harness.trajectories
-    finally:
-        executor.shutdown()
-        planner.destroy_node()
-        harness.destroy_node()
 
 
 @pytest.mark.slow
@@ -157,12 +165,7 @@ def test_a_new_mission_preempts_a_running_solve(ros_context: Any) -> None:
     """A goal in a ring of columns overlapping too thinly for the ring proof has no plan
     (the solver runs to infeasibility or its limits, seconds); a mission sent meanwhile
     stops it at the next iteration and is planned."""
-    planner = PlannerNode(context=ros_context)
-    harness = Harness(context=ros_context)
-    executor = MultiThreadedExecutor(num_threads=3, context=ros_context)
-    executor.add_node(planner)
-    executor.add_node(harness)
-    try:
+    with _planner_rig(ros_context) as (harness, executor):
         assert _spin_until(executor, lambda: harness.mission_pub.get_subscription_count() > 0, 10)
         harness.state_pub.publish(convert.state_to_msg(VehicleState.hover()))
         # 4 cm overlaps once inflated (vehicle 0.08 m + default safety margin 0.05 m)
@@ -176,10 +179,6 @@ def test_a_new_mission_preempts_a_running_solve(ros_context: Any) -> None:
         assert len(failed) == 1 and failed[0]["reason"].startswith("preempted"), harness.events
         assert harness.kinds().index("failed") < harness.kinds().index("planned")
         assert len(harness.trajectories) == 1
-    finally:
-        executor.shutdown()
-        planner.destroy_node()
-        harness.destroy_node()
 
 
 def test_each_request_is_answered_once_naming_it_and_accepted_ones_are_latched(
