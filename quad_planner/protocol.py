@@ -13,10 +13,11 @@ publishes what they decide.
 **Start.** ``start_stamp_s`` = stamp of the latest state + ``start_delay_s``. With an active
 plan that the vehicle tracks within ``replan_from_reference_m``, the new plan starts from that
 plan's reference at the start time (its full flat state: the reference is continuous and the
-LQR switches without a jump, :attr:`StartFrom.REFERENCE`); with no plan yet and the vehicle
-holding still, from hover where it is (:attr:`StartFrom.HOVER`); otherwise from the measured
-state predicted to the start time (:func:`quad_planner.planner.predict_start`, with the
-active reference's thrust when there is one: :attr:`StartFrom.PREDICTED`).
+LQR switches without a jump, :attr:`StartFrom.REFERENCE`); with no plan yet, from hover where
+the vehicle is (:attr:`StartFrom.HOVER`: the LQR holds it there, see :func:`choose_start`);
+off an active plan's reference, from the measured state predicted to the start time
+(:func:`quad_planner.planner.predict_start`, with the active reference's thrust:
+:attr:`StartFrom.PREDICTED`).
 
 **Arrival.** From the end of the plan's horizon on: ``reached`` once inside the goal's
 tolerance and slower than ``reached_speed_mps``; ``not reached`` when neither has happened
@@ -27,7 +28,6 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import Final
 
 import numpy as np
 
@@ -35,20 +35,13 @@ from quad_msgs_py.types import VehicleState
 from quad_planner.planner import FlatPlan, StartFlat, predict_start
 
 __all__ = [
-    "HOLD_SPEED_MPS",
-    "HOLD_TILT_RAD",
     "Arrival",
     "Outcome",
     "PlanStart",
     "StartFrom",
     "choose_start",
-    "holding",
     "judge_arrival",
 ]
-
-#: "Holding": slower than this and tilted less than this (the LQR's position hold).
-HOLD_SPEED_MPS: Final = 0.3
-HOLD_TILT_RAD: Final = 0.2
 
 
 class StartFrom(enum.Enum):
@@ -72,12 +65,6 @@ class PlanStart:
         return self.start_from is StartFrom.REFERENCE
 
 
-def holding(state: VehicleState) -> bool:
-    """Whether the vehicle holds still (the LQR's position hold), by speed and tilt."""
-    tilt = float(np.hypot(state.euler_rad[0], state.euler_rad[1]))
-    return float(np.linalg.norm(state.vel_w_mps)) < HOLD_SPEED_MPS and tilt < HOLD_TILT_RAD
-
-
 def choose_start(
     state: VehicleState,
     active_plan: FlatPlan | None,
@@ -88,23 +75,25 @@ def choose_start(
 ) -> PlanStart:
     """Where and when the plan for a new mission starts (module docstring)."""
     start_stamp = state.stamp_s + start_delay_s
-    thrust = None
-    if active_plan is not None:
-        ref = active_plan.start_at(state.stamp_s)
-        if np.linalg.norm(ref.pos_derivs[0] - state.pos_w_m) < replan_from_reference_m:
-            return PlanStart(start_stamp, active_plan.start_at(start_stamp), StartFrom.REFERENCE)
-        # the thrust is not in the 12-state: take the active reference's
-        thrust = float(np.linalg.norm(ref.pos_derivs[2] + [0.0, 0.0, gravity_mps2]))
-    elif holding(state):
-        # No plan yet and the LQR holds the vehicle in place: it will still be holding at
-        # the start time, so plan from hover there. Predicting the noisy measured state
-        # (rates include motor noise) forward by the start delay invents accelerations
-        # the vehicle does not have and can make a simple hop infeasible.
+    if active_plan is None:
+        # No plan yet: the LQR holds the vehicle at a fixed point, a closed loop that damps
+        # whatever it measures now, so at the start time the vehicle hovers near here. The
+        # open-loop prediction of the measured state is wrong for it: the rates carry motor
+        # noise and, in realtime under load, late commands' wobble, and extrapolated over
+        # the start delay (1.5 s in realtime) they invent metres of motion. Measured (CI, a
+        # realtime `quad serve` on the pad, tilt 0.14 rad, rates 1.2 rad/s): the prediction
+        # put the start 8.3 m from the obstacle goal 6 m away, and the hop was refused as
+        # infeasible.
         hover = StartFlat(
             np.vstack([state.pos_w_m, np.zeros((3, 3))]),
             np.array([state.euler_rad[2], 0.0]),
         )
         return PlanStart(start_stamp, hover, StartFrom.HOVER)
+    ref = active_plan.start_at(state.stamp_s)
+    if np.linalg.norm(ref.pos_derivs[0] - state.pos_w_m) < replan_from_reference_m:
+        return PlanStart(start_stamp, active_plan.start_at(start_stamp), StartFrom.REFERENCE)
+    # the thrust is not in the 12-state: take the active reference's
+    thrust = float(np.linalg.norm(ref.pos_derivs[2] + [0.0, 0.0, gravity_mps2]))
     predicted = predict_start(state, start_delay_s, thrust, gravity_mps2=gravity_mps2)
     return PlanStart(start_stamp, predicted, StartFrom.PREDICTED)
 

@@ -23,7 +23,9 @@ from quad_planner.flatness import reference_from_flat
 from quad_planner.geometry import inflate
 from quad_planner.infeasible import ring_request
 from quad_planner.planner import Planner, PlanResult, load_planner_config, predict_start
+from quad_planner.protocol import choose_start
 from quad_planner.reference import load_best_known
+from tests.planner.test_protocol import CI_WOBBLE
 
 PAPER_MISSIONS = ("vertical", "obstacle", "well")
 #: Issue 14: a paper mission's plan costs at most this times the best-known optimum.
@@ -174,6 +176,19 @@ def test_start_from_a_moving_state(
     assert result.trajectory is not None
     np.testing.assert_allclose(result.trajectory.states[0], start.as_vector(), atol=1e-6)
     assert result.trajectory.start_stamp_s == 3.1
+
+
+def test_a_first_hop_from_a_wobbling_hold_plans(
+    planner: Planner, catalog: MissionCatalog, vehicle: VehicleParams
+) -> None:
+    """The CI state that failed the obstacle hop (tests/planner/test_protocol.py): planned
+    from where :func:`choose_start` now starts it, the hop is feasible."""
+    start = choose_start(
+        CI_WOBBLE, None, start_delay_s=1.5, replan_from_reference_m=0.5, gravity_mps2=9.81
+    )
+    spec = _mission("obstacle", catalog, vehicle)
+    result = planner.plan(spec, CI_WOBBLE, start.stamp_s, start_flat=start.flat)
+    _assert_good(result, spec, planner)
 
 
 def test_continuing_an_active_plan_is_seamless(

@@ -13,13 +13,10 @@ from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import GRAVITY_MPS2
 from quad_planner.planner import FlatPlan, predict_start
 from quad_planner.protocol import (
-    HOLD_SPEED_MPS,
-    HOLD_TILT_RAD,
     Outcome,
     PlanStart,
     StartFrom,
     choose_start,
-    holding,
     judge_arrival,
 )
 from tests.tiers import examples
@@ -63,20 +60,38 @@ def test_first_plan_from_hover_where_the_vehicle_holds() -> None:
     np.testing.assert_array_equal(start.flat.yaw_derivs, [0.7, 0.0])
 
 
-@pytest.mark.parametrize(
-    ("vel", "euler"),
-    [((HOLD_SPEED_MPS, 0.0, 0.0), (0.0, 0.0, 0.0)), ((0.0, 0.0, 0.0), (HOLD_TILT_RAD, 0.0, 0.0))],
+#: A measured state (CI, a realtime ``quad serve`` on the pad under load, no plan yet): the
+#: LQR's hold wobbling after late commands. Predicted 1.5 s ahead open loop it lands 8.3 m
+#: from the obstacle mission's goal, 6 m away, and the hop was refused as infeasible.
+CI_WOBBLE = VehicleState(
+    1.84,
+    [-0.1073, -0.1781, -0.0121],
+    [-0.0803, 0.3694, 0.0501],
+    [-0.0999, 0.0975, 0.1174],
+    [1.0673, -0.4493, -0.4926],
 )
-def test_first_plan_of_a_moving_or_tilted_vehicle_from_its_prediction(
-    vel: tuple[float, float, float], euler: tuple[float, float, float]
-) -> None:
-    state = _state(2.0, [1.0, 0.0, 0.5], vel, euler)
-    assert not holding(state)
-    start = _start(state)
-    assert start.start_from is StartFrom.PREDICTED and start.stamp_s == 2.0 + DELAY_S
-    expected = predict_start(state, DELAY_S, None, gravity_mps2=GRAVITY_MPS2)
-    np.testing.assert_array_equal(start.flat.pos_derivs, expected.pos_derivs)
-    np.testing.assert_array_equal(start.flat.yaw_derivs, expected.yaw_derivs)
+
+
+@pytest.mark.parametrize(
+    "state",
+    [
+        _state(2.0, [1.0, 0.0, 0.5], [0.8, 0.0, 0.0]),
+        _state(2.0, [1.0, 0.0, 0.5], euler=[0.3, -0.2, 0.1]),
+        CI_WOBBLE,
+    ],
+    ids=["moving", "tilted", "ci-wobble"],
+)
+def test_first_plan_from_hover_even_when_the_hold_wobbles(state: VehicleState) -> None:
+    """With no plan the LQR holds a fixed point: the open-loop prediction of a moving or
+    tilted measured state invents motion the closed loop damps."""
+    start = choose_start(
+        state, None, start_delay_s=1.5, replan_from_reference_m=NEAR_M, gravity_mps2=GRAVITY_MPS2
+    )
+    assert start.start_from is StartFrom.HOVER and start.stamp_s == state.stamp_s + 1.5
+    np.testing.assert_array_equal(start.flat.pos_derivs[0], state.pos_w_m)
+    np.testing.assert_array_equal(start.flat.pos_derivs[1:], 0.0)
+    predicted = predict_start(state, 1.5, None, gravity_mps2=GRAVITY_MPS2)
+    assert np.linalg.norm(predicted.pos_derivs[0] - state.pos_w_m) > 0.1  # what it avoids
 
 
 def test_replan_from_the_active_reference_when_tracked() -> None:
