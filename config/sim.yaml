@@ -13,6 +13,7 @@ control_rate_hz: 10.0        # control tick grid: lockstep ticks, noise and gust
 state_rate_hz: 50.0          # /quad/state rate (>= control_rate_hz; a multiple of it)
 clock_mode: lockstep         # lockstep | realtime
 rate_factor: 1.0             # realtime pacing: sim seconds per wall second
+realtime_command_wait_s: 0.1 # realtime: wall time a tick may wait for its own command (0: none)
 start_paused: true           # lockstep: hold t = 0 until the first command and mission
 paused_republish_period_s: 0.1   # wall period of state(0)/clock(0) while paused or waiting
 wait_log_period_s: 2.0       # wall period of the "waiting for the command" log line

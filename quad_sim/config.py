@@ -54,6 +54,7 @@ class SimConfig:
     state_rate_hz: float = 50.0
     clock_mode: str = "lockstep"
     rate_factor: float = 1.0
+    realtime_command_wait_s: float = 0.1
     start_paused: bool = True
     paused_republish_period_s: float = 0.1
     wait_log_period_s: float = 2.0
@@ -83,7 +84,13 @@ class SimConfig:
             "wait_log_period_s",
             "gust_min_airspeed_mps",
         )
-        require_positive(self, "voltage_noise_sigma_V", "shaft_top_tolerance_m", allow_zero=True)
+        require_positive(
+            self,
+            "voltage_noise_sigma_V",
+            "shaft_top_tolerance_m",
+            "realtime_command_wait_s",
+            allow_zero=True,
+        )
         require(
             self.state_rate_hz >= self.control_rate_hz,
             "state_rate_hz",

@@ -34,8 +34,10 @@ announcement arrives before the sim reaches the takeover: the lead is several ti
 round trip with the LQR; a later one pauses the sim all the same, see the node's warning).
 A new mission's replan needs no extra pause: the accepted mission already pauses the sim.
 
-Also here: :class:`WaitLog` (when to log a wait, on the wall clock) and
-:class:`CommandWatchdog` (realtime: hold sim time while the controller is silent).
+Also here: :class:`WaitLog` (when to log a wait, on the wall clock),
+:class:`RealtimePacer` (realtime: how far sim time may run, waiting briefly at each tick for
+its command) and :class:`CommandWatchdog` (realtime: hold sim time while the controller is
+silent).
 """
 
 from __future__ import annotations
@@ -67,6 +69,7 @@ __all__ = [
     "LockstepGate",
     "LockstepTick",
     "LogLevel",
+    "RealtimePacer",
     "WaitLog",
     "WaitNote",
     "integrate_tick",
@@ -345,6 +348,84 @@ class WaitLog:
             self._last_log_s = now_s
             return WaitNote(LogLevel.WARNING, f"{text} (for {waited:.1f} s of wall time)")
         return None
+
+
+# --- realtime pacing ------------------------------------------------------------------------
+
+
+class RealtimePacer:
+    """Realtime: sim time runs at ``rate_factor`` x wall time, but enters a control tick
+    only with that tick's command, or once it has waited ``command_wait_s`` of wall time.
+
+    Why wait: the LQR (paper eqs. 19-20 and the tuned weights alike) is designed for a
+    command that applies from its tick, as in lockstep. Flown on the newest command (ZOH),
+    a command that comes late is a delay the design never saw, and its length is the host's
+    CPU load, not anything modelled. Measured (CI, a realtime ``quad serve`` on the pad, two
+    commands 80 ms late): the hold grew from 0.04 to 0.75 rad of tilt in 0.5 s before it
+    recovered. Waiting makes the flown physics independent of the host's load, as lockstep
+    is, while the pacing stays real time; a wait re-anchors the pacing, so sim time falls
+    behind the wall by the wait instead of catching up in a burst.
+
+    The wait is bounded: a controller that stops (died, hangs) is the watchdog's case
+    (:class:`CommandWatchdog`), and a controller of another rate than the tick grid (a
+    user's own, in realtime) is never held up for longer than ``command_wait_s`` per tick.
+    ``command_wait_s = 0`` flies the newest command at once (the plain ZOH).
+
+    **API**::
+
+        pacer = RealtimePacer(rate_factor, control_period_s, command_wait_s)
+        pacer.target_s(now_wall_s, sim_time_s)  -> float  # integrate up to here
+        pacer.may_enter(sim_time_s, latest_command_stamp_s, now_wall_s) -> bool
+        pacer.reanchor()                                    # pace from here on, no catch-up
+    """
+
+    def __init__(self, rate_factor: float, control_period_s: float, command_wait_s: float):
+        self.rate_factor = float(rate_factor)
+        self.control_period_s = float(control_period_s)
+        self.command_wait_s = float(command_wait_s)
+        self._anchor: tuple[float, float] | None = None  # (wall, sim) the pace counts from
+        self._waiting: tuple[int, float] | None = None  # (tick, wall since)
+        self.waits = 0  # ticks that had to wait for their command
+        self.gave_up = 0  # ticks entered without their command after the full wait
+
+    @property
+    def waiting(self) -> bool:
+        """Held at a tick for its command."""
+        return self._waiting is not None
+
+    def reanchor(self) -> None:
+        self._anchor = None
+
+    def target_s(self, now_wall_s: float, sim_time_s: float) -> float:
+        """The sim time the pace has reached at wall time ``now_wall_s``."""
+        if self._anchor is None:
+            self._anchor = (now_wall_s, sim_time_s)
+        wall0, sim0 = self._anchor
+        return sim0 + (now_wall_s - wall0) * self.rate_factor
+
+    def may_enter(
+        self, sim_time_s: float, latest_command_stamp_s: float, now_wall_s: float
+    ) -> bool:
+        """Whether the chunk starting at ``sim_time_s`` may be integrated now.
+
+        Off the tick grid always; at tick ``t_k`` once a command stamped within half a
+        period of ``t_k`` or later has come, or ``command_wait_s`` after the wait began.
+        """
+        k = round(sim_time_s / self.control_period_s)
+        on_tick = abs(sim_time_s - k * self.control_period_s) <= 1e-6 * self.control_period_s
+        fresh = latest_command_stamp_s >= (k - 0.5) * self.control_period_s
+        if not on_tick or fresh or self.command_wait_s <= 0.0:
+            self._waiting = None
+            return True
+        if self._waiting is None or self._waiting[0] != k:
+            self._waiting = (k, now_wall_s)
+            self.waits += 1
+        if now_wall_s - self._waiting[1] >= self.command_wait_s:
+            self._waiting = None
+            self.gave_up += 1
+            return True
+        self.reanchor()
+        return False
 
 
 # --- realtime command watchdog -------------------------------------------------------------

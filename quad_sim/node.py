@@ -22,12 +22,15 @@ each mission message it stays paused until a new trajectory arrives or the plann
 last one (on the tick grid; see ``_publish_now``).
 
 **Realtime**: a steady wall timer paces sim time at ``rate_factor`` x wall time and holds
-the newest command (ZOH); if commands stop for more than ``COMMAND_TIMEOUT_PERIODS`` control
-periods of sim time (the LQR died or hangs), sim time holds (``failsafe`` event, state
-re-published) until a command arrives (``recovered``), instead of flying the last rotor
-speeds open loop. Until the
-first command arrives the vehicle waits on the pad at t = 0 (state and ``/clock`` re-published
-every ``paused_republish_period_s``), so the LQR's first command, which it sends on the first
+the newest command (ZOH); at each control tick it waits up to ``realtime_command_wait_s`` of
+wall time for that tick's command, so a command made late by the host's load does not turn
+into a delay the controller was not designed for (:class:`quad_sim.lockstep.RealtimePacer`;
+sim time then lags the wall by the wait). If commands stop for more than
+``COMMAND_TIMEOUT_PERIODS`` control periods of sim time (the LQR died or hangs), sim time
+holds (``failsafe`` event, state re-published) until a command arrives (``recovered``),
+instead of flying the last rotor speeds open loop. Until the first command arrives the
+vehicle waits on the pad at t = 0 (state and ``/clock`` re-published every
+``paused_republish_period_s``), so the LQR's first command, which it sends on the first
 state, starts the clock; flying open loop while the controller starts would tumble it.
 
 An accepted mission sets the wind and obstacles once its plan arrives (a failed one, like a
@@ -76,6 +79,7 @@ from quad_sim.lockstep import (
     LockstepGate,
     LockstepTick,
     LogLevel,
+    RealtimePacer,
     WaitLog,
     integrate_tick,
 )
@@ -154,9 +158,8 @@ class SimNode(GuardedNode):
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.cfg.paused_republish_period_s, self._on_republish, clock=steady)
+        self.pacer = RealtimePacer(self.cfg.rate_factor, period, self.cfg.realtime_command_wait_s)
         if not self.lockstep:
-            self._rt_wall0: float | None = None
-            self._rt_sim0 = self.sim.time_s
             wall_period = self.chunk_s / self.cfg.rate_factor
             self.create_timer(wall_period, self._on_realtime, clock=steady)
         self.get_logger().info(
@@ -267,6 +270,8 @@ class SimNode(GuardedNode):
             )
         elif use is CommandUse.TICK:
             self._step_lockstep()
+        elif self.pacer.waiting:  # realtime, held at a tick for this command: go on at once
+            self._on_realtime()
 
     def _parse(self, text: str) -> MissionSpec | None:
         try:
@@ -386,16 +391,15 @@ class SimNode(GuardedNode):
             # the LQR process is still starting would tumble the vehicle under motor noise
             return
         now = time.monotonic()
-        if self._rt_wall0 is None:
-            self._rt_wall0 = now
-            self._rt_sim0 = self.sim.time_s
         if self._command_stale():
-            self._rt_wall0 = None  # resume paced from where it held, without catching up
+            self.pacer.reanchor()  # resume paced from where it held, without catching up
             return
-        target = self._rt_sim0 + (now - self._rt_wall0) * self.cfg.rate_factor
+        target = self.pacer.target_s(now, self.sim.time_s)
         for _ in range(MAX_TICKS_PER_CALLBACK):
             if self.sim.time_s + 0.5 * self.chunk_s > target:
                 break
+            if not self.pacer.may_enter(self.sim.time_s, self.gate.latest_command_stamp_s, now):
+                break  # the tick's command is on its way (RealtimePacer); _on_command resumes
             self.sim.advance(cmd, self.chunk_s)
             self._publish_now()
 

@@ -24,6 +24,7 @@ from quad_sim.lockstep import (
     LockstepGate,
     LockstepTick,
     LogLevel,
+    RealtimePacer,
     WaitLog,
     integrate_tick,
 )
@@ -220,6 +221,34 @@ def test_command_watchdog_holds_after_five_periods_and_resumes() -> None:
     assert dog.check(3.0, 2.9) is HoldChange.RESUMED and HoldChange.RESUMED.value == "recovered"
     assert not dog.holding and dog.check(3.1, 2.9) is None
     assert dog.timeout_s == pytest.approx(COMMAND_TIMEOUT_PERIODS * 0.1, abs=2e-6)
+
+
+def test_realtime_pacer_paces_at_the_rate_factor_and_reanchors_without_catching_up() -> None:
+    pacer = RealtimePacer(2.0, 0.1, 0.1)
+    assert pacer.target_s(100.0, 3.0) == 3.0  # anchored at the first call
+    assert pacer.target_s(100.5, 3.0) == pytest.approx(4.0)
+    pacer.reanchor()
+    assert pacer.target_s(110.0, 3.2) == 3.2  # ten wall seconds later: no burst
+
+
+def test_realtime_pacer_waits_at_a_tick_for_its_command_at_most_the_wait() -> None:
+    pacer = RealtimePacer(1.0, 0.1, 0.1)
+    assert pacer.may_enter(0.14, 0.0, 50.0)  # mid-tick: always
+    assert pacer.may_enter(0.2, 0.2, 50.0) and pacer.waits == 0  # its command came
+    assert pacer.may_enter(0.2, 0.16, 50.0)  # within half a period of the tick (another rate)
+    assert not pacer.may_enter(0.3, 0.2, 50.0) and pacer.waiting and pacer.waits == 1
+    pacer.target_s(50.0, 0.3)
+    assert not pacer.may_enter(0.3, 0.2, 50.05) and pacer.waits == 1  # the same wait
+    assert pacer.target_s(50.05, 0.3) == 0.3  # re-anchored while it waits
+    assert pacer.may_enter(0.3, 0.3, 50.06) and not pacer.waiting  # came: go on
+    assert not pacer.may_enter(0.4, 0.3, 60.0)
+    assert pacer.may_enter(0.4, 0.3, 60.1) and pacer.gave_up == 1  # waited 0.1 s: fly the ZOH
+    assert pacer.waits == 2 and not pacer.waiting
+
+
+def test_realtime_pacer_without_a_wait_flies_the_newest_command() -> None:
+    pacer = RealtimePacer(1.0, 0.1, 0.0)
+    assert pacer.may_enter(0.3, 0.0, 1.0) and pacer.waits == 0
 
 
 def test_control_rate_must_be_positive() -> None:
