@@ -17,6 +17,8 @@ realtime_command_wait_s: 0.1 # realtime: wall time a tick may wait for its own c
 start_paused: true           # lockstep: hold t = 0 until the first command and mission
 paused_republish_period_s: 0.1   # wall period of state(0)/clock(0) while paused or waiting
 wait_log_period_s: 2.0       # wall period of the "waiting for the command" log line
+replan_wait_s: 30.0          # lockstep: wall time the sim waits at most for a replan the planner
+                             # announced (then goes on with the plan in force, warned)
 
 # --- disturbances (paper section 6.1) ----------------------------------------------------
 seed: 0                      # seeds both random streams (voltage noise, gusts)

@@ -47,6 +47,8 @@ def node_parameters(
         "planner": {
             "use_sim_time": True,
             "start_delay_s": 1.5 if clock_mode == "realtime" else 0.1,
+            # lockstep: the sim waits for a plan, so no wall or CPU-time limit decides one
+            "time_limits": clock_mode == "realtime",
         },
     }
     if replan is not None:

@@ -149,7 +149,7 @@ class Campaign:
         """One plan per distinct key, made here (planning is deterministic)."""
         from quad_planner.config import load_planner_config
 
-        config = load_planner_config()
+        config = load_planner_config().without_time_limits()  # as the lockstep planner node
         out: dict[str, SharedPlan] = {}
         for cell, key in zip(self.cells, self.keys, strict=True):
             if key in out:

@@ -86,8 +86,9 @@ def replan_config(enabled: bool) -> ReplanConfig:
 @functools.cache
 def _planner() -> Planner:
     """One planner per process (its NLP structures cached across runs, as in the node), as
-    the campaign's first plans are made (the default vehicle and planner config)."""
-    return Planner(load_vehicle(), load_planner_config())
+    the campaign's first plans are made (the default vehicle and planner config, without
+    time limits as in a lockstep graph: quad_bringup.parameters)."""
+    return Planner(load_vehicle(), load_planner_config().without_time_limits())
 
 
 @dataclass(frozen=True)

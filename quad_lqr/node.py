@@ -214,6 +214,21 @@ class LqrNode(GuardedNode):
             now_s = self._now_ns() * 1e-9
             token = self.ticks.begin_trajectory(None if stamp_ns is None else stamp_ns * 1e-9)
         self._builds.put((token, data, now_s, self.mission, time.perf_counter()))
+        if stamp_ns is not None:
+            # registered: a tick at or after its start now waits for it. The lockstep sim
+            # holds its planning pause until it knows (DDS hands a large plan to the sim
+            # and to this node at different times; quad_sim.lockstep)
+            start_s = stamp_ns * 1e-9
+            self.publish_status(
+                StatusEvent(
+                    "info",
+                    self.mission,
+                    now_s,
+                    SOURCE,
+                    f"trajectory received, starting at t={start_s:.3f} s",
+                    {"trajectory_start_s": start_s},
+                )
+            )
 
     # --- the build worker ---------------------------------------------------------------
 

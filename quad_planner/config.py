@@ -24,7 +24,11 @@ from quad_planner.bases import BASES
 #: written ``config/stability.yaml``.
 PAPER_TILT_DISC_DEG = 48.0
 
+#: "no limit" for the time limits of a lockstep planner [s] (PlannerConfig.without_time_limits)
+NO_TIME_LIMIT_S = 1.0e6
+
 __all__ = [
+    "NO_TIME_LIMIT_S",
     "PAPER_TILT_DISC_DEG",
     "SCALINGS",
     "PlannerConfig",
@@ -151,6 +155,16 @@ class PlannerConfig:
 
     def with_changes(self, **changes: Any) -> PlannerConfig:
         return replace(self, **changes)
+
+    def without_time_limits(self) -> PlannerConfig:
+        """The same, each solve bounded by ``max_iterations`` alone and every fallback run:
+        what a lockstep run plans with. The wall-clock fallback budget and IPOPT's CPU-time
+        limit bound a plan's time where the vehicle flies on meanwhile (realtime); in
+        lockstep the sim waits, and with them a replan's outcome followed the host's load:
+        the paper well, seed 0, its replan at 17.1 s chose the warm-started fallback in one
+        run and stopped at the regularised one (budget spent) in another, and the two
+        flights parted there."""
+        return replace(self, fallback_budget_s=NO_TIME_LIMIT_S, max_cpu_time_s=NO_TIME_LIMIT_S)
 
 
 def read_tilt_disc_deg(path: Path | str | None = None) -> float | None:

@@ -75,6 +75,7 @@ from quad_planner.nlp import NlpKey, import_scipy
 from quad_planner.planner import FlatPlan, Planner, PlanResult
 from quad_planner.protocol import Outcome, choose_start, judge_arrival
 from quad_planner.replan import (
+    PERIOD_SLACK_S,
     DeviationTracker,
     Handover,
     ReplanConfig,
@@ -84,6 +85,7 @@ from quad_planner.replan import (
     first_violation,
     handover_start,
     hover_reference,
+    next_periodic_s,
     remaining_mission,
     replan_verdict,
     stopping_point,
@@ -129,6 +131,9 @@ NODE_DEFAULTS: dict[str, Any] = {
     "replan_max_correction_m": 0.15,
     "replan_max_correction_mps": 0.0,
     "replan_velocity_filter_s": 0.5,
+    # false (lockstep): solves bounded by iterations alone, every fallback run, so that a
+    # replan does not depend on the host's load (PlannerConfig.without_time_limits)
+    "time_limits": True,
     # a mission (YAML) to plan once at start-up from hover at the origin, result discarded:
     # the NLP structure of its shape is built (seconds of CasADi) while the rest of the graph
     # starts, instead of after the real request ("" = none; quad run passes its mission)
@@ -167,7 +172,10 @@ class PlannerNode(GuardedNode):
         self.prepare_mission = str(params["prepare_mission"])
         self.vehicle = load_vehicle(params["vehicle_file"] or None)
         self.catalog = load_catalog()
-        self.planner = Planner(self.vehicle, load_planner_config(params["planner_config"] or None))
+        planner_config = load_planner_config(params["planner_config"] or None)
+        if not bool(params["time_limits"]):
+            planner_config = planner_config.without_time_limits()
+        self.planner = Planner(self.vehicle, planner_config)
         self.replan = ReplanConfig(
             enabled=bool(params["replan"]),
             period_s=float(params["replan_period_s"]),
@@ -192,6 +200,11 @@ class PlannerNode(GuardedNode):
 
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
+        # status events go out one at a time (the executor's and the worker's), so that the
+        # schedule each carries (next_replan_s) reaches the sim in the order it was decided
+        self._status_lock = threading.Lock()
+        self._announced_s: float | None = None  # the schedule last published
+        self._passed_due_s: float | None = None  # an announced replan that did not come due
         self._queued: _Job | None = None
         self._state: VehicleState | None = None
         self._stream = StateStream()
@@ -251,10 +264,14 @@ class PlannerNode(GuardedNode):
     def _status(self, event: str, mission: str, reason: Any = None, **metrics: Any) -> None:
         if self._stop:
             return
-        with self._lock:
-            stamp = self._state.stamp_s if self._state is not None else 0.0
-        status = StatusEvent(event, mission, stamp, "planner", reason, metrics)
-        self.publish_status(status)
+        with self._status_lock:
+            with self._lock:
+                stamp = self._state.stamp_s if self._state is not None else 0.0
+                if self.replan.enabled:
+                    metrics = {**metrics, "next_replan_s": self._schedule_s()}
+                    self._announced_s = metrics["next_replan_s"]
+            status = StatusEvent(event, mission, stamp, "planner", reason, metrics)
+            self.publish_status(status)
         text = f"{event} {mission}: {reason or ''}".strip()
         # rclpy forbids one call site logging at two severities: one call per severity
         if event in ("rejected", "failed"):
@@ -397,6 +414,19 @@ class PlannerNode(GuardedNode):
             )
 
     # --- replanning -------------------------------------------------------------------------
+    def _schedule_s(self) -> float | None:
+        """When the next periodic replan comes due (under ``_lock``): what the status events
+        announce as ``next_replan_s``, for the sim's lockstep pause there (None: none)."""
+        if self._active is None or self._outcome_sent:
+            return None
+        plan = self._active[1]
+        due = next_periodic_s(
+            self.replan, self._last_request_s, plan.start_stamp_s + plan.horizon_s
+        )
+        if due is not None and due == self._passed_due_s:
+            return None  # a later state has less room after its takeover, never more
+        return due
+
     def _check_triggers(self, state: VehicleState, spec: MissionSpec, plan: FlatPlan) -> None:
         if state.stamp_s < plan.start_stamp_s:
             return  # one replan at a time: the last one has not taken over yet
@@ -404,12 +434,19 @@ class PlannerNode(GuardedNode):
             deviation = self._tracker.update(state, plan)
             idle = not self._busy and self._queued is None
             last = self._last_request_s  # a request's stamp, or a first plan's start
+            announced = self._announced_s
         if not idle:
-            return
+            return  # a re-sent state asks again once the worker is free
         end_s = plan.start_stamp_s + plan.horizon_s
         trigger = due_trigger(self.replan, state.stamp_s, last, end_s, deviation.distance_m)
         if trigger is not None:
             self._request_replan(trigger, state, spec, plan)
+        elif announced is not None and state.stamp_s >= announced - PERIOD_SLACK_S:
+            # the announced replan did not come due after all (next_periodic_s and
+            # due_trigger agree, so this is a safety net): the sim waits there for our word
+            with self._lock:
+                self._passed_due_s = announced
+            self._status("info", spec.name, f"no replan due at t={state.stamp_s:.3f} s after all")
 
     def _request_replan(
         self,

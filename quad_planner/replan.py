@@ -9,6 +9,7 @@ plan in force, and publishes what it decides. No rclpy, no threads.
     tracker = DeviationTracker(velocity_filter_s)
     tracker.update(state, plan) -> Deviation              # measured minus reference, filtered
     due_trigger(cfg, now_s, last_request_s, plan_end_s, deviation_m) -> Trigger | None
+    next_periodic_s(cfg, last_request_s, plan_end_s) -> float | None  # announced to the sim
     handover_start(plan, takeover_s, deviation, cfg)    -> Handover  # start of the replan
     remaining_mission(spec, plan_end_s, takeover_s, cfg) -> MissionSpec | None
     first_violation(plan, from_s, obstacles, inflation_m, dt_s) -> ObstacleHit | None
@@ -71,6 +72,7 @@ from quad_planner.planner import FlatPlan, StartFlat
 
 __all__ = [
     "CHECK_DT_S",
+    "PERIOD_SLACK_S",
     "Deviation",
     "DeviationTracker",
     "Handover",
@@ -83,6 +85,7 @@ __all__ = [
     "first_violation",
     "handover_start",
     "hover_reference",
+    "next_periodic_s",
     "remaining_mission",
     "replan_verdict",
     "stopping_point",
@@ -93,6 +96,9 @@ FloatArray = NDArray[np.float64]
 #: spacing of the check of the rest of a plan against new obstacles [s] (the planner's own
 #: dense check is at <= 1 ms; at the well's 2 m/s that is 2 mm here)
 CHECK_DT_S: Final = 0.001
+#: the periodic trigger is due this much before a full period (state stamps come in whole
+#: nanoseconds: two stamps a period apart may differ by a period less a rounding)
+PERIOD_SLACK_S: Final = 1e-9
 
 
 class Trigger(enum.Enum):
@@ -184,14 +190,36 @@ def due_trigger(
     """
     if not cfg.enabled:
         return None
-    if plan_end_s - (now_s + cfg.lead_s) < cfg.min_horizon_s:
+    if not _room_for_replan(cfg, now_s, plan_end_s):
         return None
     since = now_s - last_request_s
     if cfg.deviation_m > 0.0 and deviation_m > cfg.deviation_m and since >= cfg.lead_s:
         return Trigger.DEVIATION
-    if cfg.period_s > 0.0 and since >= cfg.period_s - 1e-9:
+    if cfg.period_s > 0.0 and since >= cfg.period_s - PERIOD_SLACK_S:
         return Trigger.PERIODIC
     return None
+
+
+def _room_for_replan(cfg: ReplanConfig, now_s: float, plan_end_s: float) -> bool:
+    """A request at ``now_s`` leaves at least ``min_horizon_s`` after its takeover."""
+    return plan_end_s - (now_s + cfg.lead_s) >= cfg.min_horizon_s
+
+
+def next_periodic_s(cfg: ReplanConfig, last_request_s: float, plan_end_s: float) -> float | None:
+    """The state stamp at which the periodic trigger comes due next (``last_request_s`` +
+    ``period_s``), or None: periodic replanning off, or that close to the plan's end
+    :func:`due_trigger` asks for no more.
+
+    The planner node announces it with its status events (``next_replan_s``) so that, in
+    lockstep, the sim pauses there until the planner has taken that state and decided
+    (:class:`quad_sim.lockstep.LockstepGate`): across processes the planner takes the states
+    behind the sim, and a request judged on a state the sim has long passed took over late
+    or not at all. A request between (deviation, obstacles) moves it, and announces the new
+    one."""
+    if not cfg.enabled or cfg.period_s <= 0.0:
+        return None
+    due_s = last_request_s + cfg.period_s
+    return due_s if _room_for_replan(cfg, due_s, plan_end_s) else None
 
 
 def clip_norm(v: FloatArray, limit: float) -> FloatArray:

@@ -58,6 +58,7 @@ class SimConfig:
     start_paused: bool = True
     paused_republish_period_s: float = 0.1
     wait_log_period_s: float = 2.0
+    replan_wait_s: float = 30.0
     seed: int = 0
     wind_drift: bool = True
     gusts: bool = True
@@ -82,6 +83,7 @@ class SimConfig:
             "rate_factor",
             "paused_republish_period_s",
             "wait_log_period_s",
+            "replan_wait_s",
             "gust_min_airspeed_mps",
         )
         require_positive(

@@ -16,6 +16,7 @@ closed loop drives the same gate as the graph's sim node.
     gate.on_status(event)             -> bool           # True: the planner failed it, go on
                                                         # (or a replan's pause began / ended)
     gate.blocked()                    -> Blocked | None # None: the next tick can run
+    gate.expire_replan_wait(now_wall_s) -> str | None   # a replan pause ended by its bound
     gate.take_tick()                  -> LockstepTick | Blocked  # pops the tick's command
     gate.wait_text(blocked, time_s)   -> str            # the log line for a wait
     integrate_tick(sim, step, chunks) -> Iterator[int]  # chunk by chunk, as the node does
@@ -33,6 +34,31 @@ time whatever the wall time it takes, and a lockstep run stays deterministic (pr
 announcement arrives before the sim reaches the takeover: the lead is several ticks, each a
 round trip with the LQR; a later one pauses the sim all the same, see the node's warning).
 A new mission's replan needs no extra pause: the accepted mission already pauses the sim.
+
+**The planner's schedule.** Across processes the planner takes the states behind the sim
+(seconds of sim time behind, in a fast lockstep flight): a ``replanning`` event judged on a
+state the sim had long passed came after its takeover, and the replan was kept or flown
+late (the paper well, paper preset: into the shaft wall). So the planner announces, with
+each status event, when its next periodic replan comes due (``next_replan_s``: the state
+stamp it will request at, or None; :func:`quad_planner.replan.next_periodic_s`), and lockstep
+pauses at the first tick at or after it (:attr:`Blocked.REPLAN_DUE`) until the planner has
+taken that state and said so: its ``replanning`` event (the pause above follows), or a new
+schedule. A run then replans at the same sim times, from the same states, whatever the
+planner's lag, as the in-process graph and the campaign runner do. Replans triggered between
+(deviation, obstacles) are announced when the planner sees them, as before.
+
+**The controller's receipt.** Across processes DDS delivers a large plan to its readers at
+different times: the sim, ending its pause on its own copy, had flown 7-10 ticks before the
+LQR took its copy (seen on 2 of 23 replans of one run; the LQR then took over 0.7 s late).
+So the LQR confirms each plan it receives (an ``info`` event with ``trajectory_start_s``),
+and once the gate has seen such a confirmation it ends a planning pause only when the plan
+that ends it is confirmed too (a controller that never confirms is not waited for).
+
+Both replan pauses are bounded: a planner that died or hangs must not hold the sim for ever.
+After ``replan_wait_s`` of wall time (:meth:`LockstepGate.expire_replan_wait`, called by the
+node's timer) the pause ends with a warning and the plan in force stays (no determinism
+then: the run says so). The first plan of a mission has no bound (building a new NLP
+takes what it takes; ``quad run --timeout`` bounds a run).
 
 Also here: :class:`WaitLog` (when to log a wait, on the wall clock),
 :class:`RealtimePacer` (realtime: how far sim time may run, waiting briefly at each tick for
@@ -60,7 +86,10 @@ from quad_sim.core import Simulation
 
 __all__ = [
     "COMMAND_TIMEOUT_PERIODS",
+    "CONTROLLER_SOURCE",
+    "DUE_TOLERANCE_S",
     "PLAN_START_SLACK_TICKS",
+    "REPLAN_WAIT_S",
     "STAMP_TOLERANCE_S",
     "Blocked",
     "CommandUse",
@@ -81,6 +110,14 @@ FloatArray = NDArray[np.float64]
 STAMP_TOLERANCE_S: Final = 1e-6
 #: A plan counts for a mission if it starts no earlier than this before the mission arrived.
 PLAN_START_SLACK_TICKS: Final = 1.5
+#: A tick this close before the planner's announced replan time counts as at it [s] (the
+#: planner's periodic trigger has a nanosecond of slack, PERIOD_SLACK_S; stamps are ns).
+DUE_TOLERANCE_S: Final = 1e-6
+#: Wall time a replan pause lasts at most by default [s]: a replan's solves stop at IPOPT's
+#: CPU-time limit (5 s each, config/planner.yaml), so only a dead or hung planner needs this.
+REPLAN_WAIT_S: Final = 30.0
+#: The source of the controller's confirmations that it received a plan (quad_lqr).
+CONTROLLER_SOURCE: Final = "quad_lqr"
 #: Realtime: with no command newer than this many control periods of sim time (the LQR
 #: process died or hangs), sim time holds instead of flying the last command open loop.
 COMMAND_TIMEOUT_PERIODS: Final = 5
@@ -91,13 +128,14 @@ class Blocked(enum.Enum):
 
     FIRST_INPUTS = "first_inputs"  # start_paused: the first command or mission is missing
     PLANNING = "planning"  # an accepted mission waits for its plan or a failed status
+    REPLAN_DUE = "replan_due"  # the planner's announced replan time: waiting for its word
     COMMAND = "command"  # the command stamped with the tick has not come
     ON_THE_PAD = "on_the_pad"  # realtime: no command ever
 
     @property
     def is_pause(self) -> bool:
         """A pause by design (logged at once), not a wait for a late input (warned later)."""
-        return self in (Blocked.FIRST_INPUTS, Blocked.PLANNING)
+        return self in (Blocked.FIRST_INPUTS, Blocked.PLANNING, Blocked.REPLAN_DUE)
 
 
 class CommandUse(enum.Enum):
@@ -128,6 +166,7 @@ class LockstepGate:
         start_paused: bool = True,
         start_time_s: float = 0.0,
         source: str = "quad_sim",
+        replan_wait_s: float = REPLAN_WAIT_S,
     ) -> None:
         if not (math.isfinite(control_rate_hz) and control_rate_hz > 0.0):
             raise ValueError(f"control_rate_hz: expected a positive number, got {control_rate_hz}")
@@ -146,6 +185,16 @@ class LockstepGate:
         self.awaiting_replan_s: float | None = None  # takeover of the replan the sim waits for
         self.latest_command: FloatArray | None = None
         self.latest_command_stamp_s = -math.inf
+        # the planner's next periodic replan (state stamp), from its status events' schedule
+        self.replan_due_s: float | None = None
+        if not replan_wait_s > 0.0:
+            raise ValueError(f"replan_wait_s: expected a positive number, got {replan_wait_s}")
+        self.replan_wait_s = float(replan_wait_s)
+        self._replan_wait: tuple[tuple[str, float], float] | None = None  # (what, wall since)
+        # the controller's receipts: once one is seen, a plan ends a pause only confirmed
+        self.controller_confirms = False
+        self.confirmed_start_s = -math.inf  # the newest plan start the controller confirmed
+        self.awaiting_confirmation_s: float | None = None  # a plan's start waiting for it
 
     # --- inputs ----------------------------------------------------------------------------
 
@@ -206,13 +255,34 @@ class LockstepGate:
         if replan is not None and self.pending_mission is None and start_s >= replan - 1e-6:
             self.awaiting_replan_s = None
             self.awaiting_plan = False
+            self._await_confirmation(start_s)
             return None  # the same mission, replanned
         if self.pending_mission is None or start_s < self.mission_arrival_s - slack:
             return None
         spec = self.pending_mission
         self.pending_mission = None
         self.awaiting_plan = False
+        self._await_confirmation(start_s)
         return spec
+
+    def _await_confirmation(self, start_s: float) -> None:
+        """A plan ended the pause: lockstep holds on until the controller has it too (once
+        the controller is known to confirm; see the module docstring)."""
+        if self.lockstep and self.controller_confirms and self.confirmed_start_s < start_s - 1e-6:
+            self.awaiting_confirmation_s = start_s
+
+    def _on_confirmation(self, event: StatusEvent) -> bool:
+        """The controller received a plan; True when that ends the pause for it."""
+        start = event.metrics.get("trajectory_start_s")
+        if event.source != CONTROLLER_SOURCE or not isinstance(start, (int, float)):
+            return False
+        self.controller_confirms = True
+        self.confirmed_start_s = max(self.confirmed_start_s, float(start))
+        waiting = self.awaiting_confirmation_s
+        if waiting is None or self.confirmed_start_s < waiting - 1e-6:
+            return False
+        self.awaiting_confirmation_s = None
+        return True
 
     def on_status(self, event: StatusEvent) -> bool:
         """True when ``event`` is the planner's ``failed`` for the pending mission: the
@@ -220,6 +290,22 @@ class LockstepGate:
         # "rejected" is never about a mission of ours: only accepted requests reach the sim
         if event.source == self.source:
             return False
+        if self._on_confirmation(event):
+            return True
+        released = self._on_schedule(event)
+        return self._on_answer(event) or released
+
+    def _on_schedule(self, event: StatusEvent) -> bool:
+        """The planner's schedule (``next_replan_s``) replaces the last one; True when that
+        ends a :attr:`Blocked.REPLAN_DUE` pause."""
+        if "next_replan_s" not in event.metrics:
+            return False
+        due = event.metrics["next_replan_s"]
+        was_due = self._due_now()
+        self.replan_due_s = float(due) if isinstance(due, (int, float)) else None
+        return was_due and not self._due_now()
+
+    def _on_answer(self, event: StatusEvent) -> bool:
         if event.event == "replanning":
             return self._on_replanning(event)
         if event.event == "replan_kept" or (
@@ -256,10 +342,75 @@ class LockstepGate:
         """Why the next lockstep tick cannot run yet (None if it can)."""
         if self.start_paused and not (self.have_command and self.have_mission):
             return Blocked.FIRST_INPUTS
-        if self.awaiting_plan:
+        if self.awaiting_plan or self.awaiting_confirmation_s is not None:
             return Blocked.PLANNING
+        if self._due_now():
+            return Blocked.REPLAN_DUE
         if self.tick not in self.commands:
             return Blocked.COMMAND
+        return None
+
+    def _due_now(self) -> bool:
+        """Lockstep has reached the planner's announced replan time."""
+        due = self.replan_due_s
+        return (
+            self.lockstep
+            and due is not None
+            and self.tick * self.control_period_s >= due - DUE_TOLERANCE_S
+        )
+
+    def expire_replan_wait(self, now_wall_s: float) -> str | None:
+        """End a replan pause (:attr:`Blocked.REPLAN_DUE`, or a ``replanning`` with no
+        answer) once it has lasted ``replan_wait_s`` of wall time since this was first
+        called during it: the plan in force stays and the sim goes on. Returns the warning
+        (None: nothing ended). Call it periodically while paused."""
+        what = self._replan_waiting()
+        if what is None:
+            self._replan_wait = None
+            return None
+        if self._replan_wait is None or self._replan_wait[0] != what:
+            self._replan_wait = (what, now_wall_s)
+            return None
+        waited = now_wall_s - self._replan_wait[1]
+        if waited < self.replan_wait_s:
+            return None
+        self._replan_wait = None
+        kind, at_s = what
+        if kind == "due":
+            self.replan_due_s = None
+            return (
+                f"no word from the planner on its replan due at t={at_s:.3f} s for "
+                f"{waited:.1f} s of wall time: going on with the plan in force (is the planner "
+                "running?); this run no longer replans at fixed sim times"
+            )
+        if kind == "confirmation":
+            self.awaiting_confirmation_s = None
+            return (
+                f"the controller has not confirmed the plan starting at t={at_s:.3f} s after "
+                f"{waited:.1f} s of wall time: going on (is the LQR running?)"
+            )
+        self.awaiting_replan_s = None
+        self.awaiting_plan = False
+        return (
+            f"no replan for the takeover at t={at_s:.3f} s after {waited:.1f} s of wall time: "
+            "going on with the plan in force (is the planner running?); a late replan is "
+            "taken over late"
+        )
+
+    def _replan_waiting(self) -> tuple[str, float] | None:
+        """Which replan pause holds the sim: ("due", time) or ("replan", takeover)."""
+        if self.start_paused and not (self.have_command and self.have_mission):
+            return None
+        if self.awaiting_confirmation_s is not None and not self.awaiting_plan:
+            return ("confirmation", self.awaiting_confirmation_s)
+        if self.awaiting_plan:
+            takeover = self.awaiting_replan_s
+            if takeover is not None and self.pending_mission is None:
+                return ("replan", takeover)
+            return None  # a mission's first plan: unbounded (see the module docstring)
+        if self._due_now():
+            assert self.replan_due_s is not None
+            return ("due", self.replan_due_s)
         return None
 
     def take_tick(self) -> LockstepTick | Blocked:
@@ -284,10 +435,21 @@ class LockstepGate:
             ]
             waiting = " and the first ".join(missing)
             return f"paused at t={time_s:.3f} s until the first {waiting} arrive"
+        if blocked is Blocked.PLANNING and not self.awaiting_plan:
+            return (
+                f"paused at t={time_s:.3f} s until the controller confirms the plan starting "
+                f"at t={self.awaiting_confirmation_s or 0.0:.3f} s on {topics.STATUS}"
+            )
         if blocked is Blocked.PLANNING:
             return (
                 f"paused at t={time_s:.3f} s for planning: waiting for "
                 f"{topics.TRAJECTORY} or a failed status"
+            )
+        if blocked is Blocked.REPLAN_DUE:
+            return (
+                f"paused at t={time_s:.3f} s for the planner's replan due at "
+                f"t={self.replan_due_s or 0.0:.3f} s: waiting for its replanning event or a new "
+                f"schedule on {topics.STATUS}"
             )
         if blocked is Blocked.COMMAND:
             t_k = self.tick * self.control_period_s

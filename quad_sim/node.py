@@ -15,7 +15,10 @@ is a parameter (plus ``vehicle_file``). Topics (DESIGN.md section 4):
 stamped ``t_k`` has arrived (the newest per stamp is kept). The sim starts paused at t = 0
 (``start_paused``) until the first command and the first mission message have arrived; after
 each mission message it stays paused until a new trajectory arrives or the planner publishes
-``failed`` (planning takes no sim time). While it waits it re-publishes
+``failed`` (planning takes no sim time); with replanning it also pauses at each replan the
+planner announced (its status events' ``next_replan_s``) until the planner's word on it, and
+on each ``replanning`` until that replan's plan or verdict, for ``replan_wait_s`` of wall time
+at most (:class:`quad_sim.lockstep.LockstepGate`). While it waits it re-publishes
 ``/clock`` and the state every ``paused_republish_period_s`` of wall time and logs why
 (throttled). Each tick is integrated in ``state_rate / control_rate`` chunks, publishing
 ``state(t)`` after each chunk, and ``/clock(t)``, then ``state(t)`` and the wind, after the
@@ -71,6 +74,7 @@ from quad_sim.collision import CollisionEvent
 from quad_sim.config import SimConfig, config_from_mapping, load_sim_config
 from quad_sim.core import Simulation
 from quad_sim.lockstep import (
+    CONTROLLER_SOURCE,
     STAMP_TOLERANCE_S,
     Blocked,
     CommandUse,
@@ -123,6 +127,7 @@ class SimNode(GuardedNode):
             start_paused=self.cfg.start_paused,
             start_time_s=self.sim.time_s,
             source=SOURCE,
+            replan_wait_s=self.cfg.replan_wait_s,
         )
         self.waits = WaitLog(self.cfg.wait_log_period_s)
         self.watchdog = CommandWatchdog(period)  # realtime: sim time held without commands
@@ -316,12 +321,23 @@ class SimNode(GuardedNode):
                     self.get_logger().warning(f"{what}, past its takeover")
                 elif self.lockstep:
                     self.get_logger().info(what)
+            elif event.source == CONTROLLER_SOURCE:
+                self.get_logger().info(
+                    f"the controller has the plan starting at "
+                    f"t={float(event.metrics['trajectory_start_s']):.3f} s: going on"
+                )
             elif event.event == "replan_kept":
                 self.get_logger().info(f"replan kept the plan in force ({event.reason})")
-            else:
+            elif event.event == "failed":
                 self.get_logger().info(
                     f"planner {event.event} the mission ({event.reason}): previous wind and "
                     "obstacles stay in force"
+                )
+            else:  # a new schedule ended the pause at the planner's announced replan
+                due = self.gate.replan_due_s
+                self.get_logger().info(
+                    f"no replan at t={self.sim.time_s:.3f} s ({event.event}); next "
+                    + ("none" if due is None else f"at t={due:.3f} s")
                 )
             self._step_lockstep()
 
@@ -370,6 +386,9 @@ class SimNode(GuardedNode):
 
     def _on_republish(self) -> None:
         if self.lockstep:
+            expired = self.gate.expire_replan_wait(time.monotonic())
+            if expired is not None:
+                self.get_logger().warning(expired)
             blocked = self.gate.blocked()
             if blocked is not None:
                 self._note_wait(blocked)

@@ -6,6 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from quad_msgs_py.errors import MissionError
 from quad_msgs_py.mission import Sphere, load_catalog, parse_mission, parse_obstacles
@@ -22,10 +24,12 @@ from quad_planner.replan import (
     first_violation,
     handover_start,
     hover_reference,
+    next_periodic_s,
     remaining_mission,
     replan_verdict,
     stopping_point,
 )
+from tests.tiers import examples
 
 VEHICLE = load_vehicle()
 CATALOG = load_catalog()
@@ -53,6 +57,31 @@ def test_triggers_periodic_deviation_and_none() -> None:
     # a period or threshold of 0 switches that trigger off
     assert due_trigger(replace(ON, period_s=0.0), 9.0, 0.0, 20.0, 0.0) is None
     assert due_trigger(replace(ON, deviation_m=0.0, period_s=0.0), 9.0, 0.0, 20.0, 5.0) is None
+
+
+@settings(max_examples=examples(300), deadline=None)
+@given(
+    last=st.floats(0.0, 50.0),
+    period=st.sampled_from([0.0, 0.5, 1.0, 2.0]),
+    lead=st.sampled_from([0.1, 0.3]),
+    remaining=st.floats(0.0, 10.0),
+)
+def test_the_announced_periodic_replan_is_the_one_due(
+    last: float, period: float, lead: float, remaining: float
+) -> None:
+    """What the planner announces to the sim is exactly when due_trigger fires (with no
+    deviation): the sim's lockstep pause there always ends in a request; None, never."""
+    cfg = replace(ON, period_s=period, lead_s=lead, deviation_m=0.0)
+    end = last + remaining
+    due = next_periodic_s(cfg, last, end)
+    if due is None:
+        for now in np.arange(last, end + 1.0, 0.02):
+            assert due_trigger(cfg, float(now), last, end, 0.0) is None
+        return
+    assert due == pytest.approx(last + period)
+    assert due_trigger(cfg, due, last, end, 0.0) is Trigger.PERIODIC
+    assert due_trigger(cfg, due - 0.02, last, end, 0.0) is None
+    assert next_periodic_s(replace(cfg, enabled=False), last, end) is None
 
 
 def test_config_rejects_bad_values() -> None:

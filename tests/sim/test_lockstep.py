@@ -155,6 +155,91 @@ def test_realtime_does_not_pause_for_a_replan() -> None:
     assert gate.on_trajectory(2.3) is None and gate.awaiting_replan_s is None
 
 
+def _scheduled(event: str, next_s: float | None, **metrics: object) -> StatusEvent:
+    """A planner event carrying its replan schedule (``next_replan_s``)."""
+    return StatusEvent(
+        event, "vertical", source="planner", metrics={**metrics, "next_replan_s": next_s}
+    )
+
+
+def _fly_to(gate: LockstepGate, t_s: float) -> None:
+    """Command and take every tick up to ``t_s`` (the gate must not block on the way)."""
+    while gate.tick * gate.control_period_s < t_s - 1e-9:
+        gate.on_command(_cmd(gate.tick * gate.control_period_s))
+        assert isinstance(gate.take_tick(), LockstepTick)
+
+
+def test_lockstep_pauses_at_the_announced_replan_until_the_planners_word() -> None:
+    gate = LockstepGate(10.0, start_paused=False)
+    gate.on_mission(VERTICAL, 0.0)
+    assert gate.on_trajectory(0.1) is VERTICAL
+    # the first plan's "planned" announces the first periodic replan: 1 s after its start
+    assert not gate.on_status(_scheduled("planned", 1.1))
+    _fly_to(gate, 1.1)
+    gate.on_command(_cmd(1.1))  # the tick's command is there: only the schedule holds it
+    assert gate.blocked() is Blocked.REPLAN_DUE and Blocked.REPLAN_DUE.is_pause
+    assert "replan due at t=1.100 s" in gate.wait_text(Blocked.REPLAN_DUE, 1.1)
+    # the planner took state(1.1): its request, announcing the next one, pauses for the plan
+    event = _scheduled("replanning", 2.1, trigger="periodic", takeover_stamp_s=1.4)
+    assert gate.on_status(event) and gate.blocked() is Blocked.PLANNING
+    assert gate.on_trajectory(1.4) is None and gate.blocked() is None
+    _fly_to(gate, 2.1)
+    assert gate.blocked() is Blocked.REPLAN_DUE
+    # a replan requested in between (deviation) moves the schedule; so does any event
+    # carrying one, and None (the end is near, or the mission is over) means none
+    assert gate.on_status(_scheduled("info", 2.5)) and gate.blocked() is Blocked.COMMAND
+    assert not gate.on_status(_scheduled("info", None)) and gate.replan_due_s is None
+    # events without a schedule (replanning off) leave it alone
+    gate.on_status(_scheduled("info", 2.5))
+    assert not gate.on_status(StatusEvent("info", "vertical", source="planner"))
+    assert gate.replan_due_s == 2.5
+    # the sim's own events never count
+    assert not gate.on_status(
+        StatusEvent("collision", "", source="quad_sim", metrics={"next_replan_s": 0.0})
+    )
+    assert gate.replan_due_s == 2.5
+
+
+def test_realtime_never_pauses_at_an_announced_replan() -> None:
+    gate = LockstepGate(10.0, lockstep=False, start_paused=False)
+    gate.on_status(_scheduled("planned", 0.0))
+    gate.on_command(_cmd(0.0))
+    assert gate.blocked() is not Blocked.REPLAN_DUE
+    assert gate.expire_replan_wait(0.0) is None and gate.expire_replan_wait(99.0) is None
+
+
+def test_a_replan_pause_lasts_the_wall_bound_at_most() -> None:
+    """A planner that died or hangs: the pause at its announced replan, and the pause for a
+    replan it announced, each end after replan_wait_s of wall time, with a warning."""
+    gate = LockstepGate(10.0, start_paused=False, replan_wait_s=5.0)
+    gate.on_mission(VERTICAL, 0.0)
+    assert gate.expire_replan_wait(0.0) is None  # a first plan: no bound
+    assert gate.expire_replan_wait(100.0) is None and gate.blocked() is Blocked.PLANNING
+    gate.on_trajectory(0.1)
+    gate.on_status(_scheduled("planned", 0.0))
+    assert gate.blocked() is Blocked.REPLAN_DUE
+    assert gate.expire_replan_wait(200.0) is None  # the wait is timed from here
+    assert gate.expire_replan_wait(204.9) is None and gate.blocked() is Blocked.REPLAN_DUE
+    text = gate.expire_replan_wait(205.0)
+    assert text is not None and "replan due at t=0.000 s" in text and "5.0 s" in text
+    assert gate.replan_due_s is None and gate.blocked() is Blocked.COMMAND
+    # the pause for an announced replan whose plan or verdict never comes
+    gate.on_status(_scheduled("replanning", 1.0, trigger="periodic", takeover_stamp_s=0.3))
+    assert gate.expire_replan_wait(300.0) is None
+    text = gate.expire_replan_wait(306.0)
+    assert text is not None and "takeover at t=0.300 s" in text
+    assert gate.awaiting_replan_s is None and gate.blocked() is Blocked.COMMAND
+    # an answer in time resets the clock: a new pause is timed from its own start
+    gate.on_status(_scheduled("replanning", 1.0, trigger="periodic", takeover_stamp_s=0.3))
+    assert gate.expire_replan_wait(400.0) is None
+    gate.on_status(_scheduled("replan_kept", 0.0))
+    assert gate.blocked() is Blocked.REPLAN_DUE
+    assert gate.expire_replan_wait(404.0) is None  # a new wait, not the one from 400 s
+    assert gate.expire_replan_wait(408.0) is None and gate.blocked() is Blocked.REPLAN_DUE
+    with pytest.raises(ValueError, match="replan_wait_s"):
+        LockstepGate(10.0, replan_wait_s=0.0)
+
+
 def test_only_the_planners_failure_of_the_pending_mission_ends_the_pause() -> None:
     gate = LockstepGate(10.0, start_paused=False)
     assert not gate.on_status(_failed("vertical"))  # nothing pending
@@ -265,6 +350,7 @@ INPUTS = st.lists(
         st.tuples(st.just("mission"), st.just(0), st.just(0)),
         st.tuples(st.just("plan"), st.integers(-3, 8), st.just(0)),
         st.tuples(st.just("failed"), st.just(0), st.just(0)),
+        st.tuples(st.just("schedule"), st.integers(-1, 8), st.just(0)),
         st.tuples(st.just("take"), st.just(0), st.just(0)),
     ),
     max_size=60,
@@ -280,6 +366,7 @@ def test_property_a_tick_runs_only_with_its_first_command_and_no_pause(
     first: dict[int, np.ndarray] = {}
     taken: list[int] = []
     missions = 0
+    due: float | None = None
     for kind, a, b in inputs:
         time_s = gate.tick * 0.1
         if kind == "command":
@@ -303,8 +390,15 @@ def test_property_a_tick_runs_only_with_its_first_command_and_no_pause(
             gate.on_trajectory(max(time_s + a * 0.1, 0.0))
         elif kind == "failed":
             gate.on_status(_failed("vertical"))
+        elif kind == "schedule":  # the planner's next replan, a ticks from now (-1: none)
+            due = None if a < 0 else time_s + a * 0.1
+            gate.on_status(_scheduled("info", due))
         else:
-            paused = (start_paused and not (gate.have_command and missions)) or gate.awaiting_plan
+            paused = (
+                (start_paused and not (gate.have_command and missions))
+                or gate.awaiting_plan
+                or (due is not None and time_s >= due - 1e-9)
+            )
             had = gate.tick in gate.commands
             step = gate.take_tick()
             if isinstance(step, Blocked):
