@@ -21,13 +21,12 @@ from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_bringup.monitor_node import deep
-from quad_msgs_py import convert, topics
+from quad_msgs_py import convert, topics, wire
 from quad_msgs_py.admit import admit_trajectory_bytes
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
@@ -96,7 +95,7 @@ class Witness(Node):
     def _on_trajectory(self, data: bytes) -> None:
         try:
             admit_trajectory_bytes(len(data))
-            traj = convert.trajectory_from_msg(deserialize_message(data, MultiDOFJointTrajectory))
+            traj = wire.trajectory_from_cdr(data)  # the LQR's numpy reading, the same record
         except (ValueError, QuadError):
             return
         with self._lock:

@@ -18,12 +18,11 @@ import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
-from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from quad_msgs_py import convert, topics
+from quad_msgs_py import convert, topics, wire
 from quad_msgs_py.admit import admit_trajectory_bytes
 from quad_msgs_py.shell import GuardedNode, message_class
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
@@ -126,7 +125,7 @@ class MonitorNode(GuardedNode):
 
     def _on_trajectory(self, data: bytes) -> None:
         admit_trajectory_bytes(len(data))  # a 150,000-point message would block for seconds
-        traj = convert.trajectory_from_msg(deserialize_message(data, MultiDOFJointTrajectory))
+        traj = wire.trajectory_from_cdr(data)  # the LQR's numpy reading, the same record
         with self._lock:
             self.trajectories.append(traj)
 

@@ -50,7 +50,6 @@ import time
 from typing import Any
 
 from nav_msgs.msg import Odometry
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -68,7 +67,7 @@ from quad_lqr.ticks import (
     unusable_state,
 )
 from quad_msgs_py import convert, topics
-from quad_msgs_py.admit import admit_trajectory_bytes, admitted_trajectory
+from quad_msgs_py.admit import admit_trajectory_bytes, admitted_trajectory_cdr
 from quad_msgs_py.cdr import leading_stamp_ns
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.node import run_node
@@ -273,8 +272,7 @@ class LqrNode(GuardedNode):
     def _build(self, data: bytes, now_s: float, mission: str) -> PreparedTrajectory:
         """Decode, check and build one trajectory (off the executor, without the lock but
         for taking the basis)."""
-        msg = deserialize_message(data, MultiDOFJointTrajectory)
-        traj = admitted_trajectory(msg, now_s, mission)
+        traj = admitted_trajectory_cdr(data, now_s, mission)  # numpy: no message objects
         controller = self.controller
         for _ in range(MAX_STALE_BUILDS):
             with self._lock:

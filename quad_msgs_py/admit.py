@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from quad_msgs_py.decode import command_from_msg, trajectory_from_msg
 from quad_msgs_py.guard import InputError
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
+from quad_msgs_py.wire import trajectory_from_cdr
 
 FloatArray = NDArray[np.float64]
 
@@ -55,6 +56,7 @@ __all__ = [
     "admit_trajectory_size",
     "admitted_command",
     "admitted_trajectory",
+    "admitted_trajectory_cdr",
 ]
 
 #: The longest mission horizon (quad_msgs_py.mission) is 600 s; the planner samples at 10 ms.
@@ -297,6 +299,14 @@ def admitted_trajectory(msg: Any, now_s: float, mission: str = "") -> ReferenceT
     """
     admit_trajectory_size(len(msg.points))
     traj = trajectory_from_msg(msg, mission=mission)
+    admit_trajectory(traj, now_s)
+    return traj
+
+
+def admitted_trajectory_cdr(data: bytes, now_s: float, mission: str = "") -> ReferenceTrajectory:
+    """:func:`admitted_trajectory` of the serialised message (``/quad/trajectory``'s bytes,
+    read with numpy: :mod:`quad_msgs_py.wire`); the same record, the same checks."""
+    traj = trajectory_from_cdr(data, mission=mission)
     admit_trajectory(traj, now_s)
     return traj
 

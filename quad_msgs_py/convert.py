@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from quad_msgs_py import attitude, encode, topics
+from quad_msgs_py import attitude, encode, topics, wire
 
 # One implementation of every message -> record conversion, for live and bag-decoded
 # messages alike (re-exported here as the conversion API).
@@ -60,6 +60,7 @@ __all__ = [
     "time_from_msg",
     "time_to_msg",
     "trajectory_from_msg",
+    "trajectory_to_cdr",
     "trajectory_to_msg",
 ]
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent, VehicleState
@@ -206,6 +207,12 @@ def trajectory_to_msg(traj: ReferenceTrajectory) -> MultiDOFJointTrajectory:
         )
     msg.points = points
     return msg
+
+
+def trajectory_to_cdr(traj: ReferenceTrajectory) -> bytes:
+    """:func:`trajectory_to_msg`'s message, serialised: the same bytes, written with numpy
+    (:mod:`quad_msgs_py.wire`; a publisher sends bytes as they are)."""
+    return wire.trajectory_to_cdr(traj, topics.WORLD_FRAME, topics.BODY_FRAME)
 
 
 # --- actuator command: sensor_msgs/JointState --------------------------------------------

@@ -589,7 +589,7 @@ class PlannerNode(GuardedNode):
             # triggers wait for an idle worker) and a lockstep run depended on wall time
             # (the paper well, seed 0: into the shaft wall instead of 0.128 m)
             self._prepare_popup(spec, result)
-        self.traj_pub.publish(convert.trajectory_to_msg(traj))
+        self.traj_pub.publish(convert.trajectory_to_cdr(traj))
         self.path_pub.publish(self._path(traj))
         self.marker_pub.publish(self._markers(spec))
         with self._lock:
@@ -718,7 +718,7 @@ class PlannerNode(GuardedNode):
             return
         traj = result.trajectory
         assert traj is not None and result.plan is not None
-        self.traj_pub.publish(convert.trajectory_to_msg(traj))
+        self.traj_pub.publish(convert.trajectory_to_cdr(traj))
         self.path_pub.publish(self._path(traj))
         self.marker_pub.publish(self._markers(job.spec))
         with self._lock:
@@ -791,7 +791,7 @@ class PlannerNode(GuardedNode):
                 f"no stopping plan ({result.reason}): hovering at the measured position "
                 f"{np.round(state.pos_w_m, 3).tolist()} from t={start:.3f} s"
             )
-        self.traj_pub.publish(convert.trajectory_to_msg(traj))
+        self.traj_pub.publish(convert.trajectory_to_cdr(traj))
         self.path_pub.publish(self._path(traj))
         return described
 
