@@ -37,6 +37,7 @@ time; the takeover is fixed in sim time (request stamp + ``replan_lead_s``).
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -46,6 +47,7 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.duration import Duration
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -111,6 +113,11 @@ STATE_QOS = QoSProfile(
 #: a replan must be published this long before its takeover [s] (half a control period: the
 #: LQR must have it before it commands the takeover tick)
 LATE_MARGIN_S = 0.05
+#: after the plan's end, the next arrival check is the first state this much after the one
+#: judged [s] (the sim pauses at the first control tick at or after it)
+ARRIVAL_STEP_S = 1e-6
+#: how long publishing a plan waits for its readers' acknowledgements at most [s]
+PLAN_ACK_WAIT_S = 0.5
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
 WORKER_JOIN_S = 3.0
 NODE_DEFAULTS: dict[str, Any] = {
@@ -201,7 +208,7 @@ class PlannerNode(GuardedNode):
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
         # status events go out one at a time (the executor's and the worker's), so that the
-        # schedule each carries (next_replan_s) reaches the sim in the order it was decided
+        # schedule each carries (next_check_s) reaches the sim in the order it was decided
         self._status_lock = threading.Lock()
         self._announced_s: float | None = None  # the schedule last published
         self._passed_due_s: float | None = None  # an announced replan that did not come due
@@ -267,9 +274,8 @@ class PlannerNode(GuardedNode):
         with self._status_lock:
             with self._lock:
                 stamp = self._state.stamp_s if self._state is not None else 0.0
-                if self.replan.enabled:
-                    metrics = {**metrics, "next_replan_s": self._schedule_s()}
-                    self._announced_s = metrics["next_replan_s"]
+                metrics = {**metrics, "next_check_s": self._schedule_s()}
+                self._announced_s = metrics["next_check_s"]
             status = StatusEvent(event, mission, stamp, "planner", reason, metrics)
             self.publish_status(status)
         text = f"{event} {mission}: {reason or ''}".strip()
@@ -393,6 +399,15 @@ class PlannerNode(GuardedNode):
             not_reached_after_s=self.not_reached_after_s,
         )
         if arrival is None:
+            with self._lock:
+                announced = self._announced_s
+            if (
+                announced is not None
+                and state.stamp_s >= announced - PERIOD_SLACK_S
+                and state.stamp_s >= traj.end_stamp_s - PERIOD_SLACK_S
+            ):
+                # judged at the announced check, not arrived yet: the sim may go on a tick
+                self._status("info", spec.name, f"not arrived yet at t={state.stamp_s:.3f} s")
             return
         self._outcome_sent = True
         if arrival.outcome is Outcome.REACHED:
@@ -415,17 +430,27 @@ class PlannerNode(GuardedNode):
 
     # --- replanning -------------------------------------------------------------------------
     def _schedule_s(self) -> float | None:
-        """When the next periodic replan comes due (under ``_lock``): what the status events
-        announce as ``next_replan_s``, for the sim's lockstep pause there (None: none)."""
+        """The sim time this node decides at next (under ``_lock``): what its status events
+        announce as ``next_check_s``, for the sim's lockstep pause there (None: nothing).
+
+        That is the next periodic replan, else the arrival check: the first state at the
+        plan's end, then each tick after it until ``reached`` or ``failed``. Across processes
+        the sim ran 60 ticks past the end of the well before the lagging node judged a
+        state there, and the paper profile (no horizontal position feedback) drifted into
+        the shaft wall meanwhile (4 of 10 seeds): the run's end, and so its terminal error,
+        followed the node's lag."""
         if self._active is None or self._outcome_sent:
             return None
         plan = self._active[1]
         due = next_periodic_s(
             self.replan, self._last_request_s, plan.start_stamp_s + plan.horizon_s
         )
-        if due is not None and due == self._passed_due_s:
-            return None  # a later state has less room after its takeover, never more
-        return due
+        if due is not None and due != self._passed_due_s:
+            return due
+        end_s = self._active[2].end_stamp_s
+        newest = -math.inf if self._state is None else self._state.stamp_s
+        # a state at the end judged and not arrived: the next tick's state is the next check
+        return end_s if newest < end_s - PERIOD_SLACK_S else newest + ARRIVAL_STEP_S
 
     def _check_triggers(self, state: VehicleState, spec: MissionSpec, plan: FlatPlan) -> None:
         if state.stamp_s < plan.start_stamp_s:
@@ -441,7 +466,11 @@ class PlannerNode(GuardedNode):
         trigger = due_trigger(self.replan, state.stamp_s, last, end_s, deviation.distance_m)
         if trigger is not None:
             self._request_replan(trigger, state, spec, plan)
-        elif announced is not None and state.stamp_s >= announced - PERIOD_SLACK_S:
+        elif (
+            announced is not None
+            and state.stamp_s >= announced - PERIOD_SLACK_S
+            and announced < end_s - PERIOD_SLACK_S  # not the arrival check (_on_state's)
+        ):
             # the announced replan did not come due after all (next_periodic_s and
             # due_trigger agree, so this is a safety net): the sim waits there for our word
             with self._lock:
@@ -589,7 +618,7 @@ class PlannerNode(GuardedNode):
             # triggers wait for an idle worker) and a lockstep run depended on wall time
             # (the paper well, seed 0: into the shaft wall instead of 0.128 m)
             self._prepare_popup(spec, result)
-        self.traj_pub.publish(convert.trajectory_to_cdr(traj))
+        self._publish_trajectory(traj)
         self.path_pub.publish(self._path(traj))
         self.marker_pub.publish(self._markers(spec))
         with self._lock:
@@ -606,6 +635,15 @@ class PlannerNode(GuardedNode):
             from_reference=from_reference,
             **replan_metrics,
         )
+
+    def _publish_trajectory(self, traj: ReferenceTrajectory) -> None:
+        """Publish a plan as its CDR bytes (quad_msgs_py.wire: 1-2 ms where filling the
+        rclpy message took 0.2-0.5 s), then wait until every reader has it (at most
+        ``PLAN_ACK_WAIT_S``), so that the ``planned`` event that follows does not overtake
+        it: a large plan goes out in fragments, and a reader that acts on ``planned`` found
+        no plan yet (tests/planner/test_node.py). In the worker thread: no callback waits."""
+        self.traj_pub.publish(convert.trajectory_to_cdr(traj))
+        self.traj_pub.wait_for_all_acked(Duration(seconds=PLAN_ACK_WAIT_S))
 
     def _prepare_popup(self, spec: MissionSpec, result: PlanResult) -> None:
         """Build the NLP structure of this mission with one sphere more, so that a pop-up
@@ -718,7 +756,7 @@ class PlannerNode(GuardedNode):
             return
         traj = result.trajectory
         assert traj is not None and result.plan is not None
-        self.traj_pub.publish(convert.trajectory_to_cdr(traj))
+        self._publish_trajectory(traj)
         self.path_pub.publish(self._path(traj))
         self.marker_pub.publish(self._markers(job.spec))
         with self._lock:
@@ -791,7 +829,7 @@ class PlannerNode(GuardedNode):
                 f"no stopping plan ({result.reason}): hovering at the measured position "
                 f"{np.round(state.pos_w_m, 3).tolist()} from t={start:.3f} s"
             )
-        self.traj_pub.publish(convert.trajectory_to_cdr(traj))
+        self._publish_trajectory(traj)
         self.path_pub.publish(self._path(traj))
         return described
 

@@ -210,7 +210,7 @@ def next_periodic_s(cfg: ReplanConfig, last_request_s: float, plan_end_s: float)
     ``period_s``), or None: periodic replanning off, or that close to the plan's end
     :func:`due_trigger` asks for no more.
 
-    The planner node announces it with its status events (``next_replan_s``) so that, in
+    The planner node announces it with its status events (``next_check_s``) so that, in
     lockstep, the sim pauses there until the planner has taken that state and decided
     (:class:`quad_sim.lockstep.LockstepGate`): across processes the planner takes the states
     behind the sim, and a request judged on a state the sim has long passed took over late

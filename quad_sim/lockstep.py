@@ -39,9 +39,9 @@ A new mission's replan needs no extra pause: the accepted mission already pauses
 (seconds of sim time behind, in a fast lockstep flight): a ``replanning`` event judged on a
 state the sim had long passed came after its takeover, and the replan was kept or flown
 late (the paper well, paper preset: into the shaft wall). So the planner announces, with
-each status event, when its next periodic replan comes due (``next_replan_s``: the state
+each status event, when its next periodic replan comes due (``next_check_s``: the state
 stamp it will request at, or None; :func:`quad_planner.replan.next_periodic_s`), and lockstep
-pauses at the first tick at or after it (:attr:`Blocked.REPLAN_DUE`) until the planner has
+pauses at the first tick at or after it (:attr:`Blocked.CHECK_DUE`) until the planner has
 taken that state and said so: its ``replanning`` event (the pause above follows), or a new
 schedule. A run then replans at the same sim times, from the same states, whatever the
 planner's lag, as the in-process graph and the campaign runner do. Replans triggered between
@@ -128,14 +128,14 @@ class Blocked(enum.Enum):
 
     FIRST_INPUTS = "first_inputs"  # start_paused: the first command or mission is missing
     PLANNING = "planning"  # an accepted mission waits for its plan or a failed status
-    REPLAN_DUE = "replan_due"  # the planner's announced replan time: waiting for its word
+    CHECK_DUE = "check_due"  # the planner's announced replan time: waiting for its word
     COMMAND = "command"  # the command stamped with the tick has not come
     ON_THE_PAD = "on_the_pad"  # realtime: no command ever
 
     @property
     def is_pause(self) -> bool:
         """A pause by design (logged at once), not a wait for a late input (warned later)."""
-        return self in (Blocked.FIRST_INPUTS, Blocked.PLANNING, Blocked.REPLAN_DUE)
+        return self in (Blocked.FIRST_INPUTS, Blocked.PLANNING, Blocked.CHECK_DUE)
 
 
 class CommandUse(enum.Enum):
@@ -186,7 +186,7 @@ class LockstepGate:
         self.latest_command: FloatArray | None = None
         self.latest_command_stamp_s = -math.inf
         # the planner's next periodic replan (state stamp), from its status events' schedule
-        self.replan_due_s: float | None = None
+        self.check_due_s: float | None = None
         if not replan_wait_s > 0.0:
             raise ValueError(f"replan_wait_s: expected a positive number, got {replan_wait_s}")
         self.replan_wait_s = float(replan_wait_s)
@@ -296,13 +296,13 @@ class LockstepGate:
         return self._on_answer(event) or released
 
     def _on_schedule(self, event: StatusEvent) -> bool:
-        """The planner's schedule (``next_replan_s``) replaces the last one; True when that
-        ends a :attr:`Blocked.REPLAN_DUE` pause."""
-        if "next_replan_s" not in event.metrics:
+        """The planner's schedule (``next_check_s``) replaces the last one; True when that
+        ends a :attr:`Blocked.CHECK_DUE` pause."""
+        if "next_check_s" not in event.metrics:
             return False
-        due = event.metrics["next_replan_s"]
+        due = event.metrics["next_check_s"]
         was_due = self._due_now()
-        self.replan_due_s = float(due) if isinstance(due, (int, float)) else None
+        self.check_due_s = float(due) if isinstance(due, (int, float)) else None
         return was_due and not self._due_now()
 
     def _on_answer(self, event: StatusEvent) -> bool:
@@ -345,14 +345,14 @@ class LockstepGate:
         if self.awaiting_plan or self.awaiting_confirmation_s is not None:
             return Blocked.PLANNING
         if self._due_now():
-            return Blocked.REPLAN_DUE
+            return Blocked.CHECK_DUE
         if self.tick not in self.commands:
             return Blocked.COMMAND
         return None
 
     def _due_now(self) -> bool:
         """Lockstep has reached the planner's announced replan time."""
-        due = self.replan_due_s
+        due = self.check_due_s
         return (
             self.lockstep
             and due is not None
@@ -360,7 +360,7 @@ class LockstepGate:
         )
 
     def expire_replan_wait(self, now_wall_s: float) -> str | None:
-        """End a replan pause (:attr:`Blocked.REPLAN_DUE`, or a ``replanning`` with no
+        """End a replan pause (:attr:`Blocked.CHECK_DUE`, or a ``replanning`` with no
         answer) once it has lasted ``replan_wait_s`` of wall time since this was first
         called during it: the plan in force stays and the sim goes on. Returns the warning
         (None: nothing ended). Call it periodically while paused."""
@@ -377,7 +377,7 @@ class LockstepGate:
         self._replan_wait = None
         kind, at_s = what
         if kind == "due":
-            self.replan_due_s = None
+            self.check_due_s = None
             return (
                 f"no word from the planner on its replan due at t={at_s:.3f} s for "
                 f"{waited:.1f} s of wall time: going on with the plan in force (is the planner "
@@ -409,8 +409,8 @@ class LockstepGate:
                 return ("replan", takeover)
             return None  # a mission's first plan: unbounded (see the module docstring)
         if self._due_now():
-            assert self.replan_due_s is not None
-            return ("due", self.replan_due_s)
+            assert self.check_due_s is not None
+            return ("due", self.check_due_s)
         return None
 
     def take_tick(self) -> LockstepTick | Blocked:
@@ -445,10 +445,10 @@ class LockstepGate:
                 f"paused at t={time_s:.3f} s for planning: waiting for "
                 f"{topics.TRAJECTORY} or a failed status"
             )
-        if blocked is Blocked.REPLAN_DUE:
+        if blocked is Blocked.CHECK_DUE:
             return (
                 f"paused at t={time_s:.3f} s for the planner's replan due at "
-                f"t={self.replan_due_s or 0.0:.3f} s: waiting for its replanning event or a new "
+                f"t={self.check_due_s or 0.0:.3f} s: waiting for its replanning event or a new "
                 f"schedule on {topics.STATUS}"
             )
         if blocked is Blocked.COMMAND:

@@ -16,7 +16,7 @@ stamped ``t_k`` has arrived (the newest per stamp is kept). The sim starts pause
 (``start_paused``) until the first command and the first mission message have arrived; after
 each mission message it stays paused until a new trajectory arrives or the planner publishes
 ``failed`` (planning takes no sim time); with replanning it also pauses at each replan the
-planner announced (its status events' ``next_replan_s``) until the planner's word on it, and
+planner announced (its status events' ``next_check_s``) until the planner's word on it, and
 on each ``replanning`` until that replan's plan or verdict, for ``replan_wait_s`` of wall time
 at most (:class:`quad_sim.lockstep.LockstepGate`). While it waits it re-publishes
 ``/clock`` and the state every ``paused_republish_period_s`` of wall time and logs why
@@ -334,7 +334,7 @@ class SimNode(GuardedNode):
                     "obstacles stay in force"
                 )
             else:  # a new schedule ended the pause at the planner's announced replan
-                due = self.gate.replan_due_s
+                due = self.gate.check_due_s
                 self.get_logger().info(
                     f"no replan at t={self.sim.time_s:.3f} s ({event.event}); next "
                     + ("none" if due is None else f"at t={due:.3f} s")

@@ -178,7 +178,8 @@ def test_a_new_mission_preempts_a_running_solve(ros_context: Any) -> None:
         failed = [e for e in harness.events if e["event"] == "failed"]
         assert len(failed) == 1 and failed[0]["reason"].startswith("preempted"), harness.events
         assert harness.kinds().index("failed") < harness.kinds().index("planned")
-        assert len(harness.trajectories) == 1
+        _spin_until(executor, lambda: bool(harness.trajectories), 10)
+        assert len(harness.trajectories) == 1, len(harness.trajectories)
 
 
 def test_each_request_is_answered_once_naming_it_and_accepted_ones_are_latched(

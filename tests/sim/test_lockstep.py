@@ -156,9 +156,9 @@ def test_realtime_does_not_pause_for_a_replan() -> None:
 
 
 def _scheduled(event: str, next_s: float | None, **metrics: object) -> StatusEvent:
-    """A planner event carrying its replan schedule (``next_replan_s``)."""
+    """A planner event carrying its replan schedule (``next_check_s``)."""
     return StatusEvent(
-        event, "vertical", source="planner", metrics={**metrics, "next_replan_s": next_s}
+        event, "vertical", source="planner", metrics={**metrics, "next_check_s": next_s}
     )
 
 
@@ -177,34 +177,34 @@ def test_lockstep_pauses_at_the_announced_replan_until_the_planners_word() -> No
     assert not gate.on_status(_scheduled("planned", 1.1))
     _fly_to(gate, 1.1)
     gate.on_command(_cmd(1.1))  # the tick's command is there: only the schedule holds it
-    assert gate.blocked() is Blocked.REPLAN_DUE and Blocked.REPLAN_DUE.is_pause
-    assert "replan due at t=1.100 s" in gate.wait_text(Blocked.REPLAN_DUE, 1.1)
+    assert gate.blocked() is Blocked.CHECK_DUE and Blocked.CHECK_DUE.is_pause
+    assert "replan due at t=1.100 s" in gate.wait_text(Blocked.CHECK_DUE, 1.1)
     # the planner took state(1.1): its request, announcing the next one, pauses for the plan
     event = _scheduled("replanning", 2.1, trigger="periodic", takeover_stamp_s=1.4)
     assert gate.on_status(event) and gate.blocked() is Blocked.PLANNING
     assert gate.on_trajectory(1.4) is None and gate.blocked() is None
     _fly_to(gate, 2.1)
-    assert gate.blocked() is Blocked.REPLAN_DUE
+    assert gate.blocked() is Blocked.CHECK_DUE
     # a replan requested in between (deviation) moves the schedule; so does any event
     # carrying one, and None (the end is near, or the mission is over) means none
     assert gate.on_status(_scheduled("info", 2.5)) and gate.blocked() is Blocked.COMMAND
-    assert not gate.on_status(_scheduled("info", None)) and gate.replan_due_s is None
+    assert not gate.on_status(_scheduled("info", None)) and gate.check_due_s is None
     # events without a schedule (replanning off) leave it alone
     gate.on_status(_scheduled("info", 2.5))
     assert not gate.on_status(StatusEvent("info", "vertical", source="planner"))
-    assert gate.replan_due_s == 2.5
+    assert gate.check_due_s == 2.5
     # the sim's own events never count
     assert not gate.on_status(
-        StatusEvent("collision", "", source="quad_sim", metrics={"next_replan_s": 0.0})
+        StatusEvent("collision", "", source="quad_sim", metrics={"next_check_s": 0.0})
     )
-    assert gate.replan_due_s == 2.5
+    assert gate.check_due_s == 2.5
 
 
 def test_realtime_never_pauses_at_an_announced_replan() -> None:
     gate = LockstepGate(10.0, lockstep=False, start_paused=False)
     gate.on_status(_scheduled("planned", 0.0))
     gate.on_command(_cmd(0.0))
-    assert gate.blocked() is not Blocked.REPLAN_DUE
+    assert gate.blocked() is not Blocked.CHECK_DUE
     assert gate.expire_replan_wait(0.0) is None and gate.expire_replan_wait(99.0) is None
 
 
@@ -217,12 +217,12 @@ def test_a_replan_pause_lasts_the_wall_bound_at_most() -> None:
     assert gate.expire_replan_wait(100.0) is None and gate.blocked() is Blocked.PLANNING
     gate.on_trajectory(0.1)
     gate.on_status(_scheduled("planned", 0.0))
-    assert gate.blocked() is Blocked.REPLAN_DUE
+    assert gate.blocked() is Blocked.CHECK_DUE
     assert gate.expire_replan_wait(200.0) is None  # the wait is timed from here
-    assert gate.expire_replan_wait(204.9) is None and gate.blocked() is Blocked.REPLAN_DUE
+    assert gate.expire_replan_wait(204.9) is None and gate.blocked() is Blocked.CHECK_DUE
     text = gate.expire_replan_wait(205.0)
     assert text is not None and "replan due at t=0.000 s" in text and "5.0 s" in text
-    assert gate.replan_due_s is None and gate.blocked() is Blocked.COMMAND
+    assert gate.check_due_s is None and gate.blocked() is Blocked.COMMAND
     # the pause for an announced replan whose plan or verdict never comes
     gate.on_status(_scheduled("replanning", 1.0, trigger="periodic", takeover_stamp_s=0.3))
     assert gate.expire_replan_wait(300.0) is None
@@ -233,9 +233,9 @@ def test_a_replan_pause_lasts_the_wall_bound_at_most() -> None:
     gate.on_status(_scheduled("replanning", 1.0, trigger="periodic", takeover_stamp_s=0.3))
     assert gate.expire_replan_wait(400.0) is None
     gate.on_status(_scheduled("replan_kept", 0.0))
-    assert gate.blocked() is Blocked.REPLAN_DUE
+    assert gate.blocked() is Blocked.CHECK_DUE
     assert gate.expire_replan_wait(404.0) is None  # a new wait, not the one from 400 s
-    assert gate.expire_replan_wait(408.0) is None and gate.blocked() is Blocked.REPLAN_DUE
+    assert gate.expire_replan_wait(408.0) is None and gate.blocked() is Blocked.CHECK_DUE
     with pytest.raises(ValueError, match="replan_wait_s"):
         LockstepGate(10.0, replan_wait_s=0.0)
 
