@@ -77,7 +77,6 @@ from quad_planner.nlp import NlpKey, import_scipy
 from quad_planner.planner import FlatPlan, Planner, PlanResult
 from quad_planner.protocol import Outcome, choose_start, judge_arrival
 from quad_planner.replan import (
-    PERIOD_SLACK_S,
     DeviationTracker,
     Handover,
     ReplanConfig,
@@ -113,9 +112,13 @@ STATE_QOS = QoSProfile(
 #: a replan must be published this long before its takeover [s] (half a control period: the
 #: LQR must have it before it commands the takeover tick)
 LATE_MARGIN_S = 0.05
-#: after the plan's end, the next arrival check is the first state this much after the one
-#: judged [s] (the sim pauses at the first control tick at or after it)
-ARRIVAL_STEP_S = 1e-6
+#: after the plan's end, the next arrival check is this long after the state judged [s]: a
+#: control period of the 10 Hz grid (the sim pauses at the first tick at or after it; the
+#: states between are judged as they come, without a check each)
+ARRIVAL_STEP_S = 0.1
+#: a state this close before an announced check is at it [s] (the sim's gate counts a tick
+#: this close as at it too: quad_sim.lockstep.DUE_TOLERANCE_S)
+CHECK_SLACK_S = 1e-6
 #: how long publishing a plan waits for its readers' acknowledgements at most [s]
 PLAN_ACK_WAIT_S = 0.5
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
@@ -403,8 +406,8 @@ class PlannerNode(GuardedNode):
                 announced = self._announced_s
             if (
                 announced is not None
-                and state.stamp_s >= announced - PERIOD_SLACK_S
-                and state.stamp_s >= traj.end_stamp_s - PERIOD_SLACK_S
+                and state.stamp_s >= announced - CHECK_SLACK_S
+                and state.stamp_s >= traj.end_stamp_s - CHECK_SLACK_S
             ):
                 # judged at the announced check, not arrived yet: the sim may go on a tick
                 self._status("info", spec.name, f"not arrived yet at t={state.stamp_s:.3f} s")
@@ -450,7 +453,7 @@ class PlannerNode(GuardedNode):
         end_s = self._active[2].end_stamp_s
         newest = -math.inf if self._state is None else self._state.stamp_s
         # a state at the end judged and not arrived: the next tick's state is the next check
-        return end_s if newest < end_s - PERIOD_SLACK_S else newest + ARRIVAL_STEP_S
+        return end_s if newest < end_s - CHECK_SLACK_S else newest + ARRIVAL_STEP_S
 
     def _check_triggers(self, state: VehicleState, spec: MissionSpec, plan: FlatPlan) -> None:
         if state.stamp_s < plan.start_stamp_s:
@@ -468,8 +471,8 @@ class PlannerNode(GuardedNode):
             self._request_replan(trigger, state, spec, plan)
         elif (
             announced is not None
-            and state.stamp_s >= announced - PERIOD_SLACK_S
-            and announced < end_s - PERIOD_SLACK_S  # not the arrival check (_on_state's)
+            and state.stamp_s >= announced - CHECK_SLACK_S
+            and announced < end_s - CHECK_SLACK_S  # not the arrival check (_on_state's)
         ):
             # the announced replan did not come due after all (next_periodic_s and
             # due_trigger agree, so this is a safety net): the sim waits there for our word
