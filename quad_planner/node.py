@@ -734,7 +734,11 @@ class PlannerNode(GuardedNode):
             goal_w_m=(float(there[0]), float(there[1]), float(there[2])),
             horizon_s=horizon_s,
         )
-        result = self.planner.plan(stop, state, takeover_s, self.backend, start_flat=ref)
+        # closed form first (quad_planner.stopping: the NLP of the mission's form failed
+        # 15 of 176 stops of a sweep, each after 3 x 300 iterations), the NLP second
+        result = self.planner.stop(stop, ref, takeover_s)
+        if not result.ok:
+            result = self.planner.plan(stop, state, takeover_s, self.backend, start_flat=ref)
         if result.ok and result.trajectory is not None:
             traj = result.trajectory
             described = (

@@ -59,6 +59,7 @@ from quad_planner.nlp import (
     ipopt_options,
     null_space,
 )
+from quad_planner.stopping import STOP_BASIS, stop_coefficients
 
 FloatArray = NDArray[np.float64]
 
@@ -557,6 +558,79 @@ class Planner:
                 _release_freed_memory()
             self._cache[key] = nlp
         return nlp
+
+    def stop(
+        self,
+        mission: MissionSpec,
+        start_flat: StartFlat,
+        start_stamp_s: float,
+        stretches: tuple[float, ...] = (1.0, 1.5, 2.0),
+    ) -> PlanResult:
+        """A stopping plan: from ``start_flat`` to rest at ``mission``'s goal, in closed form.
+
+        :func:`quad_planner.stopping.stop_coefficients` (minimum snap, no solver) over the
+        mission's horizon times each of ``stretches`` in turn; the first that passes the dense
+        check against the mission's obstacles, limits and geofence is the plan. A failure
+        names the check that refused the last one.
+        """
+        cfg = self.config
+        order = cfg.order_for(STOP_BASIS, mission.order)
+        inflated = inflate(
+            mission.obstacles, self.vehicle.collision_radius_m + mission.safety_margin_m
+        )
+        tol_plan = cfg.terminal_tolerance_fraction * mission.tolerance_m
+        limits = CheckLimits(
+            tilt_max_rad=self.tilt_max_rad,
+            thrust_min_mps2=cfg.thrust_min_mps2,
+            thrust_max_mps2=self.thrust_max_mps2,
+            tolerance_m=tol_plan,
+            geofence=cfg.geofence,
+            gravity_mps2=self.vehicle.gravity_mps2,
+        )
+        goal = np.array(mission.goal_w_m, dtype=float)
+        base = PlanResult(
+            ok=False,
+            reason=None,
+            mission=mission.name,
+            basis=STOP_BASIS,
+            order=order,
+            backend="closed form",
+            solver_status="closed form",
+        )
+        result = base
+        for stretch in stretches:
+            horizon = mission.horizon_s * stretch
+            coefficients = stop_coefficients(
+                start_flat.pos_derivs, start_flat.yaw_derivs, goal, horizon, order
+            )
+            plan = FlatPlan(STOP_BASIS, order, horizon, coefficients, start_stamp_s)
+            t_check = np.linspace(0.0, horizon, max(math.ceil(horizon / cfg.check_dt_s), 1) + 1)
+            derivs = plan.derivs(t_check, 5)
+            report = check_plan(
+                t_check,
+                derivs,
+                start_pos_derivs=start_flat.pos_derivs,
+                start_yaw=start_flat.yaw_derivs,
+                goal_w_m=goal,
+                goal_yaw_rad=float(derivs[0, -1, 3]),  # a stop keeps its heading
+                end_at_rest=True,
+                inflated=inflated,
+                limits=limits,
+                cost_weights=cfg.cost_weights,
+            )
+            result = replace(
+                base,
+                plan=plan,
+                cost=report.cost_mps,
+                violations=report.violations,
+                margins=report.margins,
+                max_tilt_deg=math.degrees(report.max_tilt_rad),
+                max_thrust_mps2=report.max_thrust_mps2,
+            )
+            if report.ok:
+                return replace(result, ok=True, trajectory=self.sample(plan, mission.name))
+        first = result.violations[0].describe() if result.violations else "no violation named"
+        return replace(result, reason=f"dense check: {first}", plan=None)
 
     def plan(
         self,

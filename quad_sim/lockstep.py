@@ -363,8 +363,14 @@ class RealtimePacer:
     CPU load, not anything modelled. Measured (CI, a realtime ``quad serve`` on the pad, two
     commands 80 ms late): the hold grew from 0.04 to 0.75 rad of tilt in 0.5 s before it
     recovered. Waiting makes the flown physics independent of the host's load, as lockstep
-    is, while the pacing stays real time; a wait re-anchors the pacing, so sim time falls
-    behind the wall by the wait instead of catching up in a burst.
+    is, while the pacing stays real time: a wait does not move the pace's anchor, so the
+    chunks after it catch up and sim time stays with the wall clock (at most
+    ``command_wait_s`` behind, for a moment). Re-anchoring after every wait made sim time
+    fall behind the wall by every tick's command round trip (the LQR answers the tick's
+    state, so every tick waits a few ms): 0.990 sim s per wall s beside two busy loops
+    (``python -m tests.bringup.realtime_hold``; 0.9995 without the re-anchor), and more
+    under CI's load, where a test timing a publication by the wall clock then missed its
+    sim-time window.
 
     The wait is bounded: a controller that stops (died, hangs) is the watchdog's case
     (:class:`CommandWatchdog`), and a controller of another rate than the tick grid (a
@@ -376,7 +382,7 @@ class RealtimePacer:
         pacer = RealtimePacer(rate_factor, control_period_s, command_wait_s)
         pacer.target_s(now_wall_s, sim_time_s)  -> float  # integrate up to here
         pacer.may_enter(sim_time_s, latest_command_stamp_s, now_wall_s) -> bool
-        pacer.reanchor()                                    # pace from here on, no catch-up
+        pacer.reanchor()                # pace from here on, no catch-up (the watchdog's hold)
     """
 
     def __init__(self, rate_factor: float, control_period_s: float, command_wait_s: float):
@@ -424,7 +430,6 @@ class RealtimePacer:
             self._waiting = None
             self.gave_up += 1
             return True
-        self.reanchor()
         return False
 
 

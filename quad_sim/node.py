@@ -25,7 +25,7 @@ last one (on the tick grid; see ``_publish_now``).
 the newest command (ZOH); at each control tick it waits up to ``realtime_command_wait_s`` of
 wall time for that tick's command, so a command made late by the host's load does not turn
 into a delay the controller was not designed for (:class:`quad_sim.lockstep.RealtimePacer`;
-sim time then lags the wall by the wait). If commands stop for more than
+the chunks after a wait catch up, so sim time keeps with the wall). If commands stop for more than
 ``COMMAND_TIMEOUT_PERIODS`` control periods of sim time (the LQR died or hangs), sim time
 holds (``failsafe`` event, state re-published) until a command arrives (``recovered``),
 instead of flying the last rotor speeds open loop. Until the first command arrives the

@@ -3,8 +3,10 @@
 ``python -m tests.bringup.realtime_hold [--burners N] [--seconds S]`` starts ``quad serve``
 (realtime, private domain) beside N busy-loop processes, sends the obstacle mission with
 ``quad send`` after 3 s, lets it fly S more seconds, stops, and reads the bag. Prints one JSON
-object: the largest tilt on the pad (before the plan starts) and over the run, and how many
-commands the sim's clock had passed when they were recorded (later than 20 ms; the latest).
+object: the largest tilt on the pad (before the plan starts) and over the run, how many
+commands the sim's clock had passed when they were recorded (later than 20 ms; the latest),
+and the pace: sim seconds per wall second of ``/clock`` as a listener here receives it
+(least squares over the run after the first command).
 
 Run it on two commits to compare the realtime pacing (``realtime_command_wait_s`` in
 ``config/sim.yaml``: 0 flies the newest command at once, the ZOH of before).
@@ -28,7 +30,41 @@ from typing import Any
 import numpy as np
 
 
-def _fly(bag: Path, burners: int, seconds: float) -> None:
+class _ClockListener:
+    """(wall, sim) of every /clock this process receives, on its own executor thread."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rosgraph_msgs.msg import Clock
+
+        self.samples: list[tuple[float, float]] = []
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("pace_listener", context=self.context)
+        self.node.create_subscription(Clock, "/clock", self._on_clock, 10)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _on_clock(self, msg: Any) -> None:
+        self.samples.append((time.monotonic(), msg.clock.sec + msg.clock.nanosec * 1e-9))
+
+    def pace(self) -> float:
+        data = np.array([s for s in self.samples if s[1] > 0.0])
+        return float(np.polyfit(data[:, 0], data[:, 1], 1)[0])
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def _fly(bag: Path, burners: int, seconds: float) -> float:
+    """Fly; the pace (sim s per wall s)."""
     from quad_bringup.domain import acquire_domain
 
     burn = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(burners)]
@@ -53,11 +89,16 @@ def _fly(bag: Path, burners: int, seconds: float) -> None:
             if "serving" in line:
                 break
         threading.Thread(target=serve.stdout.read, daemon=True).start()
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        listener = _ClockListener(lock.domain_id)
         time.sleep(3.0)
         subprocess.run(
             [*cli, "send", "name: obstacle"], check=True, env=env, capture_output=True, timeout=60
         )
         time.sleep(seconds)
+        pace = listener.pace()
+        listener.close()
+        return pace
     finally:
         serve.send_signal(signal.SIGINT)
         serve.wait(timeout=60)
@@ -114,8 +155,10 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
-        _fly(bag, args.burners, args.seconds)
-        print(json.dumps({"burners": args.burners, **_read(bag)}))
+        pace = _fly(bag, args.burners, args.seconds)
+        print(
+            json.dumps({"burners": args.burners, "sim_s_per_wall_s": round(pace, 4), **_read(bag)})
+        )
 
 
 if __name__ == "__main__":

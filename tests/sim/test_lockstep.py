@@ -239,7 +239,7 @@ def test_realtime_pacer_waits_at_a_tick_for_its_command_at_most_the_wait() -> No
     assert not pacer.may_enter(0.3, 0.2, 50.0) and pacer.waiting and pacer.waits == 1
     pacer.target_s(50.0, 0.3)
     assert not pacer.may_enter(0.3, 0.2, 50.05) and pacer.waits == 1  # the same wait
-    assert pacer.target_s(50.05, 0.3) == 0.3  # re-anchored while it waits
+    assert pacer.target_s(50.05, 0.3) == pytest.approx(0.35)  # the pace runs on: catch up
     assert pacer.may_enter(0.3, 0.3, 50.06) and not pacer.waiting  # came: go on
     assert not pacer.may_enter(0.4, 0.3, 60.0)
     assert pacer.may_enter(0.4, 0.3, 60.1) and pacer.gave_up == 1  # waited 0.1 s: fly the ZOH
