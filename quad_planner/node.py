@@ -735,7 +735,7 @@ class PlannerNode(GuardedNode):
             horizon_s=horizon_s,
         )
         # closed form first (quad_planner.stopping: the NLP of the mission's form failed
-        # 15 of 176 stops of a sweep, each after 3 x 300 iterations), the NLP second
+        # 9-15 of 176 stops of a sweep, each after 3 x 300 iterations), the NLP second
         result = self.planner.stop(stop, ref, takeover_s)
         if not result.ok:
             result = self.planner.plan(stop, state, takeover_s, self.backend, start_flat=ref)

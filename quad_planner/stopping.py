@@ -5,10 +5,13 @@ When no plan avoids a new obstacle, the planner stops the vehicle ahead of it
 length over the horizon to a terminal ball, from the reference's full flat state. For a
 short stop that form is nearly degenerate (the cheapest plan brakes at the limits to the near
 edge of the ball, a vehicle at rest has no speed gradient), and IPOPT failed it often.
-Measured (`quad bench`-style sweep over take-over times every 0.25 s of the paper missions'
-plans, the stop of :func:`quad_planner.replan.stopping_point`, Laguerre M = 12): 52 of 56
-stops on the obstacle mission and 85 of 96 on the well, median 150-190 iterations, each
-failure 3 x 300 iterations (1-3 s) before the hover fallback. One of them failed CI.
+Measured (``python -m tests.planner.stop_sweep --nlp``: the stop of
+:func:`quad_planner.replan.stopping_point` every 0.25 s along the paper missions' plans,
+Laguerre M = 12): the NLP passed 24/24, 56/56 and 87/96 (vertical, obstacle, well), median
+11, 192 and 152 iterations, 34-1035 ms; an earlier run, under other load (the fallbacks are
+bounded by wall time), 24/24, 52/56 and 85/96. Each failure costs 3 x 300 iterations (1-3 s)
+before the hover fallback, and one failed CI. This closed form passed all 176, 29-87 ms
+median (mostly the sampling and the dense check).
 
 A stop needs no optimum, only a smooth, checked, continuous one. The boundary conditions
 (position to jerk at the start, rest at ``T``: velocity, acceleration and jerk zero, yaw

@@ -58,7 +58,7 @@ def test_a_stop_from_anywhere_on_a_paper_plan_passes_the_dense_check(
 ) -> None:
     """The hold's stop (quad_planner.node) at every second of the plan: checked against the
     mission's obstacles and limits, continuous with the plan, at rest at its end. (The NLP
-    of the mission's form failed 15 of 176 such stops: ``python -m tests.planner.stop_sweep
+    of the mission's form failed 9-15 of 176 such stops: ``python -m tests.planner.stop_sweep
     --nlp``.)"""
     spec = _spec(mission, vehicle)
     first = planner.plan(spec, VehicleState.hover(), 0.0)
