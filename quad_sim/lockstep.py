@@ -60,6 +60,7 @@ from quad_sim.core import Simulation
 
 __all__ = [
     "COMMAND_TIMEOUT_PERIODS",
+    "COMMAND_TIMEOUT_PERIODS_WITH_WAIT",
     "PLAN_START_SLACK_TICKS",
     "STAMP_TOLERANCE_S",
     "Blocked",
@@ -84,6 +85,13 @@ PLAN_START_SLACK_TICKS: Final = 1.5
 #: Realtime: with no command newer than this many control periods of sim time (the LQR
 #: process died or hangs), sim time holds instead of flying the last command open loop.
 COMMAND_TIMEOUT_PERIODS: Final = 5
+#: The same when each tick first waits for its command (:class:`RealtimePacer`): lateness
+#: no longer needs the long allowance, and flying the last command open loop for five
+#: periods tumbled the vehicle after a SIGKILL of the LQR (roll 0.02 -> 1.33 rad in the
+#: 0.6 s before the hold, a loaded run of tests/bringup/test_supervision.py). Two periods
+#: are at most ~0.2 s of sim time open loop, and a slow controller must miss two ticks in a
+#: row by the whole wait before the sim holds.
+COMMAND_TIMEOUT_PERIODS_WITH_WAIT: Final = 2
 
 
 class Blocked(enum.Enum):
@@ -452,8 +460,8 @@ class CommandWatchdog:
     controller gets one, answers, and the flight goes on from the same state.
     """
 
-    def __init__(self, control_period_s: float) -> None:
-        self.timeout_s = COMMAND_TIMEOUT_PERIODS * control_period_s + STAMP_TOLERANCE_S
+    def __init__(self, control_period_s: float, periods: int = COMMAND_TIMEOUT_PERIODS) -> None:
+        self.timeout_s = periods * control_period_s + STAMP_TOLERANCE_S
         self.holding = False
 
     def check(self, time_s: float, latest_command_stamp_s: float) -> HoldChange | None:

@@ -25,11 +25,12 @@ last one (on the tick grid; see ``_publish_now``).
 the newest command (ZOH); at each control tick it waits up to ``realtime_command_wait_s`` of
 wall time for that tick's command, so a command made late by the host's load does not turn
 into a delay the controller was not designed for (:class:`quad_sim.lockstep.RealtimePacer`;
-the chunks after a wait catch up, so sim time keeps with the wall). If commands stop for more than
-``COMMAND_TIMEOUT_PERIODS`` control periods of sim time (the LQR died or hangs), sim time
-holds (``failsafe`` event, state re-published) until a command arrives (``recovered``),
-instead of flying the last rotor speeds open loop. Until the first command arrives the
-vehicle waits on the pad at t = 0 (state and ``/clock`` re-published every
+the chunks after a wait catch up, so sim time keeps with the wall). If commands stop for
+more than ``COMMAND_TIMEOUT_PERIODS_WITH_WAIT`` control periods of sim time
+(``COMMAND_TIMEOUT_PERIODS`` without the wait; the LQR died or hangs), sim time holds
+(``failsafe`` event, state re-published) until a command arrives (``recovered``), instead
+of flying the last rotor speeds open loop. Until the first command arrives the vehicle
+waits on the pad at t = 0 (state and ``/clock`` re-published every
 ``paused_republish_period_s``), so the LQR's first command, which it sends on the first
 state, starts the clock; flying open loop while the controller starts would tumble it.
 
@@ -71,6 +72,8 @@ from quad_sim.collision import CollisionEvent
 from quad_sim.config import SimConfig, config_from_mapping, load_sim_config
 from quad_sim.core import Simulation
 from quad_sim.lockstep import (
+    COMMAND_TIMEOUT_PERIODS,
+    COMMAND_TIMEOUT_PERIODS_WITH_WAIT,
     STAMP_TOLERANCE_S,
     Blocked,
     CommandUse,
@@ -125,7 +128,13 @@ class SimNode(GuardedNode):
             source=SOURCE,
         )
         self.waits = WaitLog(self.cfg.wait_log_period_s)
-        self.watchdog = CommandWatchdog(period)  # realtime: sim time held without commands
+        # realtime: sim time held without commands (sooner when each tick waits for its own)
+        self.watchdog = CommandWatchdog(
+            period,
+            COMMAND_TIMEOUT_PERIODS_WITH_WAIT
+            if self.cfg.realtime_command_wait_s > 0.0
+            else COMMAND_TIMEOUT_PERIODS,
+        )
         self.published_collisions = 0
 
         qos = convert.TOPIC_QOS

@@ -16,6 +16,7 @@ from quad_msgs_py.vehicle import VehicleParams
 from quad_sim.core import SimConfig, Simulation, hover_command
 from quad_sim.lockstep import (
     COMMAND_TIMEOUT_PERIODS,
+    COMMAND_TIMEOUT_PERIODS_WITH_WAIT,
     PLAN_START_SLACK_TICKS,
     Blocked,
     CommandUse,
@@ -221,6 +222,13 @@ def test_command_watchdog_holds_after_five_periods_and_resumes() -> None:
     assert dog.check(3.0, 2.9) is HoldChange.RESUMED and HoldChange.RESUMED.value == "recovered"
     assert not dog.holding and dog.check(3.1, 2.9) is None
     assert dog.timeout_s == pytest.approx(COMMAND_TIMEOUT_PERIODS * 0.1, abs=2e-6)
+
+
+def test_command_watchdog_with_the_tick_wait_holds_after_two_periods() -> None:
+    dog = CommandWatchdog(0.1, COMMAND_TIMEOUT_PERIODS_WITH_WAIT)
+    assert COMMAND_TIMEOUT_PERIODS_WITH_WAIT == 2
+    assert dog.check(1.2, 1.0) is None  # two periods: not yet
+    assert dog.check(1.2 + 2e-6, 1.0) is HoldChange.HOLDING
 
 
 def test_realtime_pacer_paces_at_the_rate_factor_and_reanchors_without_catching_up() -> None:
