@@ -30,6 +30,7 @@ from quad_msgs_py import convert, topics
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_sim.core import Simulation, hover_command, load_sim_config
+from quad_sim.lockstep import COMMAND_TIMEOUT_PERIODS_WITH_WAIT
 from quad_sim.node import SimNode
 
 pytestmark = pytest.mark.ros
@@ -253,9 +254,10 @@ def test_wind_follows_the_mission_in_realtime(graph: Any) -> None:
     assert driver.winds[-1][1] == pytest.approx(0.01, abs=0.05)
     assert abs(driver.states[-1].pos_w_m[2]) < 0.02  # carried by the vertical gusts only
     # Climbing on commands, then silence (the controller died): the sim does not fly the
-    # last command open loop, it holds sim time 5 control periods on, and says so.
+    # last command open loop, it holds sim time 2 control periods on (each tick first waits
+    # for its command: COMMAND_TIMEOUT_PERIODS_WITH_WAIT), and says so.
     # (This in-process "controller" answers the latest clock it has seen; on a loaded machine
-    # it can lag the sim by more than the 0.5 s timeout and the sim holds mid-climb, as it
+    # it can lag the sim by more than the 0.2 s timeout and the sim holds mid-climb, as it
     # must. So the hold is judged against the last command the sim reports it had, not
     # against what this loop believes it sent.)
     assert spin_until(ex, commanding(3.0, hover * 1.02), timeout_s=5.0)
@@ -277,7 +279,8 @@ def test_wind_follows_the_mission_in_realtime(graph: Any) -> None:
     assert had <= last + 1e-9
     held = driver.latest_clock()
     assert held == pytest.approx(failsafe.stamp_s)
-    assert had + 0.5 <= held <= had + 0.5 + 0.1 + 1e-6  # 5 control periods on, one tick slack
+    timeout_s = COMMAND_TIMEOUT_PERIODS_WITH_WAIT * 0.1
+    assert had + timeout_s <= held <= had + timeout_s + 0.1 + 1e-6  # one tick slack
     spin_for(ex, 0.5)
     assert driver.latest_clock() == held  # held, the state re-published meanwhile
     # A command again (a restarted controller answering the held state): flying on.
