@@ -37,6 +37,7 @@ time; the takeover is fixed in sim time (request stamp + ``replan_lead_s``).
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -46,6 +47,7 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.duration import Duration
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -84,6 +86,7 @@ from quad_planner.replan import (
     first_violation,
     handover_start,
     hover_reference,
+    next_periodic_s,
     remaining_mission,
     replan_verdict,
     stopping_point,
@@ -109,6 +112,15 @@ STATE_QOS = QoSProfile(
 #: a replan must be published this long before its takeover [s] (half a control period: the
 #: LQR must have it before it commands the takeover tick)
 LATE_MARGIN_S = 0.05
+#: after the plan's end, the next arrival check is this long after the state judged [s]: a
+#: control period of the 10 Hz grid (the sim pauses at the first tick at or after it; the
+#: states between are judged as they come, without a check each)
+ARRIVAL_STEP_S = 0.1
+#: a state this close before an announced check is at it [s] (the sim's gate counts a tick
+#: this close as at it too: quad_sim.lockstep.DUE_TOLERANCE_S)
+CHECK_SLACK_S = 1e-6
+#: how long publishing a plan waits for its readers' acknowledgements at most [s]
+PLAN_ACK_WAIT_S = 0.5
 #: how long stopping waits for a plan under way [s] (the orchestrator sends SIGTERM after 5 s)
 WORKER_JOIN_S = 3.0
 NODE_DEFAULTS: dict[str, Any] = {
@@ -129,6 +141,9 @@ NODE_DEFAULTS: dict[str, Any] = {
     "replan_max_correction_m": 0.15,
     "replan_max_correction_mps": 0.0,
     "replan_velocity_filter_s": 0.5,
+    # false (lockstep): solves bounded by iterations alone, every fallback run, so that a
+    # replan does not depend on the host's load (PlannerConfig.without_time_limits)
+    "time_limits": True,
     # a mission (YAML) to plan once at start-up from hover at the origin, result discarded:
     # the NLP structure of its shape is built (seconds of CasADi) while the rest of the graph
     # starts, instead of after the real request ("" = none; quad run passes its mission)
@@ -167,7 +182,10 @@ class PlannerNode(GuardedNode):
         self.prepare_mission = str(params["prepare_mission"])
         self.vehicle = load_vehicle(params["vehicle_file"] or None)
         self.catalog = load_catalog()
-        self.planner = Planner(self.vehicle, load_planner_config(params["planner_config"] or None))
+        planner_config = load_planner_config(params["planner_config"] or None)
+        if not bool(params["time_limits"]):
+            planner_config = planner_config.without_time_limits()
+        self.planner = Planner(self.vehicle, planner_config)
         self.replan = ReplanConfig(
             enabled=bool(params["replan"]),
             period_s=float(params["replan_period_s"]),
@@ -192,6 +210,11 @@ class PlannerNode(GuardedNode):
 
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
+        # status events go out one at a time (the executor's and the worker's), so that the
+        # schedule each carries (next_check_s) reaches the sim in the order it was decided
+        self._status_lock = threading.Lock()
+        self._announced_s: float | None = None  # the schedule last published
+        self._passed_due_s: float | None = None  # an announced replan that did not come due
         self._queued: _Job | None = None
         self._state: VehicleState | None = None
         self._stream = StateStream()
@@ -251,10 +274,13 @@ class PlannerNode(GuardedNode):
     def _status(self, event: str, mission: str, reason: Any = None, **metrics: Any) -> None:
         if self._stop:
             return
-        with self._lock:
-            stamp = self._state.stamp_s if self._state is not None else 0.0
-        status = StatusEvent(event, mission, stamp, "planner", reason, metrics)
-        self.publish_status(status)
+        with self._status_lock:
+            with self._lock:
+                stamp = self._state.stamp_s if self._state is not None else 0.0
+                metrics = {**metrics, "next_check_s": self._schedule_s()}
+                self._announced_s = metrics["next_check_s"]
+            status = StatusEvent(event, mission, stamp, "planner", reason, metrics)
+            self.publish_status(status)
         text = f"{event} {mission}: {reason or ''}".strip()
         # rclpy forbids one call site logging at two severities: one call per severity
         if event in ("rejected", "failed"):
@@ -376,6 +402,15 @@ class PlannerNode(GuardedNode):
             not_reached_after_s=self.not_reached_after_s,
         )
         if arrival is None:
+            with self._lock:
+                announced = self._announced_s
+            if (
+                announced is not None
+                and state.stamp_s >= announced - CHECK_SLACK_S
+                and state.stamp_s >= traj.end_stamp_s - CHECK_SLACK_S
+            ):
+                # judged at the announced check, not arrived yet: the sim may go on a tick
+                self._status("info", spec.name, f"not arrived yet at t={state.stamp_s:.3f} s")
             return
         self._outcome_sent = True
         if arrival.outcome is Outcome.REACHED:
@@ -397,6 +432,29 @@ class PlannerNode(GuardedNode):
             )
 
     # --- replanning -------------------------------------------------------------------------
+    def _schedule_s(self) -> float | None:
+        """The sim time this node decides at next (under ``_lock``): what its status events
+        announce as ``next_check_s``, for the sim's lockstep pause there (None: nothing).
+
+        That is the next periodic replan, else the arrival check: the first state at the
+        plan's end, then each tick after it until ``reached`` or ``failed``. Across processes
+        the sim ran 60 ticks past the end of the well before the lagging node judged a
+        state there, and the paper profile (no horizontal position feedback) drifted into
+        the shaft wall meanwhile (4 of 10 seeds): the run's end, and so its terminal error,
+        followed the node's lag."""
+        if self._active is None or self._outcome_sent:
+            return None
+        plan = self._active[1]
+        due = next_periodic_s(
+            self.replan, self._last_request_s, plan.start_stamp_s + plan.horizon_s
+        )
+        if due is not None and due != self._passed_due_s:
+            return due
+        end_s = self._active[2].end_stamp_s
+        newest = -math.inf if self._state is None else self._state.stamp_s
+        # a state at the end judged and not arrived: the next tick's state is the next check
+        return end_s if newest < end_s - CHECK_SLACK_S else newest + ARRIVAL_STEP_S
+
     def _check_triggers(self, state: VehicleState, spec: MissionSpec, plan: FlatPlan) -> None:
         if state.stamp_s < plan.start_stamp_s:
             return  # one replan at a time: the last one has not taken over yet
@@ -404,12 +462,23 @@ class PlannerNode(GuardedNode):
             deviation = self._tracker.update(state, plan)
             idle = not self._busy and self._queued is None
             last = self._last_request_s  # a request's stamp, or a first plan's start
+            announced = self._announced_s
         if not idle:
-            return
+            return  # a re-sent state asks again once the worker is free
         end_s = plan.start_stamp_s + plan.horizon_s
         trigger = due_trigger(self.replan, state.stamp_s, last, end_s, deviation.distance_m)
         if trigger is not None:
             self._request_replan(trigger, state, spec, plan)
+        elif (
+            announced is not None
+            and state.stamp_s >= announced - CHECK_SLACK_S
+            and announced < end_s - CHECK_SLACK_S  # not the arrival check (_on_state's)
+        ):
+            # the announced replan did not come due after all (next_periodic_s and
+            # due_trigger agree, so this is a safety net): the sim waits there for our word
+            with self._lock:
+                self._passed_due_s = announced
+            self._status("info", spec.name, f"no replan due at t={state.stamp_s:.3f} s after all")
 
     def _request_replan(
         self,
@@ -552,7 +621,7 @@ class PlannerNode(GuardedNode):
             # triggers wait for an idle worker) and a lockstep run depended on wall time
             # (the paper well, seed 0: into the shaft wall instead of 0.128 m)
             self._prepare_popup(spec, result)
-        self.traj_pub.publish(convert.trajectory_to_msg(traj))
+        self._publish_trajectory(traj)
         self.path_pub.publish(self._path(traj))
         self.marker_pub.publish(self._markers(spec))
         with self._lock:
@@ -569,6 +638,15 @@ class PlannerNode(GuardedNode):
             from_reference=from_reference,
             **replan_metrics,
         )
+
+    def _publish_trajectory(self, traj: ReferenceTrajectory) -> None:
+        """Publish a plan as its CDR bytes (quad_msgs_py.wire: 1-2 ms where filling the
+        rclpy message took 0.2-0.5 s), then wait until every reader has it (at most
+        ``PLAN_ACK_WAIT_S``), so that the ``planned`` event that follows does not overtake
+        it: a large plan goes out in fragments, and a reader that acts on ``planned`` found
+        no plan yet (tests/planner/test_node.py). In the worker thread: no callback waits."""
+        self.traj_pub.publish(convert.trajectory_to_cdr(traj))
+        self.traj_pub.wait_for_all_acked(Duration(seconds=PLAN_ACK_WAIT_S))
 
     def _prepare_popup(self, spec: MissionSpec, result: PlanResult) -> None:
         """Build the NLP structure of this mission with one sphere more, so that a pop-up
@@ -681,7 +759,7 @@ class PlannerNode(GuardedNode):
             return
         traj = result.trajectory
         assert traj is not None and result.plan is not None
-        self.traj_pub.publish(convert.trajectory_to_msg(traj))
+        self._publish_trajectory(traj)
         self.path_pub.publish(self._path(traj))
         self.marker_pub.publish(self._markers(job.spec))
         with self._lock:
@@ -758,7 +836,7 @@ class PlannerNode(GuardedNode):
                 f"no stopping plan ({result.reason}): hovering at the measured position "
                 f"{np.round(state.pos_w_m, 3).tolist()} from t={start:.3f} s"
             )
-        self.traj_pub.publish(convert.trajectory_to_msg(traj))
+        self._publish_trajectory(traj)
         self.path_pub.publish(self._path(traj))
         return described
 
