@@ -75,11 +75,16 @@ from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode, message_class, qos_policies
 
 __all__ = [
+    "ROUND_S",
     "RecorderNode",
     "default_bag_dir",
     "main",
     "offered_qos_from_profile",
 ]
+
+#: shortest wall time between two executor rounds [s] (quad_msgs_py.node.run_node): a
+#: lockstep tick is 8 messages on 4 topics, each of which woke a round of its own
+ROUND_S = 0.005
 
 
 def default_bag_dir() -> Path:
@@ -442,7 +447,10 @@ def main(args: list[str] | None = None) -> int:
     def note_reason(node: RecorderNode, reason: str) -> None:
         node.stop_reason = reason  # which signal stopped the recording, in its summary
 
-    return run_node(RecorderNode, name="quad_recorder", args=args, on_stop=note_reason)
+    # paced rounds (run_node): each one takes the backlog of every topic (_take_backlog)
+    return run_node(
+        RecorderNode, name="quad_recorder", args=args, on_stop=note_reason, round_s=ROUND_S
+    )
 
 
 if __name__ == "__main__":

@@ -8,14 +8,18 @@ was published with what the recorder wrote.
 
 from __future__ import annotations
 
+import math
 import threading
+import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import rclpy
 from nav_msgs.msg import Odometry
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
@@ -25,14 +29,17 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_msgs_py import convert, topics
 from quad_msgs_py.admit import admit_trajectory_bytes
+from quad_msgs_py.cdr import odometry_stamp_position
 from quad_msgs_py.shell import GuardedNode, message_class
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 
 __all__ = [
+    "ROUND_S",
     "WITNESS_DEPTH",
     "Expectation",
     "MonitorNode",
     "MonitorSession",
+    "decode_trajectories",
     "deep",
 ]
 
@@ -69,7 +76,10 @@ class MonitorNode(GuardedNode):
         super().__init__("quad_orchestrator", source="quad_orchestrator", **kwargs)
         self._lock = threading.Lock()
         self.events: list[StatusEvent] = []
-        self.trajectories: list[ReferenceTrajectory] = []
+        # serialised as they came: decoded at the snapshot, after the flight (decoding the
+        # well's 2501-point plan took 0.2-0.3 CPU-s while the LQR built the same plan, the
+        # flight waiting for it, and the witness took no status meanwhile)
+        self._trajectory_data: list[bytes] = []
         self.state_stamps_s: list[float] = []
         self.state_pos_w_m: list[np.ndarray] = []
         self.counts: Counter[str] = Counter()
@@ -79,8 +89,11 @@ class MonitorNode(GuardedNode):
         # Drained (quad_msgs_py.shell): the streams' backlogs are taken in one callback, not
         # one wait-set round each; a witness on rounds lagged a lockstep flight by 8-20 s of
         # sim time and then needed up to 4 s to catch up with the ending event
+        # One raw subscription counts the states and keeps their track (stamp, position read
+        # from the bytes, quad_msgs_py.cdr): a second, decoded subscription to the same topic
+        # doubled the witness' deliveries per state and decoded the attitude for nothing
         self.create_subscription(
-            Odometry, topics.STATE, self._on_state, deep(topics.STATE), drain=True
+            Odometry, topics.STATE, self._on_state, deep(topics.STATE), raw=True, drain=True
         )
         self.create_subscription(
             MultiDOFJointTrajectory,
@@ -90,8 +103,8 @@ class MonitorNode(GuardedNode):
             raw=True,
         )
         for name, type_name in topics.TOPIC_TYPES.items():
-            if name in topics.REQUEST_TOPICS:
-                continue  # the planner must be its only subscriber
+            if name in topics.REQUEST_TOPICS or name == topics.STATE:
+                continue  # requests: the planner must be its only subscriber; state: above
             self.create_subscription(
                 message_class(type_name),
                 name,
@@ -118,17 +131,45 @@ class MonitorNode(GuardedNode):
         with self._lock:
             self.events.append(event)
 
-    def _on_state(self, msg: Odometry) -> None:
-        state = convert.state_from_msg(msg)
+    def _on_state(self, data: bytes) -> None:
+        track = odometry_stamp_position(data)
         with self._lock:
-            self.state_stamps_s.append(state.stamp_s)
-            self.state_pos_w_m.append(state.pos_w_m)
+            self.counts[topics.STATE] += 1
+            if track is None:
+                return  # counted: the recorder writes it too
+            stamp_ns, x, y, z = track
+            sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+            # as quad_msgs_py.decode.time_from_msg computes it, to the bit
+            self.state_stamps_s.append(float(sec) + float(nanosec) * 1e-9)
+            self.state_pos_w_m.append(np.array([x, y, z]))
 
     def _on_trajectory(self, data: bytes) -> None:
         admit_trajectory_bytes(len(data))  # a 150,000-point message would block for seconds
-        traj = convert.trajectory_from_msg(deserialize_message(data, MultiDOFJointTrajectory))
         with self._lock:
-            self.trajectories.append(traj)
+            self._trajectory_data.append(bytes(data))
+
+    def take_backlogs(self) -> int:
+        """Every message queued on any subscription of the witness, each through its guarded
+        callback; how many. After each executor round: one round then takes a whole lockstep
+        burst (states, /clock, wind, command) instead of one wait-set round per topic, each
+        rebuilding the wait set of every subscription and its event handlers (measured: the
+        witness' rounds cost it more CPU than its callbacks)."""
+        taken = 0
+        for sub in list(self.subscriptions):
+            while True:
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                except InvalidHandle:
+                    break  # being destroyed
+                except Exception as exc:  # undecodable: reported, the rest waits
+                    self.guard.handle(sub.topic_name, exc)
+                    break
+                if got is None:
+                    break
+                sub.callback(got[0])  # a drained one also takes the rest of its queue
+                taken += 1
+        return taken
 
     # --- queries -----------------------------------------------------------------------
     def missing(self, node_names: list[str], expectations: list[Expectation]) -> list[str]:
@@ -171,15 +212,38 @@ class MonitorNode(GuardedNode):
 
     def snapshot(
         self,
-    ) -> tuple[list[StatusEvent], list[ReferenceTrajectory], np.ndarray, np.ndarray]:
+    ) -> tuple[list[StatusEvent], list[bytes], np.ndarray, np.ndarray]:
+        """Status events, the trajectories as they came (:func:`decode_trajectories`), the
+        state stamps and positions."""
         with self._lock:
             stamps = np.array(self.state_stamps_s, dtype=float)
             pos = np.array(self.state_pos_w_m, dtype=float).reshape(-1, 3)
-            return list(self.events), list(self.trajectories), stamps, pos
+            return list(self.events), list(self._trajectory_data), stamps, pos
 
     def latest_sim_time_s(self) -> float:
         with self._lock:
             return self.state_stamps_s[-1] if self.state_stamps_s else 0.0
+
+
+def decode_trajectories(
+    data: list[bytes], log: Callable[..., None] = print
+) -> list[ReferenceTrajectory]:
+    """The serialised trajectories a witness kept, decoded; one that does not convert is
+    left out and logged (the witness had admitted it by its size only)."""
+    out = []
+    for item in data:
+        try:
+            msg = deserialize_message(item, MultiDOFJointTrajectory)
+            out.append(convert.trajectory_from_msg(msg))
+        except Exception as exc:  # a malformed plan: the witness keeps the rest
+            log(f"[quad] {topics.TRAJECTORY}: a plan not decoded: {exc}")
+    return out
+
+
+#: Shortest wall time between two rounds of the witness [s]: a lockstep tick is a burst of
+#: 8 messages on 4 topics, and each round costs a wait set over every subscription; the
+#: run-ending event waits at most this long more.
+ROUND_S = 0.005
 
 
 class MonitorSession:
@@ -200,9 +264,17 @@ class MonitorSession:
         # same topic, saw it), so the run timed out
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
+        self._last_round_s = -math.inf
 
     def spin_once(self, timeout_s: float) -> None:
+        """One executor round (waits at most ``timeout_s``), then every backlog; at most one
+        round per ``ROUND_S``: a burst that is still arriving is taken whole by the next."""
+        wait_s = self._last_round_s + ROUND_S - time.monotonic()
+        if wait_s > 0.0:
+            time.sleep(min(wait_s, timeout_s))
+        self._last_round_s = time.monotonic()
         self._executor.spin_once(timeout_sec=timeout_s)
+        self.node.take_backlogs()
 
     def close(self) -> None:
         self._executor.shutdown()

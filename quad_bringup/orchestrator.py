@@ -556,44 +556,47 @@ class _Run:
         self.stop.restore()
 
     def _analyse(self) -> None:
-        """Flight metrics from the witness, then from the bag; the message counts."""
+        """Flight metrics from the bag, else from the witness; the message counts."""
         self.clock.mark("analysis")
         result, spec = self.result, self.spec
         if spec is not None:
-            from quad_sim.config import load_sim_config
-
-            events, trajs, stamps, pos = self.snapshot
-            rim = load_sim_config().shaft_top_tolerance_m
+            events, trajectory_data, stamps, pos = self.snapshot
             # the flight ends at the event that ended the run; the sim keeps stepping while
             # the children stop, and those states are recorded but are not part of the flight
             keep = stamps <= result.end_stamp_s
-            fm = flight_metrics(
-                spec,
-                trajs,
-                stamps[keep],
-                pos[keep],
-                self.vehicle.collision_radius_m,
-                shaft_top_tolerance_m=rim,
-            )
             planned = [e for e in events if e.event == "planned"]
             result.metrics = {
-                "terminal_error_m": fm.terminal_error_m,
-                "max_tracking_error_m": fm.max_tracking_error_m,
-                "rms_tracking_error_m": fm.rms_tracking_error_m,
-                "min_clearance_m": fm.min_clearance_m,
                 "plan_time_s": planned[0].metrics.get("solve_time_s") if planned else None,
                 "plan_iterations": planned[0].metrics.get("iterations") if planned else None,
                 "plan_cost_mps": planned[0].metrics.get("cost") if planned else None,
-                "sim_time_s": fm.sim_time_s,
                 "tolerance_m": spec.tolerance_m,
             }
             if math.isfinite(result.end_stamp_s):
                 result.metrics["sim_s_after_end"] = self.last_sim_s - result.end_stamp_s
                 result.metrics["sim_s_at_end_seen"] = self.sim_s_at_end_seen
-            flown = pos[keep]
-            result.metrics["terminal_pos_w_m"] = flown[-1].tolist() if len(flown) else None
-            if self.bag_dir is not None:
-                _metrics_from_bag(result, self.bag_dir)
+            # The bag's complete record first; the witness' live view (its plans decoded only
+            # now: 0.2-0.3 s for the well's) when there is no readable bag
+            if self.bag_dir is None or not _metrics_from_bag(result, self.bag_dir):
+                from quad_bringup.monitor_node import decode_trajectories
+                from quad_sim.config import load_sim_config
+
+                fm = flight_metrics(
+                    spec,
+                    decode_trajectories(trajectory_data, self.log),
+                    stamps[keep],
+                    pos[keep],
+                    self.vehicle.collision_radius_m,
+                    shaft_top_tolerance_m=load_sim_config().shaft_top_tolerance_m,
+                )
+                flown = pos[keep]
+                result.metrics.update(
+                    terminal_error_m=fm.terminal_error_m,
+                    max_tracking_error_m=fm.max_tracking_error_m,
+                    rms_tracking_error_m=fm.rms_tracking_error_m,
+                    min_clearance_m=fm.min_clearance_m,
+                    sim_time_s=fm.sim_time_s,
+                    terminal_pos_w_m=flown[-1].tolist() if len(flown) else None,
+                )
             _judge(result, spec, self.opts)
         result.message_counts = _compare_counts(self.counts, self.bag_dir)
         result.metrics["run_dir"] = str(self.run_dir)
@@ -714,8 +717,9 @@ def _judge(result: RunResult, spec: Any, opts: RunOptions) -> None:
         ).text()
 
 
-def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
-    """Prefer the bag's complete record to the monitor's live view for the flight numbers.
+def _metrics_from_bag(result: RunResult, bag_dir: Path) -> bool:
+    """Prefer the bag's complete record to the monitor's live view for the flight numbers;
+    False (and ``metrics_source`` says why) when the bag cannot be read.
 
     The monitor saw the run live and may have fallen behind; the recorder has every message
     (sequence numbers checked), and ``quad report`` computes from the same bag, so the run
@@ -727,7 +731,7 @@ def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
         _, _, m = analyse(bag_dir)
     except QuadError as exc:
         result.metrics["metrics_source"] = f"monitor (bag unreadable: {exc})"
-        return
+        return False
     result.metrics.update(
         terminal_error_m=m.terminal_error_m,
         max_tracking_error_m=m.max_tracking_error_m,
@@ -737,6 +741,7 @@ def _metrics_from_bag(result: RunResult, bag_dir: Path) -> None:
         terminal_pos_w_m=m.terminal_pos_w_m,
         metrics_source="bag",
     )
+    return True
 
 
 def _unmatched_by_recorder(monitor: MonitorNode, bag_dir: Path) -> dict[str, tuple[int, int]]:

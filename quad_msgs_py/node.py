@@ -19,6 +19,7 @@
 from __future__ import annotations
 
 import inspect
+import math
 import os
 import sys
 import time
@@ -59,6 +60,9 @@ FLUSH_TIMEOUT_S = 1.0
 
 #: ``QUAD_EXECUTOR=single`` puts every node on rclpy's SingleThreadedExecutor (the fallback)
 EXECUTOR_ENV = "QUAD_EXECUTOR"
+#: ``QUAD_PROFILE_DIR=DIR``: each node process runs under cProfile and writes ``DIR/NAME.prof``
+#: (``python -m pstats``) at its stop; how the nodes' per-message costs were found
+PROFILE_ENV = "QUAD_PROFILE_DIR"
 
 
 def _takes_message_info(callback: Callable[..., object]) -> bool:
@@ -112,8 +116,16 @@ def run_node(
     args: list[str] | None = None,
     make_executor: Callable[[], Executor] | None = None,
     on_stop: Callable[[N, str], None] | None = None,
+    round_s: float = 0.0,
 ) -> int:
-    """Build, spin and tear down one node; the process exit code (0 on SIGINT/SIGTERM)."""
+    """Build, spin and tear down one node; the process exit code (0 on SIGINT/SIGTERM).
+
+    ``round_s`` > 0: executor rounds at least that far apart (wall time). For a node on the
+    wait-set executor that only follows a lockstep stream (the planner, the recorder): each
+    round rebuilds the wait set of every entity, and unpaced the node paid one per message;
+    paced, its drained subscriptions take a whole burst per round, for at most ``round_s``
+    more latency.
+    """
     entered_s = time.time()
     stop = StopSignals().install()
     if stop.requested:  # a signal was pending since the spawn
@@ -123,6 +135,13 @@ def run_node(
     while gate and not stop.requested and not os.path.exists(gate):
         stop.wait(GATE_POLL_S)  # imports done; the node is built once the gate opens
     gate_s = time.time()
+    profile_dir = os.environ.get(PROFILE_ENV)
+    profiler = None
+    if profile_dir:
+        import cProfile
+
+        profiler = cProfile.Profile()
+        profiler.enable()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: N | None = None
     executor: Executor | None = None
@@ -139,7 +158,13 @@ def run_node(
             print(node_timing_line(entered_s, time.time(), gate_s), file=sys.stderr, flush=True)
             executor = make_executor() if make_executor is not None else default_executor(node)
             executor.add_node(node)
+            last_round_s = -math.inf
             while not stop.requested:
+                if round_s > 0.0:
+                    wait_s = last_round_s + round_s - time.monotonic()
+                    if wait_s > 0.0 and stop.wait(wait_s):
+                        break
+                    last_round_s = time.monotonic()
                 executor.spin_once(timeout_sec=SPIN_STEP_S)
                 if not rclpy.ok():  # someone shut the context down on purpose
                     stop.request("shutdown")
@@ -158,6 +183,10 @@ def run_node(
         rclpy.try_shutdown()
         # from here the process only exits: a late signal must not turn that into -SIGTERM
         ignore_stop_signals()
+        if profiler is not None and profile_dir:
+            profiler.disable()
+            os.makedirs(profile_dir, exist_ok=True)
+            profiler.dump_stats(os.path.join(profile_dir, f"{name}.prof"))
     # Everything is torn down and flushed: leave without finalising the interpreter. What it
     # would do is free memory, and that took 0.5-0.8 s per node on a loaded machine (measured
     # from the end of this function to the exit the orchestrator sees: LQR 0.47, sim 0.57,

@@ -91,6 +91,7 @@ from quad_planner.replan import (
 
 __all__ = [
     "NODE_DEFAULTS",
+    "ROUND_S",
     "STATE_WAIT_S",
     "WORKER_JOIN_S",
     "PlannerNode",
@@ -99,6 +100,9 @@ __all__ = [
 
 
 STATE_WAIT_S = 10.0
+#: shortest wall time between two executor rounds [s] (quad_msgs_py.node.run_node): the
+#: drained state subscription then takes a lockstep burst per round, not one state
+ROUND_S = 0.005
 #: the contract's state QoS with room for a whole flight's states (50 Hz x 200 s)
 STATE_QOS = QoSProfile(
     history=convert.QOS_STREAM.history,
@@ -829,7 +833,7 @@ def main(args: list[str] | None = None) -> int:
     # serve, for the 50 Hz state stream alone.
     # scipy (0.4 CPU-s) imports while the node waits for the recorder (quad_planner.nlp)
     threading.Thread(target=import_scipy, name="import-scipy", daemon=True).start()
-    return run_node(PlannerNode, name="quad_planner", args=args)
+    return run_node(PlannerNode, name="quad_planner", args=args, round_s=ROUND_S)
 
 
 if __name__ == "__main__":
