@@ -69,7 +69,7 @@ from quad_lqr.ticks import (
 )
 from quad_msgs_py import convert, topics
 from quad_msgs_py.admit import admit_trajectory_bytes, admitted_trajectory
-from quad_msgs_py.cdr import leading_stamp_ns
+from quad_msgs_py.cdr import leading_stamp_ns, odometry_view
 from quad_msgs_py.errors import QuadError
 from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode
@@ -141,7 +141,11 @@ class LqrNode(GuardedNode):
             qos[topics.TRAJECTORY],
             raw=True,
         )
-        self.create_subscription(Odometry, topics.STATE, self._on_state, qos[topics.STATE])
+        # Raw: unpacked in place (quad_msgs_py.cdr.odometry_view), not deserialised into a
+        # message object first: five states per tick on the sim <-> LQR critical path
+        self.create_subscription(
+            Odometry, topics.STATE, self._on_state, qos[topics.STATE], raw=True
+        )
         self.create_subscription(String, topics.STATUS, self._on_status, qos[topics.STATUS])
         self.watch_single_publisher([topics.STATE])
         self.timer: Any = None
@@ -196,7 +200,8 @@ class LqrNode(GuardedNode):
     def mission_name(self) -> str:
         return self.mission
 
-    def _on_state(self, msg: Odometry) -> None:
+    def _on_state(self, data: bytes) -> None:
+        msg = odometry_view(data)  # not an Odometry's bytes: ValueError, reported by the guard
         try:
             state = convert.state_from_msg(msg)
         except ValueError:

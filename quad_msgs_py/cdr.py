@@ -9,8 +9,12 @@ that need the whole message refuse oversized ones by their byte count first.
 from __future__ import annotations
 
 import struct
+from types import SimpleNamespace as _Fields
 
-__all__ = ["leading_stamp_ns", "odometry_stamp_position"]
+from quad_msgs_py import encode, topics
+from quad_msgs_py.types import VehicleState
+
+__all__ = ["leading_stamp_ns", "odometry_stamp_position", "odometry_view", "state_cdr"]
 
 
 def leading_stamp_ns(data: bytes) -> int | None:
@@ -58,3 +62,78 @@ def odometry_stamp_position(data: bytes) -> tuple[int, float, float, float] | No
     except struct.error:
         return None
     return stamp_ns, x, y, z
+
+
+def _cdr_string(text: str, pos: int) -> tuple[bytes, int]:
+    """A CDR string at body offset ``pos``: padding to 4, uint32 length with the NUL, the
+    characters and the NUL; and the body offset after it."""
+    raw = text.encode("utf-8") + b"\x00"
+    pad = -pos % 4
+    return b"\x00" * pad + struct.pack("<I", len(raw)) + raw, pos + pad + 4 + len(raw)
+
+
+def _odometry_prefix() -> tuple[bytes, int]:
+    """The part of every state's CDR after the stamp: the frames and the padding to the
+    8-aligned pose, and the body offset where the pose starts."""
+    frame, pos = _cdr_string(topics.WORLD_FRAME, 8)
+    child, pos = _cdr_string(topics.BODY_FRAME, pos)
+    pad = -pos % 8
+    return frame + child + b"\x00" * pad, pos + pad
+
+
+_ODOM_FRAMES, _ = _odometry_prefix()
+_POSE = struct.Struct("<7d")
+_TWIST = struct.Struct("<6d")
+_COVARIANCE = b"\x00" * (36 * 8)
+
+
+def state_cdr(state: VehicleState) -> bytes:
+    """The CDR (little endian) of ``convert.state_to_msg(state)``, byte for byte, built
+    without the message object: the sim publishes 50 of these per simulated second, and
+    building the ``Odometry`` and serialising it cost it about twice its integration step.
+    Same numbers (:func:`quad_msgs_py.encode.state_fields`), zero covariances."""
+    f = encode.state_fields(state)
+    return b"".join(
+        (
+            b"\x00\x01\x00\x00",  # CDR, little endian
+            struct.pack("<iI", *f.stamp),
+            _ODOM_FRAMES,
+            _POSE.pack(*f.position, *f.orientation),
+            _COVARIANCE,
+            _TWIST.pack(*f.linear_b, *f.angular_b),
+            _COVARIANCE,
+        )
+    )
+
+
+def _xyz(x: float, y: float, z: float) -> _Fields:
+    return _Fields(x=x, y=y, z=z)
+
+
+def odometry_view(data: bytes) -> _Fields:
+    """What :func:`quad_msgs_py.decode.state_from_msg` reads of a CDR ``nav_msgs/Odometry``
+    (``header.stamp``, ``pose.pose``, ``twist.twist``), unpacked in place into plain
+    attributes: the same numbers as rclpy's deserializer gives, at a tenth of its cost (a
+    node that follows the 50 Hz state stream paid that per state). Raises ``ValueError``
+    for a payload that is not an Odometry's."""
+    stamp_ns = leading_stamp_ns(data)
+    if stamp_ns is None:
+        raise ValueError(f"{topics.STATE}: expected a CDR nav_msgs/Odometry, got no stamp")
+    order = "<" if data[1] & 1 else ">"
+    try:
+        pos = _skip_string(data, 8, order)  # header.frame_id
+        pos = _skip_string(data, pos, order)  # child_frame_id
+        pos += -pos % 8
+        px, py, pz, qx, qy, qz, qw = struct.unpack_from(order + "7d", data, 4 + pos)
+        pos += 7 * 8 + 36 * 8  # the pose, then its covariance
+        vx, vy, vz, wx, wy, wz = struct.unpack_from(order + "6d", data, 4 + pos)
+    except struct.error as exc:
+        raise ValueError(f"{topics.STATE}: expected a CDR nav_msgs/Odometry: {exc}") from None
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    return _Fields(
+        header=_Fields(stamp=_Fields(sec=sec, nanosec=nanosec)),
+        pose=_Fields(
+            pose=_Fields(position=_xyz(px, py, pz), orientation=_Fields(x=qx, y=qy, z=qz, w=qw))
+        ),
+        twist=_Fields(twist=_Fields(linear=_xyz(vx, vy, vz), angular=_xyz(wx, wy, wz))),
+    )

@@ -53,6 +53,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from quad_msgs_py import convert, requests, topics
 from quad_msgs_py.admit import StateStream
+from quad_msgs_py.cdr import odometry_view
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.guard import InputError
 from quad_msgs_py.mission import (
@@ -223,11 +224,14 @@ class PlannerNode(GuardedNode):
         # survived (25.56 s instead of 25.1 s: a run no longer equal to its in-process twin)
         # Drained (quad_msgs_py.shell): the planner takes its state backlog itself, with its
         # clock brought up to the newest /clock before each state (_clock_caught_up)
+        # Raw: each state unpacked in place (quad_msgs_py.cdr.odometry_view: the same numbers
+        # at a tenth of rclpy's deserialisation)
         self.create_subscription(
             Odometry,
             topics.STATE,
-            self._on_state,
+            self._on_state_cdr,
             STATE_QOS,
+            raw=True,
             drain=True,
             drain_while=self._clock_caught_up,
         )
@@ -348,7 +352,10 @@ class PlannerNode(GuardedNode):
                 self.guard.handle(topics.CLOCK, exc)
         return True
 
-    def _on_state(self, msg: Odometry) -> None:
+    def _on_state_cdr(self, data: bytes) -> None:
+        self._on_state(odometry_view(data))  # not an Odometry's: ValueError, to the guard
+
+    def _on_state(self, msg: Any) -> None:
         state = convert.state_from_msg(msg)
         if not state.is_finite():
             return

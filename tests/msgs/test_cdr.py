@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+import pytest
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 
 from quad_msgs_py import convert
-from quad_msgs_py.cdr import odometry_stamp_position
+from quad_msgs_py.cdr import odometry_stamp_position, odometry_view, state_cdr
+from quad_msgs_py.types import VehicleState
 
 
 def _odometry(frame: str, child: str, sec: int, nanosec: int, pos: tuple[float, ...]) -> bytes:
@@ -39,3 +42,46 @@ def test_odometry_stamp_position_refuses_what_is_too_short() -> None:
     data = _odometry("world", "base_link", 1, 2, (1.0, 2.0, 3.0))
     assert odometry_stamp_position(data[:40]) is None
     assert odometry_stamp_position(b"\x00\x01") is None
+
+
+def test_state_cdr_is_the_serialised_state_message() -> None:
+    """Same length, same message once decoded, same bytes but for the alignment padding
+    (which rclpy's serializer leaves as it finds it in its buffer)."""
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        state = VehicleState(
+            stamp_s=float(rng.uniform(0.0, 1e4)),
+            pos_w_m=rng.normal(size=3) * 10.0,
+            vel_w_mps=rng.normal(size=3),
+            euler_rad=rng.uniform(-1.5, 1.5, size=3),
+            euler_rate_rad_s=rng.normal(size=3),
+        )
+        msg = convert.state_to_msg(state)
+        ours, theirs = state_cdr(state), serialize_message(msg)
+        assert len(ours) == len(theirs)
+        assert deserialize_message(ours, Odometry) == msg
+        differ = [i for i in range(len(ours)) if ours[i] != theirs[i]]
+        assert all(38 <= i < 44 for i in differ), differ  # the padding before the pose
+        assert odometry_stamp_position(ours)[1:] == tuple(state.pos_w_m)  # type: ignore[index]
+
+
+def test_odometry_view_decodes_to_the_same_state_as_the_message() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        msg = Odometry()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(rng.integers(0, 10**6)), 999_999
+        msg.header.frame_id, msg.child_frame_id = "world", "base_link"
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        p.x, p.y, p.z = map(float, rng.normal(size=3))
+        q.x, q.y, q.z, q.w = map(float, rng.normal(size=4))
+        msg.pose.covariance = list(map(float, rng.normal(size=36)))  # skipped, not read
+        lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+        lin.x, lin.y, lin.z = map(float, rng.normal(size=3))
+        ang.x, ang.y, ang.z = map(float, rng.normal(size=3))
+        data = serialize_message(msg)
+        ours, theirs = convert.state_from_msg(odometry_view(data)), convert.state_from_msg(msg)
+        assert ours.stamp_s == theirs.stamp_s
+        for a, b in zip(ours.as_vector(), theirs.as_vector(), strict=True):
+            assert a == b or (math.isnan(a) and math.isnan(b))
+    with pytest.raises(ValueError, match="Odometry"):
+        odometry_view(data[:100])
