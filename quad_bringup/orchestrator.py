@@ -43,7 +43,13 @@ from quad_bringup.parameters import node_parameters
 from quad_bringup.processes import Child, ChildDiedError, RestartBudget, stop_together
 from quad_msgs_py import topics
 from quad_msgs_py.errors import MissionError, QuadError
-from quad_msgs_py.lifecycle import START_GATE_ENV, StopSignals, parse_node_timing
+from quad_msgs_py.lifecycle import (
+    START_GATE_ENV,
+    StopSignals,
+    parse_node_built,
+    parse_node_timing,
+    stop_requested,
+)
 from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
 from quad_msgs_py.types import StatusEvent
 from quad_msgs_py.vehicle import find_config_dir, load_vehicle
@@ -316,6 +322,8 @@ class _Run:
         # SIGINT/SIGTERM only set a flag; the steps end on it and the children are stopped in
         # order (quad_msgs_py.lifecycle says why not rclpy's handlers)
         self.stop = StopSignals().install()
+        if stop_requested():  # a signal that came before (main_run's handlers took it)
+            self.stop.request("a stop signal before the run")
         # The witness joins the graph as its nodes do (same discovery range, same Fast DDS
         # profile: announcements every 0.25 s): with the defaults it saw the nodes' endpoints
         # 1-2 s after they existed (measured), and the flight waited for that.
@@ -615,10 +623,16 @@ class _Run:
             if timing is None:
                 continue
             entered, gate, ready = timing
+            built = parse_node_built(text)  # built before its gate opened (quad_msgs_py.node)
             self.clock.record(f"{role}_imports", entered - spawned)
-            if role != "recorder":
-                self.clock.record(f"{role}_gate", gate - entered)  # waiting for the recorder
-            self.clock.record(f"{role}_build", ready - gate)
+            if built is not None:
+                self.clock.record(f"{role}_build", built - entered)
+                if role != "recorder":  # then waiting for the recorder
+                    self.clock.record(f"{role}_gate", max(0.0, ready - built))
+            else:
+                if role != "recorder":
+                    self.clock.record(f"{role}_gate", gate - entered)  # waiting for the recorder
+                self.clock.record(f"{role}_build", ready - gate)
             self.clock.record(f"{role}_ready", ready - spawned)
             last_ready = max(last_ready, ready)
         graph_ready = self.started_epoch_s + self.clock.elapsed("graph_ready")
