@@ -149,6 +149,7 @@ class RecorderNode(GuardedNode):
         self._finalized = False
         self._wall_end_s = 0.0
         self.stop_reason = "shutdown"
+        self._deferred_logs: list[str] = []
         self._tf_pub = self._tf_publisher() if cfg.tf_from_state else None
         self._tf_refused = 0  # states that did not decode: no /tf (received - written)
 
@@ -169,6 +170,8 @@ class RecorderNode(GuardedNode):
             self._warm = self.create_timer(0.01, self._warm_tf, clock=wall)
         self._write_summary()
         self._announced = True
+        for line in self._deferred_logs:
+            self.get_logger().info(line)
         self.get_logger().info(
             f"recording {sorted(self._subs)} (regex {cfg.topics_regex!r}) to {self.bag_dir}; "
             f"log time = {log_time}"
@@ -223,7 +226,10 @@ class RecorderNode(GuardedNode):
         try:
             cls = message_class(tf.TF_MSGTYPE)
         except QuadError as exc:  # not importable here
-            self.get_logger().info(f"/tf derived into the bag only: {exc}")
+            # logged once the recorder is ready: rclpy's first log call in a process costs
+            # 25-50 ms (its caller lookup scans every module), and every gated node waits
+            # for this one's readiness
+            self._deferred_logs.append(f"/tf derived into the bag only: {exc}")
             return None
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=tf.TF_OFFERED_QOS.depth)
         return self.create_publisher(cls, tf.TF_TOPIC, qos)
