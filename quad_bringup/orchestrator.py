@@ -46,7 +46,6 @@ from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.lifecycle import (
     START_GATE_ENV,
     StopSignals,
-    parse_node_built,
     parse_node_timing,
     stop_requested,
 )
@@ -623,16 +622,10 @@ class _Run:
             if timing is None:
                 continue
             entered, gate, ready = timing
-            built = parse_node_built(text)  # built before its gate opened (quad_msgs_py.node)
             self.clock.record(f"{role}_imports", entered - spawned)
-            if built is not None:
-                self.clock.record(f"{role}_build", built - entered)
-                if role != "recorder":  # then waiting for the recorder
-                    self.clock.record(f"{role}_gate", max(0.0, ready - built))
-            else:
-                if role != "recorder":
-                    self.clock.record(f"{role}_gate", gate - entered)  # waiting for the recorder
-                self.clock.record(f"{role}_build", ready - gate)
+            if role != "recorder":
+                self.clock.record(f"{role}_gate", gate - entered)  # waiting for the recorder
+            self.clock.record(f"{role}_build", ready - gate)
             self.clock.record(f"{role}_ready", ready - spawned)
             last_ready = max(last_ready, ready)
         graph_ready = self.started_epoch_s + self.clock.elapsed("graph_ready")

@@ -37,9 +37,6 @@ __all__ = [
     "STOP_SIGNALS",
     "StopSignals",
     "ignore_stop_signals",
-    "node_timing_line",
-    "parse_node_built",
-    "parse_node_timing",
     "stop_requested",
     "stop_signals_blocked",
 ]
@@ -131,30 +128,13 @@ def stop_signals_blocked() -> Iterator[None]:
 NODE_TIMING_PREFIX = "quad-timing "
 
 
-def node_timing_line(
-    entered_s: float, ready_s: float, gate_s: float | None = None, *, built_s: float | None = None
-) -> str:
+def node_timing_line(entered_s: float, ready_s: float, gate_s: float | None = None) -> str:
     """A node's start-up timing for the orchestrator's phase breakdown: the epoch seconds at
     which its ``main()`` was entered (interpreter started, modules imported), at which its
-    start gate opened (``gate``, = entered without one), at which the node was ready to spin
-    (``ready``) and, when given, at which it was built (``built``: every publisher and
-    subscription created; before the gate opened)."""
+    start gate opened (``gate``, = entered without one) and at which the node was built
+    (every publisher and subscription created)."""
     gate = entered_s if gate_s is None else gate_s
-    body: dict[str, float] = {"entered": entered_s, "gate": gate, "ready": ready_s}
-    if built_s is not None:
-        body["built"] = built_s
-    return NODE_TIMING_PREFIX + json.dumps(body)
-
-
-def parse_node_built(log_text: str) -> float | None:
-    """The ``built`` epoch seconds of a node's (last) timing line, None if it has none."""
-    for line in reversed(log_text.splitlines()):
-        if line.startswith(NODE_TIMING_PREFIX):
-            try:
-                return float(json.loads(line[len(NODE_TIMING_PREFIX) :])["built"])
-            except (ValueError, KeyError, TypeError):
-                return None
-    return None
+    return NODE_TIMING_PREFIX + json.dumps({"entered": entered_s, "gate": gate, "ready": ready_s})
 
 
 def parse_node_timing(log_text: str) -> tuple[float, float, float] | None:

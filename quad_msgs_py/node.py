@@ -2,8 +2,7 @@
 
 1. SIGINT/SIGTERM set a flag (:class:`~quad_msgs_py.lifecycle.StopSignals`), installed
    before anything else and unblocked then (the orchestrator spawns nodes with them blocked);
-   with ``QUAD_START_GATE`` set, the node is built, then the process waits for that file
-   before it spins (nothing the node does on the executor happens before).
+   with ``QUAD_START_GATE`` set, the process waits for that file first.
 2. ``rclpy.init`` without rclpy's signal handlers: nothing shuts the context down behind
    the executor's back.
 3. The node is built (a :class:`~quad_msgs_py.errors.QuadError`, e.g. a bad parameter or
@@ -133,6 +132,9 @@ def run_node(
         ignore_stop_signals()
         return 0
     gate = os.environ.get(START_GATE_ENV)
+    while gate and not stop.requested and not os.path.exists(gate):
+        stop.wait(GATE_POLL_S)  # imports done; the node is built once the gate opens
+    gate_s = time.time()
     profile_dir = os.environ.get(PROFILE_ENV)
     profiler = None
     if profile_dir:
@@ -151,18 +153,9 @@ def run_node(
         except QuadError as exc:  # a bad parameter or config file: say so, no traceback
             print(f"{name}: {exc}", file=sys.stderr, flush=True)
             code = 2
-        built_s = time.time()
-        # Built, then gated: the node is made while the recorder starts (its DDS endpoints
-        # are discovered meanwhile), and nothing runs (no callback, no timer, no publication
-        # from one) until the gate opens and the executor spins. Built after the gate, every
-        # gated node had waited for the recorder first, then built (0.25-0.5 s under load).
-        while node is not None and gate and not stop.requested and not os.path.exists(gate):
-            stop.wait(GATE_POLL_S)
-        gate_s = time.time()
         if node is not None:
             # for the orchestrator's phase breakdown (quad bench run)
-            line = node_timing_line(entered_s, gate_s, gate_s, built_s=built_s)
-            print(line, file=sys.stderr, flush=True)
+            print(node_timing_line(entered_s, time.time(), gate_s), file=sys.stderr, flush=True)
             executor = make_executor() if make_executor is not None else default_executor(node)
             executor.add_node(node)
             last_round_s = -math.inf

@@ -171,14 +171,6 @@ class SimNode(GuardedNode):
             f"{self.cfg.voltage_noise_mode})"
             + (f", mission {initial_mission.name}" if initial_mission else "")
         )
-        # The first state and /clock at the first spin, not here: a node process is built
-        # before its start gate opens (quad_msgs_py.node.run_node), and nothing may go out
-        # before the recorder is there
-        self._first = self.create_timer(0.001, self._publish_first, clock=steady)
-
-    def _publish_first(self) -> None:
-        self._first.cancel()
-        self.destroy_timer(self._first)
         self._publish_now()
 
     # --- parameters ------------------------------------------------------------------------
