@@ -60,6 +60,7 @@ from quad_sim.core import Simulation
 
 __all__ = [
     "COMMAND_TIMEOUT_PERIODS",
+    "COMMAND_TIMEOUT_PERIODS_WITH_WAIT",
     "PLAN_START_SLACK_TICKS",
     "STAMP_TOLERANCE_S",
     "Blocked",
@@ -84,6 +85,13 @@ PLAN_START_SLACK_TICKS: Final = 1.5
 #: Realtime: with no command newer than this many control periods of sim time (the LQR
 #: process died or hangs), sim time holds instead of flying the last command open loop.
 COMMAND_TIMEOUT_PERIODS: Final = 5
+#: The same when each tick first waits for its command (:class:`RealtimePacer`): lateness
+#: no longer needs the long allowance, and flying the last command open loop for five
+#: periods tumbled the vehicle after a SIGKILL of the LQR (roll 0.02 -> 1.33 rad in the
+#: 0.6 s before the hold, a loaded run of tests/bringup/test_supervision.py). Two periods
+#: are at most ~0.2 s of sim time open loop, and a slow controller must miss two ticks in a
+#: row by the whole wait before the sim holds.
+COMMAND_TIMEOUT_PERIODS_WITH_WAIT: Final = 2
 
 
 class Blocked(enum.Enum):
@@ -363,8 +371,14 @@ class RealtimePacer:
     CPU load, not anything modelled. Measured (CI, a realtime ``quad serve`` on the pad, two
     commands 80 ms late): the hold grew from 0.04 to 0.75 rad of tilt in 0.5 s before it
     recovered. Waiting makes the flown physics independent of the host's load, as lockstep
-    is, while the pacing stays real time; a wait re-anchors the pacing, so sim time falls
-    behind the wall by the wait instead of catching up in a burst.
+    is, while the pacing stays real time: a wait does not move the pace's anchor, so the
+    chunks after it catch up and sim time stays with the wall clock (at most
+    ``command_wait_s`` behind, for a moment). Re-anchoring after every wait made sim time
+    fall behind the wall by every tick's command round trip (the LQR answers the tick's
+    state, so every tick waits a few ms): 0.990 sim s per wall s beside two busy loops
+    (``python -m tests.bringup.realtime_hold``; 0.9995 without the re-anchor), and more
+    under CI's load, where a test timing a publication by the wall clock then missed its
+    sim-time window.
 
     The wait is bounded: a controller that stops (died, hangs) is the watchdog's case
     (:class:`CommandWatchdog`), and a controller of another rate than the tick grid (a
@@ -376,7 +390,7 @@ class RealtimePacer:
         pacer = RealtimePacer(rate_factor, control_period_s, command_wait_s)
         pacer.target_s(now_wall_s, sim_time_s)  -> float  # integrate up to here
         pacer.may_enter(sim_time_s, latest_command_stamp_s, now_wall_s) -> bool
-        pacer.reanchor()                                    # pace from here on, no catch-up
+        pacer.reanchor()                # pace from here on, no catch-up (the watchdog's hold)
     """
 
     def __init__(self, rate_factor: float, control_period_s: float, command_wait_s: float):
@@ -424,7 +438,6 @@ class RealtimePacer:
             self._waiting = None
             self.gave_up += 1
             return True
-        self.reanchor()
         return False
 
 
@@ -447,8 +460,8 @@ class CommandWatchdog:
     controller gets one, answers, and the flight goes on from the same state.
     """
 
-    def __init__(self, control_period_s: float) -> None:
-        self.timeout_s = COMMAND_TIMEOUT_PERIODS * control_period_s + STAMP_TOLERANCE_S
+    def __init__(self, control_period_s: float, periods: int = COMMAND_TIMEOUT_PERIODS) -> None:
+        self.timeout_s = periods * control_period_s + STAMP_TOLERANCE_S
         self.holding = False
 
     def check(self, time_s: float, latest_command_stamp_s: float) -> HoldChange | None:

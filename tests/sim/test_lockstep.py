@@ -16,6 +16,7 @@ from quad_msgs_py.vehicle import VehicleParams
 from quad_sim.core import SimConfig, Simulation, hover_command
 from quad_sim.lockstep import (
     COMMAND_TIMEOUT_PERIODS,
+    COMMAND_TIMEOUT_PERIODS_WITH_WAIT,
     PLAN_START_SLACK_TICKS,
     Blocked,
     CommandUse,
@@ -223,6 +224,13 @@ def test_command_watchdog_holds_after_five_periods_and_resumes() -> None:
     assert dog.timeout_s == pytest.approx(COMMAND_TIMEOUT_PERIODS * 0.1, abs=2e-6)
 
 
+def test_command_watchdog_with_the_tick_wait_holds_after_two_periods() -> None:
+    dog = CommandWatchdog(0.1, COMMAND_TIMEOUT_PERIODS_WITH_WAIT)
+    assert COMMAND_TIMEOUT_PERIODS_WITH_WAIT == 2
+    assert dog.check(1.2, 1.0) is None  # two periods: not yet
+    assert dog.check(1.2 + 2e-6, 1.0) is HoldChange.HOLDING
+
+
 def test_realtime_pacer_paces_at_the_rate_factor_and_reanchors_without_catching_up() -> None:
     pacer = RealtimePacer(2.0, 0.1, 0.1)
     assert pacer.target_s(100.0, 3.0) == 3.0  # anchored at the first call
@@ -239,7 +247,7 @@ def test_realtime_pacer_waits_at_a_tick_for_its_command_at_most_the_wait() -> No
     assert not pacer.may_enter(0.3, 0.2, 50.0) and pacer.waiting and pacer.waits == 1
     pacer.target_s(50.0, 0.3)
     assert not pacer.may_enter(0.3, 0.2, 50.05) and pacer.waits == 1  # the same wait
-    assert pacer.target_s(50.05, 0.3) == 0.3  # re-anchored while it waits
+    assert pacer.target_s(50.05, 0.3) == pytest.approx(0.35)  # the pace runs on: catch up
     assert pacer.may_enter(0.3, 0.3, 50.06) and not pacer.waiting  # came: go on
     assert not pacer.may_enter(0.4, 0.3, 60.0)
     assert pacer.may_enter(0.4, 0.3, 60.1) and pacer.gave_up == 1  # waited 0.1 s: fly the ZOH
