@@ -61,7 +61,8 @@ def test_state_cdr_is_the_serialised_state_message() -> None:
         assert len(ours) == len(theirs)
         assert deserialize_message(ours, Odometry) == msg
         differ = [i for i in range(len(ours)) if ours[i] != theirs[i]]
-        assert all(38 <= i < 44 for i in differ), differ  # the padding before the pose
+        # the padding after "world" (to child_frame_id's length) and before the pose
+        assert set(differ) <= {22, 23, *range(38, 44)}, differ
         assert odometry_stamp_position(ours)[1:] == tuple(state.pos_w_m)  # type: ignore[index]
 
 
