@@ -75,11 +75,16 @@ from quad_msgs_py.node import run_node
 from quad_msgs_py.shell import GuardedNode, message_class, qos_policies
 
 __all__ = [
+    "ROUND_S",
     "RecorderNode",
     "default_bag_dir",
     "main",
     "offered_qos_from_profile",
 ]
+
+#: shortest wall time between two executor rounds [s] (quad_msgs_py.node.run_node): a
+#: lockstep tick is 8 messages on 4 topics, each of which woke a round of its own
+ROUND_S = 0.005
 
 
 def default_bag_dir() -> Path:
@@ -144,6 +149,7 @@ class RecorderNode(GuardedNode):
         self._finalized = False
         self._wall_end_s = 0.0
         self.stop_reason = "shutdown"
+        self._deferred_logs: list[str] = []
         self._tf_pub = self._tf_publisher() if cfg.tf_from_state else None
         self._tf_refused = 0  # states that did not decode: no /tf (received - written)
 
@@ -164,6 +170,8 @@ class RecorderNode(GuardedNode):
             self._warm = self.create_timer(0.01, self._warm_tf, clock=wall)
         self._write_summary()
         self._announced = True
+        for line in self._deferred_logs:
+            self.get_logger().info(line)
         self.get_logger().info(
             f"recording {sorted(self._subs)} (regex {cfg.topics_regex!r}) to {self.bag_dir}; "
             f"log time = {log_time}"
@@ -218,7 +226,10 @@ class RecorderNode(GuardedNode):
         try:
             cls = message_class(tf.TF_MSGTYPE)
         except QuadError as exc:  # not importable here
-            self.get_logger().info(f"/tf derived into the bag only: {exc}")
+            # logged once the recorder is ready: rclpy's first log call in a process costs
+            # 25-50 ms (its caller lookup scans every module), and every gated node waits
+            # for this one's readiness
+            self._deferred_logs.append(f"/tf derived into the bag only: {exc}")
             return None
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=tf.TF_OFFERED_QOS.depth)
         return self.create_publisher(cls, tf.TF_TOPIC, qos)
@@ -442,7 +453,10 @@ def main(args: list[str] | None = None) -> int:
     def note_reason(node: RecorderNode, reason: str) -> None:
         node.stop_reason = reason  # which signal stopped the recording, in its summary
 
-    return run_node(RecorderNode, name="quad_recorder", args=args, on_stop=note_reason)
+    # paced rounds (run_node): each one takes the backlog of every topic (_take_backlog)
+    return run_node(
+        RecorderNode, name="quad_recorder", args=args, on_stop=note_reason, round_s=ROUND_S
+    )
 
 
 if __name__ == "__main__":

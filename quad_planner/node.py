@@ -55,6 +55,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from quad_msgs_py import convert, requests, topics
 from quad_msgs_py.admit import StateStream
+from quad_msgs_py.cdr import odometry_view
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.guard import InputError
 from quad_msgs_py.mission import (
@@ -94,6 +95,7 @@ from quad_planner.replan import (
 
 __all__ = [
     "NODE_DEFAULTS",
+    "ROUND_S",
     "STATE_WAIT_S",
     "WORKER_JOIN_S",
     "PlannerNode",
@@ -102,6 +104,9 @@ __all__ = [
 
 
 STATE_WAIT_S = 10.0
+#: shortest wall time between two executor rounds [s] (quad_msgs_py.node.run_node): the
+#: drained state subscription then takes a lockstep burst per round, not one state
+ROUND_S = 0.005
 #: the contract's state QoS with room for a whole flight's states (50 Hz x 200 s)
 STATE_QOS = QoSProfile(
     history=convert.QOS_STREAM.history,
@@ -242,11 +247,14 @@ class PlannerNode(GuardedNode):
         # survived (25.56 s instead of 25.1 s: a run no longer equal to its in-process twin)
         # Drained (quad_msgs_py.shell): the planner takes its state backlog itself, with its
         # clock brought up to the newest /clock before each state (_clock_caught_up)
+        # Raw: each state unpacked in place (quad_msgs_py.cdr.odometry_view: the same numbers
+        # at a tenth of rclpy's deserialisation)
         self.create_subscription(
             Odometry,
             topics.STATE,
-            self._on_state,
+            self._on_state_cdr,
             STATE_QOS,
+            raw=True,
             drain=True,
             drain_while=self._clock_caught_up,
         )
@@ -370,7 +378,10 @@ class PlannerNode(GuardedNode):
                 self.guard.handle(topics.CLOCK, exc)
         return True
 
-    def _on_state(self, msg: Odometry) -> None:
+    def _on_state_cdr(self, data: bytes) -> None:
+        self._on_state(odometry_view(data))  # not an Odometry's: ValueError, to the guard
+
+    def _on_state(self, msg: Any) -> None:
         state = convert.state_from_msg(msg)
         if not state.is_finite():
             return
@@ -911,7 +922,7 @@ def main(args: list[str] | None = None) -> int:
     # serve, for the 50 Hz state stream alone.
     # scipy (0.4 CPU-s) imports while the node waits for the recorder (quad_planner.nlp)
     threading.Thread(target=import_scipy, name="import-scipy", daemon=True).start()
-    return run_node(PlannerNode, name="quad_planner", args=args)
+    return run_node(PlannerNode, name="quad_planner", args=args, round_s=ROUND_S)
 
 
 if __name__ == "__main__":
