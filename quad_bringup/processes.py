@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import signal
 import subprocess
@@ -25,6 +26,31 @@ __all__ = [
 
 
 STOP_SEQUENCE = ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 2.0))
+
+#: prctl(2) option: the signal a process gets when its parent dies (Linux).
+_PR_SET_PDEATHSIG = 1
+#: libc, loaded before any fork: the child only calls into it between fork and exec.
+_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
+
+
+def _die_with(parent_pid: int) -> Callable[[], None]:
+    """A ``preexec_fn``: the child is sent SIGTERM when the orchestrator dies.
+
+    Children run in their own session (a terminal's Ctrl-C reaches only the orchestrator),
+    so nothing else ends them when the orchestrator is killed: a SIGKILLed ``quad serve``
+    left its four nodes flying in their domain (measured: an orphaned realtime graph 42 min
+    old, whose states reached another run in the same domain id and failed it with a
+    collision). The SIGTERM waits in the blocked mask until the node's handlers exist, then
+    stops it in order. A parent already gone before the prctl is caught by the ppid check.
+    """
+
+    def preexec() -> None:
+        if _LIBC is not None:
+            _LIBC.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != parent_pid:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    return preexec
 
 
 class ChildDiedError(QuadError):
@@ -60,7 +86,13 @@ class Child:
         # a stop during its imports waits for them instead of killing it half-started.
         with stop_signals_blocked():
             self.popen = subprocess.Popen(
-                cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
+                cmd,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=self.env,
+                start_new_session=True,
+                # one prctl and a getppid, no locks taken (see _die_with)
+                preexec_fn=_die_with(os.getpid()),  # noqa: PLW1509
             )
         log.close()
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import subprocess
 import sys
 import textwrap
 import time
@@ -147,3 +148,51 @@ def test_children_stopped_together_take_the_slowest_stop_not_the_sum(tmp_path: P
     # each child's time to its exit: past the SIGINT stage, within the whole stop
     assert set(took) == {"a", "b"} and all(5.0 <= t <= elapsed for t in took.values())
     assert all(k.cpu_seconds() is None for k in kids)
+
+
+@pytest.mark.ros
+def test_children_end_when_the_orchestrator_is_killed(tmp_path: Path) -> None:
+    """A SIGKILLed parent cannot stop its children in order; they get SIGTERM from the
+    kernel (parent-death signal) instead of flying on in their domain."""
+    _write_stubborn_child(tmp_path / "orphan.py")
+    parent = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            textwrap.dedent(
+                f"""
+                import sys, time
+                from pathlib import Path
+                from quad_bringup.processes import Child
+                child = Child("orphan", "orphan", [], Path({str(tmp_path / "orphan.log")!r}),
+                              env={{"PYTHONPATH": {str(tmp_path)!r}}})
+                child.start()
+                print(child.pid, flush=True)
+                time.sleep(60)
+                """
+            ),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert parent.stdout is not None
+    pid = int(parent.stdout.readline())
+    log = tmp_path / "orphan.log"
+    deadline = time.monotonic() + 20.0
+    while "up" not in (log.read_text() if log.exists() else "") and time.monotonic() < deadline:
+        time.sleep(0.05)
+    parent.kill()
+    parent.wait()
+    deadline = time.monotonic() + 10.0
+    while _alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(pid), "the child outlived its killed orchestrator"
+
+
+def _alive(pid: int) -> bool:
+    """Running (a zombie waiting for a reaper counts as ended)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state not in ("Z", "X")
