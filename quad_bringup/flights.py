@@ -165,8 +165,10 @@ class Flight:
     def terminal_error_m(self) -> float:
         return self.metrics.terminal_error_m
 
-    def kinds(self) -> list[str]:
-        return [e.event for e in self.events]
+    def kinds(self, info: bool = False) -> list[str]:
+        """The events' kinds in order; ``info`` events (protocol chatter: the LQR confirming
+        a plan, the planner's arrival checks) only with ``info``."""
+        return [e.event for e in self.events if info or e.event != "info"]
 
 
 def unique_stamps(stamps: Sequence[float], rows: Sequence[FloatArray]) -> tuple[Any, Any]:

@@ -389,6 +389,8 @@ def trajectory_from_cdr(data: bytes, mission: str = "") -> ReferenceTrajectory:
     if 4 + o + 4 > len(data):
         raise ValueError("trajectory: the message ends before its points")
     (n,) = struct.unpack_from("<I", data, 4 + o)
+    if n < 2:  # as the message path (quad_msgs_py.decode) says it
+        raise ValueError(f"trajectory: expected at least 2 points, got {n}")
     runs = _blocks(o + 4, n)
     end = runs[-1][0] + runs[-1][1] * runs[-1][2].size if runs else o + 4
     if 4 + end > len(data):

@@ -111,6 +111,7 @@ def test_serve_in_the_callers_domain_is_reached_and_a_second_graph_refused(
             check=False,
         )
         kinds = [json.loads(ln)["event"] for ln in sent.stdout.splitlines()]
+        kinds = [k for k in kinds if k != "info"]  # the LQR's confirmation of the plan
         assert sent.returncode == 0 and kinds[:2] == ["accepted", "planned"], (kinds, sent.stderr)
         # a second serve in the same domain is refused, before it starts any node
         started = time.monotonic()

@@ -399,7 +399,7 @@ def test_loaded_arrays_are_the_synthetic_arrays(
     np.testing.assert_array_equal(run.rotor_speed_cmd_rad_s, obstacle_flight.rotor)
     np.testing.assert_array_equal(run.wind_w_mps, obstacle_flight.wind)
     assert run.mission is not None and run.mission.name == "obstacle"
-    assert [e.event for e in run.events] == ["accepted", "planned", "reached"]
+    assert [e.event for e in run.events if e.event != "info"] == ["accepted", "planned", "reached"]
     assert len(run.trajectories) == 1 and run.flight_start_s == pytest.approx(START_S)
 
 

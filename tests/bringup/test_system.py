@@ -293,7 +293,7 @@ def test_serve_takes_missions_from_another_process(tmp_path: Path, serve_domain:
             )
             events = [json.loads(ln) for ln in sent.stdout.splitlines()]
             assert sent.returncode == 0, (sent.stdout, sent.stderr)
-            kinds = [e["event"] for e in events]
+            kinds = [e["event"] for e in events if e["event"] != "info"]
             assert kinds[:2] == ["accepted", "planned"] and kinds[-1] == "reached", kinds
             finals.append(events[-1]["pos_w_m"])
             planned = next(e for e in events if e["event"] == "planned")

@@ -97,5 +97,8 @@ def test_malformed_bytes_are_refused_with_the_reason() -> None:
     one.points = one.points[:1]
     with pytest.raises(ValueError, match="at least 2 points"):
         wire.trajectory_from_cdr(serialize_message(one))
+    one.points = []  # no points at all (a hostile case of the graph test)
+    with pytest.raises(ValueError, match="at least 2 points, got 0"):
+        wire.trajectory_from_cdr(serialize_message(one))
     with pytest.raises(InputError, match=r"header\.stamp"):  # the checks of a decoded plan
         admitted_trajectory_cdr(_cdr(_trajectory(1, 20, 1e5, 0.1)), 0.0, "far")
