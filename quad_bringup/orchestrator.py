@@ -597,11 +597,7 @@ class _Run:
                 )
                 flown = pos[keep]
                 result.metrics.update(
-                    terminal_error_m=fm.terminal_error_m,
-                    max_tracking_error_m=fm.max_tracking_error_m,
-                    rms_tracking_error_m=fm.rms_tracking_error_m,
-                    min_clearance_m=fm.min_clearance_m,
-                    sim_time_s=fm.sim_time_s,
+                    _flight_fields(fm),
                     terminal_pos_w_m=flown[-1].tolist() if len(flown) else None,
                 )
             _judge(result, spec, self.opts)
@@ -724,6 +720,17 @@ def _judge(result: RunResult, spec: Any, opts: RunOptions) -> None:
         ).text()
 
 
+def _flight_fields(m: Any) -> dict[str, float]:
+    """The run's flight metrics, from the bag's analysis or the witness' flight metrics."""
+    return {
+        "terminal_error_m": m.terminal_error_m,
+        "max_tracking_error_m": m.max_tracking_error_m,
+        "rms_tracking_error_m": m.rms_tracking_error_m,
+        "min_clearance_m": m.min_clearance_m,
+        "sim_time_s": m.sim_time_s,
+    }
+
+
 def _metrics_from_bag(result: RunResult, bag_dir: Path) -> bool:
     """Prefer the bag's complete record to the monitor's live view for the flight numbers;
     False (and ``metrics_source`` says why) when the bag cannot be read.
@@ -740,11 +747,7 @@ def _metrics_from_bag(result: RunResult, bag_dir: Path) -> bool:
         result.metrics["metrics_source"] = f"monitor (bag unreadable: {exc})"
         return False
     result.metrics.update(
-        terminal_error_m=m.terminal_error_m,
-        max_tracking_error_m=m.max_tracking_error_m,
-        rms_tracking_error_m=m.rms_tracking_error_m,
-        min_clearance_m=m.min_clearance_m,
-        sim_time_s=m.sim_time_s,
+        _flight_fields(m),
         terminal_pos_w_m=m.terminal_pos_w_m,
         metrics_source="bag",
     )

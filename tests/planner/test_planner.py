@@ -16,7 +16,7 @@ from quad_msgs_py.mission import (
     parse_mission,
 )
 from quad_msgs_py.types import VehicleState
-from quad_msgs_py.vehicle import VehicleParams, load_vehicle
+from quad_msgs_py.vehicle import VehicleParams
 from quad_planner.bench import PAPER_TABLE_1
 from quad_planner.check import CheckLimits, check_plan
 from quad_planner.flatness import reference_from_flat
@@ -33,18 +33,8 @@ BEST_KNOWN_FACTOR = 1.005
 
 
 @pytest.fixture(scope="module")
-def vehicle() -> VehicleParams:
-    return load_vehicle()
-
-
-@pytest.fixture(scope="module")
 def catalog() -> MissionCatalog:
     return load_catalog()
-
-
-@pytest.fixture(scope="module")
-def planner(vehicle: VehicleParams) -> Planner:
-    return Planner(vehicle, load_planner_config())
 
 
 def _mission(text: str, catalog: MissionCatalog, vehicle: VehicleParams) -> MissionSpec:

@@ -11,23 +11,13 @@ import pytest
 
 from quad_msgs_py.mission import MissionSpec, Sphere, load_catalog, parse_mission
 from quad_msgs_py.types import VehicleState
-from quad_msgs_py.vehicle import VehicleParams, load_vehicle
+from quad_msgs_py.vehicle import VehicleParams
 from quad_planner import robustness
 from quad_planner.infeasible import ring_request
 from quad_planner.planner import Planner, StartFlat, _rest_to_rest_s, load_planner_config
 
 #: Requests of the suite run here (the first of seed 0, every kind mixed); the bench runs 1000.
 SUITE_SUBSET = 150
-
-
-@pytest.fixture(scope="module")
-def vehicle() -> VehicleParams:
-    return load_vehicle()
-
-
-@pytest.fixture(scope="module")
-def planner(vehicle: VehicleParams) -> Planner:
-    return Planner(vehicle, load_planner_config())
 
 
 def _hop(goal: tuple[float, float, float], horizon: float = 6.0, **kw: object) -> MissionSpec:

@@ -9,21 +9,11 @@ import pytest
 
 from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
 from quad_msgs_py.types import VehicleState
-from quad_msgs_py.vehicle import VehicleParams, load_vehicle
+from quad_msgs_py.vehicle import VehicleParams
 from quad_planner import bases
-from quad_planner.planner import FlatPlan, Planner, load_planner_config
+from quad_planner.planner import FlatPlan, Planner
 from quad_planner.replan import stopping_point
 from quad_planner.stopping import STOP_BASIS, stop_coefficients
-
-
-@pytest.fixture(scope="module")
-def vehicle() -> VehicleParams:
-    return load_vehicle()
-
-
-@pytest.fixture(scope="module")
-def planner(vehicle: VehicleParams) -> Planner:
-    return Planner(vehicle, load_planner_config())
 
 
 def _spec(name: str, vehicle: VehicleParams) -> MissionSpec:
