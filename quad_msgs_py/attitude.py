@@ -63,18 +63,21 @@ def euler_from_rotation(rot_wb: ArrayLike) -> FloatArray:
 
 
 def quaternion_from_euler(euler_rad: ArrayLike) -> FloatArray:
-    """Unit quaternion ``(x, y, z, w)`` of ``Rz(psi) Ry(theta) Rx(phi)``."""
-    phi, theta, psi = np.asarray(euler_rad, dtype=float) * 0.5
+    """Unit quaternion ``(x, y, z, w)`` of ``Rz(psi) Ry(theta) Rx(phi)``; ``(..., 3)`` angles
+    give ``(..., 4)`` (one point or every point of a trajectory, the same operations)."""
+    half = np.asarray(euler_rad, dtype=float) * 0.5
+    phi, theta, psi = half[..., 0], half[..., 1], half[..., 2]
     cf, sf = np.cos(phi), np.sin(phi)
     ct, st = np.cos(theta), np.sin(theta)
     cp, sp = np.cos(psi), np.sin(psi)
-    return np.array(
+    return np.stack(
         [
             sf * ct * cp - cf * st * sp,
             cf * st * cp + sf * ct * sp,
             cf * ct * sp - sf * st * cp,
             cf * ct * cp + sf * st * sp,
-        ]
+        ],
+        axis=-1,
     )
 
 
@@ -100,26 +103,33 @@ def euler_from_quaternion(quat_xyzw: ArrayLike) -> FloatArray:
 
 
 def euler_rate_matrix(euler_rad: ArrayLike) -> FloatArray:
-    """``W`` with ``omega_b = W @ eta_dot`` (body rates from Euler rates), 3-2-1 kinematics."""
-    phi, theta, _ = np.asarray(euler_rad, dtype=float)
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    return np.array([[1.0, 0.0, -st], [0.0, cf, sf * ct], [0.0, -sf, cf * ct]])
+    """``W`` with ``omega_b = W @ eta_dot`` (body rates from Euler rates), 3-2-1 kinematics;
+    ``(..., 3)`` angles give ``(..., 3, 3)``."""
+    eta = np.asarray(euler_rad, dtype=float)
+    cf, sf = np.cos(eta[..., 0]), np.sin(eta[..., 0])
+    ct, st = np.cos(eta[..., 1]), np.sin(eta[..., 1])
+    w = np.zeros((*eta.shape[:-1], 3, 3))
+    w[..., 0, 0] = 1.0
+    w[..., 0, 2] = -st
+    w[..., 1, 1], w[..., 1, 2] = cf, sf * ct
+    w[..., 2, 1], w[..., 2, 2] = -sf, cf * ct
+    return w
 
 
 def euler_rate_matrix_dot(euler_rad: ArrayLike, euler_rate_rad_s: ArrayLike) -> FloatArray:
-    """Time derivative of :func:`euler_rate_matrix` along ``eta_dot``."""
-    phi, theta, _ = np.asarray(euler_rad, dtype=float)
-    dphi, dtheta, _ = np.asarray(euler_rate_rad_s, dtype=float)
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    return np.array(
-        [
-            [0.0, 0.0, -ct * dtheta],
-            [0.0, -sf * dphi, cf * ct * dphi - sf * st * dtheta],
-            [0.0, -cf * dphi, -sf * ct * dphi - cf * st * dtheta],
-        ]
-    )
+    """Time derivative of :func:`euler_rate_matrix` along ``eta_dot`` (``(..., 3)`` each)."""
+    eta = np.asarray(euler_rad, dtype=float)
+    rate = np.asarray(euler_rate_rad_s, dtype=float)
+    dphi, dtheta = rate[..., 0], rate[..., 1]
+    cf, sf = np.cos(eta[..., 0]), np.sin(eta[..., 0])
+    ct, st = np.cos(eta[..., 1]), np.sin(eta[..., 1])
+    w = np.zeros((*eta.shape[:-1], 3, 3))
+    w[..., 0, 2] = -ct * dtheta
+    w[..., 1, 1] = -sf * dphi
+    w[..., 1, 2] = cf * ct * dphi - sf * st * dtheta
+    w[..., 2, 1] = -cf * dphi
+    w[..., 2, 2] = -sf * ct * dphi - cf * st * dtheta
+    return w
 
 
 def body_rates_from_euler_rates(euler_rad: ArrayLike, euler_rate_rad_s: ArrayLike) -> FloatArray:

@@ -35,6 +35,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from quad_msgs_py.attitude import euler_rate_matrix, euler_rate_matrix_dot, quaternion_from_euler
 from quad_msgs_py.encode import time_parts
 from quad_msgs_py.types import ReferenceTrajectory
 
@@ -65,42 +66,7 @@ class WireArrays(NamedTuple):
     angular_acc_b: FloatArray  # (N, 3) body
 
 
-# --- attitude on arrays (quad_msgs_py.attitude, row by row, the same operations) -----------
-
-
-def _rate_matrix(euler: FloatArray) -> tuple[FloatArray, ...]:
-    """The entries of ``W`` (attitude.euler_rate_matrix) that are not constants, per row."""
-    cf, sf = np.cos(euler[:, 0]), np.sin(euler[:, 0])
-    ct, st = np.cos(euler[:, 1]), np.sin(euler[:, 1])
-    return cf, sf, ct, st
-
-
-def _w_times(euler: FloatArray, v: FloatArray) -> FloatArray:
-    """``W(eta) @ v`` per row (attitude.body_rates_from_euler_rates)."""
-    return _matvec(_w(euler), v)
-
-
-def _w(euler: FloatArray) -> FloatArray:
-    cf, sf, ct, st = _rate_matrix(euler)
-    w = np.zeros((len(euler), 3, 3))
-    w[:, 0, 0] = 1.0
-    w[:, 0, 2] = -st
-    w[:, 1, 1], w[:, 1, 2] = cf, sf * ct
-    w[:, 2, 1], w[:, 2, 2] = -sf, cf * ct
-    return w
-
-
-def _w_dot(euler: FloatArray, rate: FloatArray) -> FloatArray:
-    """attitude.euler_rate_matrix_dot per row."""
-    cf, sf, ct, st = _rate_matrix(euler)
-    dphi, dtheta = rate[:, 0], rate[:, 1]
-    w = np.zeros((len(euler), 3, 3))
-    w[:, 0, 2] = -ct * dtheta
-    w[:, 1, 1] = -sf * dphi
-    w[:, 1, 2] = cf * ct * dphi - sf * st * dtheta
-    w[:, 2, 1] = -cf * dphi
-    w[:, 2, 2] = -sf * ct * dphi - cf * st * dtheta
-    return w
+# --- attitude on arrays (quad_msgs_py.attitude takes every row at once; these are the rest) -
 
 
 def _matvec(m: FloatArray, v: FloatArray) -> FloatArray:
@@ -113,22 +79,6 @@ def _matvec(m: FloatArray, v: FloatArray) -> FloatArray:
 def _solve(m: FloatArray, v: FloatArray) -> FloatArray:
     """``np.linalg.solve(m[i], v[i])`` for every row (the same LAPACK call per matrix)."""
     return np.asarray(np.linalg.solve(m, v[:, :, None])[:, :, 0], dtype=float)
-
-
-def _quaternion_from_euler(euler: FloatArray) -> FloatArray:
-    half = euler * 0.5
-    cf, sf = np.cos(half[:, 0]), np.sin(half[:, 0])
-    ct, st = np.cos(half[:, 1]), np.sin(half[:, 1])
-    cp, sp = np.cos(half[:, 2]), np.sin(half[:, 2])
-    return np.stack(
-        [
-            sf * ct * cp - cf * st * sp,
-            cf * st * cp + sf * ct * sp,
-            cf * ct * sp - sf * st * cp,
-            cf * ct * cp + sf * st * sp,
-        ],
-        axis=1,
-    )
 
 
 def _euler_from_quaternion(q: FloatArray) -> FloatArray:
@@ -156,14 +106,16 @@ def trajectory_wire_arrays(traj: ReferenceTrajectory) -> WireArrays:
     point at once)."""
     euler, rate = traj.euler_rad, traj.euler_rate_rad_s
     total_ns = np.rint(np.asarray(traj.t_s, dtype=float) * 1e9).astype(np.int64)
-    body_acc = _matvec(_w(euler), traj.euler_acc_rad_s2) + _matvec(_w_dot(euler, rate), rate)
+    body_acc = _matvec(euler_rate_matrix(euler), traj.euler_acc_rad_s2) + _matvec(
+        euler_rate_matrix_dot(euler, rate), rate
+    )
     return WireArrays(
         total_ns // 1_000_000_000,
         total_ns % 1_000_000_000,
         np.asarray(traj.pos_w_m, dtype=float),
-        _quaternion_from_euler(euler),
+        quaternion_from_euler(euler),
         np.asarray(traj.vel_w_mps, dtype=float),
-        _w_times(euler, rate),
+        _matvec(euler_rate_matrix(euler), rate),
         np.asarray(traj.acc_w_mps2, dtype=float),
         body_acc,
     )
@@ -179,9 +131,9 @@ def trajectory_from_wire(
     t = arrays.sec.astype(float) + arrays.nanosec.astype(float) * 1e-9
     euler = _euler_from_quaternion(arrays.rotation)
     euler[:, 2] = np.unwrap(euler[:, 2])
-    w = _w(euler)
+    w = euler_rate_matrix(euler)
     rate = _solve(w, arrays.angular_vel_b)
-    eacc = _solve(w, arrays.angular_acc_b - _matvec(_w_dot(euler, rate), rate))
+    eacc = _solve(w, arrays.angular_acc_b - _matvec(euler_rate_matrix_dot(euler, rate), rate))
     return ReferenceTrajectory(
         start_stamp_s=start_stamp_s,
         t_s=t,

@@ -579,14 +579,7 @@ class Planner:
             mission.obstacles, self.vehicle.collision_radius_m + mission.safety_margin_m
         )
         tol_plan = cfg.terminal_tolerance_fraction * mission.tolerance_m
-        limits = CheckLimits(
-            tilt_max_rad=self.tilt_max_rad,
-            thrust_min_mps2=cfg.thrust_min_mps2,
-            thrust_max_mps2=self.thrust_max_mps2,
-            tolerance_m=tol_plan,
-            geofence=cfg.geofence,
-            gravity_mps2=self.vehicle.gravity_mps2,
-        )
+        limits = self._limits(tol_plan, cfg.geofence)
         goal = np.array(mission.goal_w_m, dtype=float)
         base = PlanResult(
             ok=False,
@@ -740,14 +733,7 @@ class Planner:
             inflated=inflated,
             fence=fence,
             tol_plan=tol_plan,
-            limits=CheckLimits(
-                tilt_max_rad=self.tilt_max_rad,
-                thrust_min_mps2=cfg.thrust_min_mps2,
-                thrust_max_mps2=self.thrust_max_mps2,
-                tolerance_m=tol_plan,
-                geofence=fence,
-                gravity_mps2=self.vehicle.gravity_mps2,
-            ),
+            limits=self._limits(tol_plan, fence),
             l_ref=max(float(np.linalg.norm(goal)), 1.0),
             t_check=t_check,
             cancel=cancel,
@@ -989,6 +975,18 @@ class Planner:
                         shaft_margin[inflated.index_shafts.index(idx)] += grow + 0.005
         assert solution is not None and report is not None
         return _Outcome(solution, report, refinements, total_time, total_iter, total_cpu)
+
+    def _limits(self, tolerance_m: float, fence: Geofence) -> CheckLimits:
+        """What the dense check holds a plan to: the vehicle's tilt and thrust, the planning
+        tolerance, ``fence``."""
+        return CheckLimits(
+            tilt_max_rad=self.tilt_max_rad,
+            thrust_min_mps2=self.config.thrust_min_mps2,
+            thrust_max_mps2=self.thrust_max_mps2,
+            tolerance_m=tolerance_m,
+            geofence=fence,
+            gravity_mps2=self.vehicle.gravity_mps2,
+        )
 
     def _near_geofence(self, waypoints: FloatArray, fence: Geofence) -> bool:
         """Whether the geofence can matter: the guess' box, grown by half its size (>= 5 m)."""
