@@ -19,6 +19,7 @@ import json
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -27,8 +28,9 @@ from numpy.typing import NDArray
 
 import quad_bag
 from quad_analysis import metrics as m
+from quad_analysis.flight import Flight, event_facts
 from quad_msgs_py import decode, topics
-from quad_msgs_py.ending import ending_event
+from quad_msgs_py.ending import End, Outcome, ending_event, ending_outcome
 from quad_msgs_py.errors import MissionError
 from quad_msgs_py.mission import (
     Cylinder,
@@ -113,6 +115,7 @@ class RunData:
     collision_pos_w_m: FloatArray  # (C, 3)
     end_stamp_s: float = math.inf  # sim time of the event that ended the run (inf: none)
     display_name: str = ""  # legend label; the bag's name when empty
+    collision_radius_m: float = math.nan  # the vehicle's, that the clearances count from
 
     @property
     def label(self) -> str:
@@ -123,6 +126,29 @@ class RunData:
     @property
     def pos_w_m(self) -> FloatArray:
         return self.states[:, 0:3]
+
+    @cached_property
+    def flight(self) -> Flight:
+        """The recorded mission as the one flight record (:class:`~quad_analysis.flight.
+        Flight`), as the graph's in-process flight and the campaign's run hand it back: it
+        ends at the bag's run-ending event, or where the recording ends if none came."""
+        ending = ending_outcome(self.events)
+        if ending is None:
+            last = float(self.state_stamp_s[-1]) if self.state_stamp_s.size else math.inf
+            ending = Outcome(End.STOPPED, "the recording ended before the flight did", last)
+        return Flight(
+            mission=self.mission,
+            ending=ending,
+            stamps_s=self.state_stamp_s,
+            states=self.states,
+            references=self.trajectories,
+            collision_radius_m=self.collision_radius_m,
+            shaft_top_tolerance_m=shaft_top_tolerance_m(),
+            events=self.events,
+            command_stamps_s=self.command_stamp_s,
+            commands=self.rotor_speed_cmd_rad_s,
+            **event_facts(self.events, ending.stamp_s),
+        )
 
     @property
     def flight_start_s(self) -> float:
@@ -339,6 +365,7 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
         collision_stamp_s=np.asarray(col_stamp, dtype=float),
         collision_pos_w_m=np.asarray(col_rows, dtype=float).reshape(-1, 3),
         end_stamp_s=end_s,
+        collision_radius_m=vehicle.collision_radius_m,
     )
 
 

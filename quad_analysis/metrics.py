@@ -9,13 +9,12 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from quad_msgs_py.mission import MissionSpec, Obstacle, Shaft, obstacle_clearances_m
-from quad_msgs_py.types import ReferenceTrajectory
+from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
 from quad_msgs_py.vehicle import VehicleParams, input_from_squared_speeds
 
 __all__ = [
@@ -64,23 +63,20 @@ def reference_position_at(traj: ReferenceTrajectory, stamp_s: FloatArray) -> Flo
 
 
 def flown_references(
-    trajs: Sequence[ReferenceTrajectory], events: Iterable[Any]
+    trajs: Sequence[ReferenceTrajectory], events: Iterable[StatusEvent]
 ) -> tuple[ReferenceTrajectory, ...]:
     """The references as the LQR flew them. A ground start's LQR held the plan's clock on the
     pad (quad_lqr/takeoff.py) and says for how long in its ``lifted_off`` event (``metrics``
-    ``clock_hold_s``; a :class:`~quad_msgs_py.types.StatusEvent` or its dict): every reference
-    that started before the lift-off flew that much later. Without the event, unchanged."""
+    ``clock_hold_s``): every reference that started before the lift-off flew that much
+    later. Without the event, unchanged."""
     for e in events:
-        kind = e.get("event") if isinstance(e, dict) else getattr(e, "event", None)
-        if kind != "lifted_off":
+        if e.event != "lifted_off":
             continue
-        metrics = e if isinstance(e, dict) else getattr(e, "metrics", {})
-        stamp = float(e["stamp_s"] if isinstance(e, dict) else e.stamp_s)
-        hold = float(metrics.get("clock_hold_s", 0.0))
+        hold = float(e.metrics.get("clock_hold_s", 0.0))
         if hold <= 0.0:
             break
         return tuple(
-            replace(t, start_stamp_s=t.start_stamp_s + hold) if t.start_stamp_s < stamp else t
+            replace(t, start_stamp_s=t.start_stamp_s + hold) if t.start_stamp_s < e.stamp_s else t
             for t in trajs
         )
     return tuple(trajs)

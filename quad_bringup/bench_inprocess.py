@@ -50,7 +50,7 @@ def main(argv: Sequence[str]) -> int:
         rows.append(
             {
                 "seed": i,
-                "outcome": flight.outcome.event,
+                "outcome": flight.outcome,
                 "end_to_end_s": t4 - t1,
                 "start_s": t2 - t1,
                 "fly_s": t3 - t2,

@@ -1,32 +1,24 @@
 """What the in-process graph (:mod:`quad_bringup.testing`) hands back, pure: no rclpy here.
 
-A mission as the text sent, a flown mission as arrays (:class:`Flight`), and the error a
-wait raises when it ends otherwise than expected.
+A mission as the text sent, and the error a wait raises when it ends otherwise than
+expected. A flown mission is the one flight record, :class:`quad_analysis.flight.Flight`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 import yaml
-from numpy.typing import NDArray
 
-from quad_analysis.metrics import FlightMetrics, flight_metrics, reference_in_force
-from quad_msgs_py.ending import End
 from quad_msgs_py.mission import Cylinder, MissionSpec, Obstacle, Shaft, Sphere
-from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
+from quad_msgs_py.types import StatusEvent
 
 __all__ = [
-    "Flight",
     "GraphExpectationError",
     "describe",
     "mission_yaml",
 ]
-
-FloatArray = NDArray[np.float64]
 
 
 class GraphExpectationError(AssertionError):
@@ -88,71 +80,3 @@ def mission_yaml(mission: str | MissionSpec | Mapping[str, Any]) -> str:
 def describe(event: StatusEvent) -> str:
     reason = f": {event.reason}" if event.reason else ""
     return f"t={event.stamp_s:.2f} s {event.source} {event.event} {event.mission!r}{reason}"
-
-
-# --- a flown mission ---------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Flight:
-    """One mission as flown: its events, the states from sending it to its end, its plans.
-
-    ``stamps_s`` (N,) and ``states`` (N, 12, the paper's eq. 10 order: position, velocity,
-    Euler angles, Euler rates) are sorted by sim time, one row per stamp (the sim re-sends a
-    state while it waits), and end at the ``outcome`` event. ``mission`` is None when the
-    text sent is no valid mission (the planner rejects it; there is nothing to measure).
-    """
-
-    mission: MissionSpec | None
-    outcome: StatusEvent
-    events: tuple[StatusEvent, ...]
-    stamps_s: FloatArray
-    states: FloatArray
-    references: tuple[ReferenceTrajectory, ...]
-    collision_radius_m: float
-    shaft_top_tolerance_m: float
-
-    @property
-    def reached(self) -> bool:
-        return self.outcome.event == End.REACHED
-
-    @property
-    def positions(self) -> FloatArray:
-        """(N, 3) positions [m, world]."""
-        return self.states[:, 0:3]
-
-    @property
-    def reference_states(self) -> FloatArray:
-        """(N, 12) the reference in force at each state's time (NaN rows before the plan)."""
-        return reference_in_force(self.references, self.stamps_s)[0]
-
-    @property
-    def metrics(self) -> FlightMetrics:
-        """Terminal and tracking errors and the obstacle clearance, as ``quad run`` prints."""
-        if self.mission is None:
-            raise GraphExpectationError(
-                f"expected a valid mission to measure the flight against, got none "
-                f"(the flight ended with {describe(self.outcome)})"
-            )
-        return flight_metrics(
-            self.mission,
-            self.references,
-            self.stamps_s,
-            self.positions,
-            self.collision_radius_m,
-            shaft_top_tolerance_m=self.shaft_top_tolerance_m,
-        )
-
-    @property
-    def min_clearance_m(self) -> float:
-        """Smallest distance from the vehicle's sphere to an obstacle (inf without any)."""
-        return self.metrics.min_clearance_m
-
-    @property
-    def terminal_error_m(self) -> float:
-        return self.metrics.terminal_error_m
-
-    def kinds(self, info: bool = False) -> list[str]:
-        """The events' kinds in order; ``info`` events (protocol chatter: the LQR confirming
-        a plan, the planner's arrival checks) only with ``info``."""
-        return [e.event for e in self.events if info or e.event != "info"]

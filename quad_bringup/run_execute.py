@@ -19,7 +19,10 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from quad_analysis.metrics import flight_metrics, flown_references
+import numpy as np
+
+from quad_analysis.flight import Flight
+from quad_analysis.metrics import flown_references
 from quad_bag import read_recorder_summary, recover_bag
 from quad_bringup.domain import (
     DomainLock,
@@ -516,18 +519,22 @@ class _Run:
                 from quad_bringup.monitor_node import decode_trajectories
                 from quad_sim.config import load_sim_config
 
-                fm = flight_metrics(
-                    spec,
-                    flown_references(decode_trajectories(trajectory_data, self.log), events),
-                    stamps[keep],
-                    pos[keep],
-                    self.vehicle.collision_radius_m,
-                    shaft_top_tolerance_m=load_sim_config().shaft_top_tolerance_m,
-                )
+                # the one flight record (quad_analysis.flight); the witness keeps positions
                 flown = pos[keep]
+                flight = Flight(
+                    mission=spec,
+                    ending=result.ending,
+                    stamps_s=stamps[keep],
+                    states=np.hstack([flown, np.full((len(flown), 9), math.nan)]),
+                    references=flown_references(
+                        decode_trajectories(trajectory_data, self.log), events
+                    ),
+                    collision_radius_m=self.vehicle.collision_radius_m,
+                    shaft_top_tolerance_m=load_sim_config().shaft_top_tolerance_m,
+                    events=tuple(events),
+                )
                 result.metrics.update(
-                    flight_fields(fm),
-                    terminal_pos_w_m=flown[-1].tolist() if len(flown) else None,
+                    flight_fields(flight.metrics), terminal_pos_w_m=flight.terminal_pos_w_m
                 )
             judge(result, spec, self.opts)
         result.message_counts = compare_counts(self.counts, self.bag_dir)

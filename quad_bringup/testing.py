@@ -35,15 +35,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from quad_analysis.flight import Flight, event_facts
 from quad_analysis.metrics import flown_references, unique_stamps
-from quad_bringup.flights import (
-    Flight,
-    GraphExpectationError,
-    describe,
-    mission_yaml,
-)
+from quad_bringup.flights import GraphExpectationError, describe, mission_yaml
 from quad_bringup.parameters import node_parameters
-from quad_msgs_py.ending import ENDING_EVENTS, backstop_s, ends_a_flight
+from quad_msgs_py.ending import ENDING_EVENTS, backstop_s, ends_a_flight, event_outcome
 from quad_msgs_py.errors import MissionError
 from quad_msgs_py.mission import MissionSpec, load_catalog, parse_mission
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
@@ -383,16 +379,16 @@ class QuadGraph:
         events, stamps, rows, trajs = witness.snapshot()
         s, x = unique_stamps(stamps, rows)
         keep = (s >= start_s) & (s <= end.stamp_s)
+        flown = tuple(events[self._sent_index :])
         return Flight(
             mission=spec,
-            outcome=end,
-            events=tuple(events[self._sent_index :]),
+            ending=event_outcome(end),
+            events=flown,
             stamps_s=s[keep],
             states=x[keep],
             # as the LQR flew them (a ground start's clock held on the pad)
-            references=flown_references(
-                [t for t in trajs if t.start_stamp_s >= start_s], events[self._sent_index :]
-            ),
+            references=flown_references([t for t in trajs if t.start_stamp_s >= start_s], flown),
             collision_radius_m=self.vehicle.collision_radius_m,
             shaft_top_tolerance_m=self._shaft_tolerance_m,
+            **event_facts(flown, end.stamp_s),
         )

@@ -30,19 +30,22 @@ the same states, bit for bit (``tests/campaign/test_graph.py``):
    from the end of a ground start's take-off); states after that stamp are not part of the
    flight. Metrics are :mod:`quad_analysis.metrics`' on those states (a ground start's
    references shifted by the time the LQR held their clock on the pad, the reference it flew).
+   The run is the one flight record (:class:`quad_analysis.flight.Flight`); its events are
+   the status events the cores made that a reader of the record needs: the LQR's
+   ``lifted_off`` and the planner session's replanning events.
 """
 
 from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from quad_analysis.metrics import FlightMetrics, flight_metrics, flown_references
+from quad_analysis.flight import Flight
+from quad_analysis.metrics import flown_references
 from quad_campaign.between import (
     between_state,
     between_ticks,
@@ -54,18 +57,18 @@ from quad_campaign.replanning import Replanner
 from quad_lqr.controller import TrackingController
 from quad_lqr.controller_config import LqrNodeSettings
 from quad_lqr.gains import ControllerProfile
+from quad_lqr.ticks import SOURCE as LQR_SOURCE
 from quad_lqr.ticks import CommandKind, TickActions, TickCore
 from quad_msgs_py.admit import admit_command
 from quad_msgs_py.encode import stamp_as_received, state_as_received
 from quad_msgs_py.ending import NOT_REACHED, STAMP_EPS_S, End, Outcome, backstop_s
 from quad_msgs_py.guard import InputError
 from quad_msgs_py.mission import MissionSpec
-from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleState
+from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent, VehicleState
 from quad_msgs_py.vehicle import VehicleParams
 from quad_planner.parameters import PlannerParameters
 from quad_planner.planner import FlatPlan
-from quad_planner.protocol import Outcome as Arrived
-from quad_planner.protocol import judge_arrival
+from quad_planner.protocol import ArrivalVerdict, judge_arrival
 from quad_sim.config import SimConfig
 from quad_sim.core import Simulation
 from quad_sim.lockstep import Blocked, LockstepGate, LockstepTick, integrate_tick
@@ -79,29 +82,6 @@ MAX_TEMPLATES = 16
 _TEMPLATES: dict[tuple[Any, ...], tuple[TickCore, tuple[Any, ...]]] = {}
 #: The decoded state between ticks that the recorder's rows leave out (only positions).
 _NAN9 = np.full(9, math.nan)
-
-
-@dataclass
-class Flight:
-    """What one run produced, as the bag of the same ``quad run`` records it."""
-
-    outcome: str  # reached | failed: ... | collision: ... | timeout: ...
-    end_stamp_s: float
-    stamps_s: FloatArray  # (N,) every published state up to the end
-    states: FloatArray  # (N, 12) as decoded by a subscriber; only positions between ticks
-    command_stamps_s: FloatArray  # (M,)
-    commands: FloatArray  # (M, 4) rotor speed commands [rad/s]
-    metrics: FlightMetrics
-    collisions: int
-    failsafe: bool
-    reached: bool
-    events: list[dict[str, Any]] = field(default_factory=list)
-    references: list[ReferenceTrajectory] = field(default_factory=list)  # every plan flown
-    replans: int = 0  # replan requests (``replanning`` events)
-    replans_kept: int = 0  # of them answered ``replan_kept`` (the plan in force stayed)
-    battery_charge: float | None = None  # state of charge at the end (battery sag only)
-    liftoff_s: float | None = None  # a ground start: when it left its pad (None: never, or hover)
-    clock_hold_s: float = 0.0  # how long the LQR held the plan's clock on the pad
 
 
 def takeoff_s(mission: MissionSpec, trajectory: ReferenceTrajectory) -> float:
@@ -168,16 +148,23 @@ def fly(
     cmd_stamps: list[float] = []
     cmds: list[FloatArray] = []
     failsafe = False
-    status_events: list[dict[str, Any]] = []
+    status_events: list[StatusEvent] = []
     core: TickCore
 
     def deliver(actions: TickActions) -> None:
         """The LQR's commands, through their message, to the sim's gate (as the graph)."""
         nonlocal failsafe
         for event in actions.events:
-            if event.status == "lifted_off":
+            if event.status == "lifted_off":  # as the LQR node says it (quad_lqr.node)
                 status_events.append(
-                    {"event": event.status, "stamp_s": event.stamp_s, **event.metrics}
+                    StatusEvent(
+                        event.status,
+                        mission.name,
+                        event.stamp_s,
+                        LQR_SOURCE,
+                        event.reason,
+                        dict(event.metrics),
+                    )
                 )
         for action in actions.commands:
             if action.kind is CommandKind.FAILSAFE:
@@ -271,11 +258,9 @@ def fly(
     flown = gate.on_trajectory(stamp_as_received(received.start_stamp_s))
     sim.set_mission(flown if flown is not None else mission)
 
-    outcome = ""
-    end_stamp = math.inf
-    reached = False
+    ending: Outcome | None = None
     seen_collisions = len(sim.collisions)
-    while not outcome:
+    while ending is None:
         step = gate.take_tick()
         if step is Blocked.PLANNING and replanner is not None and replanner.pending:
             # the planner's worker while the sim waits for the replan
@@ -287,10 +272,11 @@ def fly(
                 plan_end_s = published.trajectory.end_stamp_s
             for answer in answers:
                 gate.on_status(answer)
+            status_events.extend(answers)
             continue
         if not isinstance(step, LockstepTick):
-            blocked = Outcome(End.ERROR, f"error: the sim's gate is blocked ({step.name})")
-            outcome, end_stamp = blocked.text(), sim.time_s
+            blocked = f"error: the sim's gate is blocked ({step.name})"
+            ending = Outcome(End.ERROR, blocked, sim.time_s)
             break
         for _ in integrate_tick(sim, step, chunks):
             state = publish()
@@ -298,15 +284,15 @@ def fly(
             if len(events) > seen_collisions:
                 first_hit = events[seen_collisions]
                 touched = f"touched obstacle {first_hit.obstacle_index} ({first_hit.kind})"
-                outcome = Outcome(End.COLLISION, touched).text()
-                end_stamp = first_hit.time_s
+                ending = Outcome(End.COLLISION, touched, first_hit.time_s)
                 break
             if replanner is not None:
                 for said in replanner.on_state(state, round(state.stamp_s * 1e9) * 1e-9):
                     gate.on_status(said)
+                    status_events.append(said)
             if stop_at_s is not None:
                 if state.stamp_s >= stop_at_s - STAMP_EPS_S:
-                    outcome, end_stamp = End.STOPPED.value, state.stamp_s
+                    ending = Outcome(End.STOPPED, "", state.stamp_s)
                     break
                 continue
             # the planner's verdict on each state after the plan's end (finite states only;
@@ -320,55 +306,41 @@ def fly(
                     reached_speed_mps=planner.reached_speed_mps,
                     not_reached_after_s=planner.not_reached_after_s,
                 )
-                if arrival is not None and arrival.outcome is Arrived.REACHED:
-                    outcome, end_stamp, reached = End.REACHED.value, state.stamp_s, True
+                if arrival is not None and arrival.verdict is ArrivalVerdict.REACHED:
+                    ending = Outcome(End.REACHED, "", state.stamp_s)
                     break
                 if arrival is not None:
-                    outcome = Outcome(End.NOT_REACHED, arrival.missed()).text()
-                    end_stamp = state.stamp_s
+                    ending = Outcome(End.NOT_REACHED, arrival.missed(), state.stamp_s)
                     break
             if state.stamp_s > end_sim_s:
                 late = f"{NOT_REACHED} {end_sim_s:.1f} s after start"
-                outcome = Outcome(End.TIMEOUT, late).text()
-                end_stamp = state.stamp_s
+                ending = Outcome(End.TIMEOUT, late, state.stamp_s)
                 break
 
+    end_stamp = ending.stamp_s
     stamp_arr = np.asarray(stamps, dtype=float)
     keep = stamp_arr <= end_stamp
-    state_arr = np.asarray(rows, dtype=float).reshape(-1, 12)[keep]
-    stamp_arr = stamp_arr[keep]
     cmd_arr = np.asarray(cmd_stamps, dtype=float)
-    cmd_rows = np.asarray(cmds, dtype=float).reshape(-1, 4)
     ckeep = cmd_arr <= end_stamp
     ground = core.controller.ground
-    hold = core.controller.clock_hold_s
-    # the LQR flew the plans later by the time it held their clock on the pad: the tracking
-    # error is against the reference it flew (quad_lqr/takeoff.py)
-    flown_refs = flown_references(references, status_events)
-    fm = flight_metrics(
-        mission,
-        flown_refs,
-        stamp_arr,
-        state_arr[:, 0:3],
-        vehicle.collision_radius_m,
-        shaft_top_tolerance_m=sim_config.shaft_top_tolerance_m,
-    )
     return Flight(
-        outcome=outcome,
-        end_stamp_s=end_stamp,
-        stamps_s=stamp_arr,
-        states=state_arr,
+        mission=mission,
+        ending=ending,
+        stamps_s=stamp_arr[keep],
+        states=np.asarray(rows, dtype=float).reshape(-1, 12)[keep],
+        # the LQR flew the plans later by the time it held their clock on the pad: the
+        # tracking error is against the reference it flew (quad_lqr/takeoff.py)
+        references=flown_references(references, status_events),
+        collision_radius_m=vehicle.collision_radius_m,
+        shaft_top_tolerance_m=sim_config.shaft_top_tolerance_m,
+        events=tuple(status_events),
         command_stamps_s=cmd_arr[ckeep],
-        commands=cmd_rows[ckeep],
-        metrics=fm,
+        commands=np.asarray(cmds, dtype=float).reshape(-1, 4)[ckeep],
         collisions=len([e for e in sim.collisions if e.time_s <= end_stamp]),
         failsafe=failsafe,
-        reached=reached,
-        references=references,
         replans=0 if replanner is None else replanner.requests,
         replans_kept=0 if replanner is None else replanner.kept,
         battery_charge=None if sim.battery is None else sim.battery.charge,
-        events=status_events,
         liftoff_s=None if ground is None else ground.liftoff_stamp_s,
-        clock_hold_s=hold,
+        clock_hold_s=core.controller.clock_hold_s,
     )

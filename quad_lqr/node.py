@@ -61,6 +61,7 @@ from quad_lqr.controller_config import LqrNodeParameters, load_controller_config
 from quad_lqr.errors import ControllerError
 from quad_lqr.gains import load_profile
 from quad_lqr.ticks import (
+    SOURCE,
     CommandKind,
     Notice,
     TickActions,
@@ -79,7 +80,6 @@ from quad_msgs_py.stream_check import StateStreamCheck, StreamCheckConfig
 from quad_msgs_py.types import ActuatorCommand, StatusEvent
 from quad_msgs_py.vehicle import load_vehicle
 
-SOURCE = "quad_lqr"
 #: builds that found their basis stale before one is built under the lock (a late plan
 #: while holding in realtime moves its start every tick, and could otherwise chase it)
 MAX_STALE_BUILDS = 2

@@ -82,6 +82,7 @@ from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, VehicleStat
 
 __all__ = [
     "BUILD_WAIT_S",
+    "SOURCE",
     "CommandKind",
     "Notice",
     "TickActions",
@@ -92,6 +93,8 @@ __all__ = [
     "unusable_state",
 ]
 
+#: The ``source`` of the LQR's status events (the node's, and the campaign's copies of them).
+SOURCE: Final = "quad_lqr"
 #: How long past a tick its command may wait for a trajectory being built [s] (realtime).
 BUILD_WAIT_S: Final = 0.05
 #: A timer created less than this after a grid point counts as on the grid [ns].

@@ -90,8 +90,10 @@ STATE_JUMP_SLACK_M: Final = 1.0
 MAX_CANDIDATE_STREAMS: Final = 4
 #: Lockstep commands may be this many ticks ahead of the sim's next tick.
 MAX_COMMAND_TICKS_AHEAD: Final = 50
-#: Two stamps this close are the same stamp [s].
-STAMP_EPS_S: Final = 1e-9
+#: Two message stamps this close are the same stamp [s]: the wire's resolution (a ROS time is
+#: whole nanoseconds). Tighter than :data:`quad_msgs_py.ending.STAMP_EPS_S`, which is about
+#: the sim's float sums on the tick grid; a stream's order is judged on the stamps as sent.
+WIRE_STAMP_EPS_S: Final = 1e-9
 
 
 def _finite_stamp(stamp_s: float, what: str) -> None:
@@ -107,7 +109,7 @@ def admit_state(state: VehicleState, newest_stamp_s: float | None, now_s: float)
     clock and a forged state together are undone by :class:`StateStream`.
     """
     _finite_stamp(state.stamp_s, "state")
-    if newest_stamp_s is not None and state.stamp_s < newest_stamp_s - STAMP_EPS_S:
+    if newest_stamp_s is not None and state.stamp_s < newest_stamp_s - WIRE_STAMP_EPS_S:
         raise InputError(
             f"state.stamp: expected >= {newest_stamp_s:.6f} s (the newest state), "
             f"got {state.stamp_s:.6f} s"
@@ -209,7 +211,7 @@ class StateStream:
         if not math.isfinite(stamp_s):
             return False
         for i, cand in enumerate(self._candidates):
-            if cand.last_s - STAMP_EPS_S <= stamp_s <= cand.last_s + STATE_MAX_GAP_S:
+            if cand.last_s - WIRE_STAMP_EPS_S <= stamp_s <= cand.last_s + STATE_MAX_GAP_S:
                 cand.last_s = stamp_s
                 cand.count += 1
                 self._candidates.append(self._candidates.pop(i))  # most recently extended last

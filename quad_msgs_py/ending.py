@@ -4,7 +4,8 @@ and the campaign all end a flight by these rules.
 * :class:`End`, what ended a run, and :class:`Outcome`, a kind with its detail and the sim
   time of the ending event; :meth:`Outcome.text` is the ``outcome`` string of ``quad run
   --json``, the campaign's ``runs.csv`` and ``summary.json`` (``reached``, ``collision: ...``).
-* :func:`ends_a_flight` and :func:`ending_outcome`: which status events end a flight.
+* :func:`ends_a_flight`, :func:`ending_outcome` and :func:`event_outcome`: which status events
+  end a flight, and the outcome each stands for.
 * :data:`SETTLE_MARGIN_S` and :func:`backstop_s`: the sim time past which a flight that has
   not ended is stopped.
 * :data:`STAMP_EPS_S`: two sim-time stamps this close are the same instant.
@@ -36,6 +37,7 @@ __all__ = [
     "ending_event",
     "ending_outcome",
     "ends_a_flight",
+    "event_outcome",
 ]
 
 #: Two stamps closer than this [s] are the same instant: the sim's float sums land within
@@ -139,6 +141,17 @@ def _event_outcome(kind: End, event: StatusEvent) -> Outcome:
 
 def _ends(failsafe_ends: bool) -> dict[str, End]:
     return {**_EVENT_ENDS, "failsafe": End.FAILSAFE} if failsafe_ends else _EVENT_ENDS
+
+
+def event_outcome(event: StatusEvent) -> Outcome:
+    """The outcome a status event that ends a flight stands for (``failsafe`` included);
+    ValueError for an event that ends none (``planned``, ``info``)."""
+    kind = _ends(True).get(event.event)
+    if kind is None:
+        raise ValueError(
+            f"event: expected one that ends a flight ({sorted(_ends(True))}), got {event.event!r}"
+        )
+    return _event_outcome(kind, event)
 
 
 def ending_event(

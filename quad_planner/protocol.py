@@ -36,7 +36,7 @@ from quad_planner.planner import FlatPlan, StartFlat, predict_start
 
 __all__ = [
     "Arrival",
-    "Outcome",
+    "ArrivalVerdict",
     "PlanStart",
     "StartFrom",
     "choose_start",
@@ -98,8 +98,9 @@ def choose_start(
     return PlanStart(start_stamp, predicted, StartFrom.PREDICTED)
 
 
-class Outcome(enum.Enum):
-    """The answer to a plan that has run its horizon."""
+class ArrivalVerdict(enum.Enum):
+    """The planner's answer to a plan that has run its horizon (how the whole run ended is
+    :class:`quad_msgs_py.ending.Outcome`)."""
 
     REACHED = "reached"
     NOT_REACHED = "failed"  # the status event it is published as
@@ -110,7 +111,7 @@ class Arrival:
     """How the vehicle ended a plan: ``error_m`` from the goal at ``speed_mps``, ``late_s``
     after the end of the horizon."""
 
-    outcome: Outcome
+    verdict: ArrivalVerdict
     error_m: float
     speed_mps: float
     late_s: float
@@ -137,7 +138,7 @@ def judge_arrival(
     error = float(np.linalg.norm(state.pos_w_m - np.array(goal_w_m)))
     speed = float(np.linalg.norm(state.vel_w_mps))
     if error <= tolerance_m and speed < reached_speed_mps:
-        return Arrival(Outcome.REACHED, error, speed, elapsed)
+        return Arrival(ArrivalVerdict.REACHED, error, speed, elapsed)
     if elapsed > not_reached_after_s:
-        return Arrival(Outcome.NOT_REACHED, error, speed, elapsed)
+        return Arrival(ArrivalVerdict.NOT_REACHED, error, speed, elapsed)
     return None

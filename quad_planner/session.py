@@ -52,7 +52,7 @@ from quad_msgs_py.mission import MissionSpec, Obstacle
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent, VehicleState
 from quad_planner.parameters import PlannerParameters
 from quad_planner.planner import FlatPlan, Planner, PlanResult, StartFlat
-from quad_planner.protocol import Outcome, choose_start, judge_arrival
+from quad_planner.protocol import ArrivalVerdict, choose_start, judge_arrival
 from quad_planner.replan import (
     DeviationTracker,
     Handover,
@@ -351,7 +351,7 @@ class PlannerSession:
                 ]
             return []
         self.outcome_sent = True
-        if arrival.outcome is Outcome.REACHED:
+        if arrival.verdict is ArrivalVerdict.REACHED:
             return [
                 self._event(
                     "reached",

@@ -15,6 +15,7 @@ import pytest
 from quad_bag import bag_info
 from quad_bringup.testing import GraphExpectationError, QuadGraph
 from quad_msgs_py import topics
+from quad_msgs_py.ending import End
 from quad_msgs_py.errors import QuadError
 
 pytestmark = pytest.mark.ros
@@ -57,7 +58,8 @@ def test_fixture_options_and_failures_that_say_what_happened(
     )
     assert "sim time reached 0.00 s" in text and "last 1 of 1 status events" in text
     refusal = quad_graph.fly("{goal: [0, 0, 500], horizon: 5}", expect="rejected")
-    assert refusal.mission is None and refusal.outcome.source == "planner"
+    assert refusal.mission is None and refusal.ending.kind is End.REJECTED
+    assert refusal.events[-1].source == "planner"
     # A sim-time timeout names the sim time reached and the events so far.
     quad_graph.send_mission({"goal": [0.0, 0.0, 1.0], "horizon": 3.0})
     with pytest.raises(GraphExpectationError, match=r"within 0.5 s of sim time") as late:

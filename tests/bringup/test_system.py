@@ -176,7 +176,7 @@ def test_in_process_graph_flies_the_same_flight_as_quad_run(runs: dict, tmp_path
         here = graph.finish_recording()
     recorded = load_run(bag)
     assert flight.reached and summary["outcome"] == "reached"
-    assert recorded.end_stamp_s == flight.outcome.stamp_s
+    assert recorded.end_stamp_s == flight.end_stamp_s
     np.testing.assert_array_equal(flight.stamps_s, recorded.state_stamp_s)
     # bit for bit: QuadGraph and `quad run` are the same nodes on one machine
     np.testing.assert_array_equal(flight.states, recorded.states)

@@ -9,8 +9,10 @@ import math
 import numpy as np
 import pytest
 
+from quad_analysis.flight import Flight, NoMissionError
 from quad_analysis.metrics import unique_stamps
-from quad_bringup.flights import Flight, GraphExpectationError, mission_yaml
+from quad_bringup.flights import mission_yaml
+from quad_msgs_py.ending import event_outcome
 from quad_msgs_py.mission import (
     Cylinder,
     MissionSpec,
@@ -64,16 +66,19 @@ def test_flight_numbers_from_its_arrays() -> None:
     states[:, 0] = stamps
     mission = MissionSpec("m", (6.0, 0.0, 0.0), 0.0, 6.0, obstacles=(Sphere((3.0, 2.0, 0.0), 1.0),))
     end = StatusEvent("reached", "m", 6.0, "planner")
-    flight = Flight(mission, end, (end,), stamps, states, (), 0.1, 0.0)
-    assert flight.reached and flight.kinds() == ["reached"]
+    flight = Flight(mission, event_outcome(end), stamps, states, (), 0.1, events=(end,))
+    assert flight.reached and flight.kinds() == ["reached"] and flight.outcome == "reached"
+    assert flight.end_stamp_s == 6.0 and flight.terminal_pos_w_m == [6.0, 0.0, 0.0]
     assert flight.min_clearance_m == pytest.approx(2.0 - 1.0 - 0.1)
     assert flight.terminal_error_m == 0.0 and flight.positions.shape == (61, 3)
     assert np.isnan(flight.reference_states).all()  # no plan, no reference
     assert math.isnan(flight.metrics.max_tracking_error_m)
     refused = StatusEvent("rejected", "", 0.0, "planner", "goal: expected ...")
-    nothing = Flight(None, refused, (refused,), stamps[:0], states[:0], (), 0.1, 0.0)
-    with pytest.raises(GraphExpectationError, match="expected a valid mission to measure"):
+    nothing = Flight(None, event_outcome(refused), stamps[:0], states[:0], (), 0.1)
+    assert nothing.outcome == "rejected: goal: expected ..." and not nothing.reached
+    with pytest.raises(NoMissionError, match="expected a valid mission to measure"):
         _ = nothing.metrics
+    assert nothing.terminal_pos_w_m is None and nothing.first("rejected") is None
 
 
 def test_the_readme_example_is_a_whole_short_test_of_the_fixture() -> None:

@@ -69,6 +69,12 @@ def test_a_campaign_run_flies_what_quad_run_records(
     np.testing.assert_array_equal(same.states[ticks], run.states[ticks])
     np.testing.assert_array_equal(same.command_stamps_s, run.command_stamp_s)
     np.testing.assert_array_equal(same.commands, run.rotor_speed_cmd_rad_s)
+    # one flight record: the bag's and the campaign's measure the same stretch alike
+    recorded = run.flight
+    assert recorded.outcome == "reached" and same.ending.stamp_s == recorded.end_stamp_s
+    assert same.metrics == recorded.metrics
+    assert (same.collisions, same.failsafe, same.replans) == (0, False, 0)
+    assert (recorded.collisions, recorded.failsafe, recorded.replans) == (0, False, 0)
     assert same.metrics.terminal_error_m == metrics.terminal_error_m
     assert same.metrics.max_tracking_error_m == metrics.max_tracking_error_m
     assert summary["terminal_error_m"] == metrics.terminal_error_m

@@ -46,6 +46,10 @@ def test_a_replanning_run_flies_what_the_graph_flies(
     )
     requests = [e.metrics["request_stamp_s"] for e in flown.events if e.event == "replanning"]
     assert len(requests) == ours.replans >= 20 and ours.replans_kept == 0
+    # one flight record: the graph's counters (from its events) and the campaign's agree
+    assert (flown.replans, flown.replans_kept) == (ours.replans, ours.replans_kept)
+    mine = [e.metrics["request_stamp_s"] for e in ours.events if e.event == "replanning"]
+    assert mine == requests
     starts = [r.start_stamp_s for r in flown.references]
     assert starts == [r.start_stamp_s for r in ours.references]
     # exact: the graph's replanning and the campaign's are the same cores on one machine

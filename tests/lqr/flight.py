@@ -22,8 +22,10 @@ from quad_sim.lockstep import LockstepGate, LockstepTick, integrate_tick
 
 
 @dataclass(frozen=True)
-class Flight:
-    """What a flight produced: states and commands per tick, errors against the reference."""
+class TickFlight:
+    """A core-only flight sampled at the control ticks (not the product's flight record,
+    :class:`quad_analysis.flight.Flight`: no messages, no ending rules): states and commands
+    per tick, errors against the reference."""
 
     stamps_s: np.ndarray
     states: np.ndarray  # (n, 12)
@@ -48,7 +50,7 @@ def fly(
     duration_s: float,
     traj: ReferenceTrajectory | None = None,
     goal_w_m: np.ndarray | None = None,
-) -> Flight:
+) -> TickFlight:
     """Lockstep at the controller's rate: state at t_k -> command -> hold for one period."""
     if traj is not None:
         ctrl.set_trajectory(traj)
@@ -70,7 +72,7 @@ def fly(
         sim.advance(cmd.rotor_speed_cmd_rad_s, ctrl.dt_s)
     final = sim.state.pos_w_m
     goal = goal_w_m if goal_w_m is not None else (traj.pos_w_m[-1] if traj is not None else final)
-    return Flight(
+    return TickFlight(
         stamps_s=np.array(stamps),
         states=np.array(states),
         commands=np.array(commands),

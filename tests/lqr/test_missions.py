@@ -25,7 +25,7 @@ from quad_msgs_py.types import ReferenceTrajectory, VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_planner.planner import Planner
 from quad_sim.core import Simulation, load_sim_config
-from tests.lqr.flight import Flight, fly
+from tests.lqr.flight import TickFlight, fly
 
 pytestmark = pytest.mark.slow
 VEHICLE = load_vehicle()
@@ -54,7 +54,7 @@ def planned(
 
 def flight(
     name: str, profile: str, seed: int, margin_m: float = TRACKING_MARGIN_M, **changes: object
-) -> tuple[MissionSpec, Flight]:
+) -> tuple[MissionSpec, TickFlight]:
     mission, traj = planned(name, margin_m)
     sim_cfg = load_sim_config()
     if "voltage_noise" in changes:

@@ -148,8 +148,10 @@ def test_each_paper_mission_lifts_off_the_pad_with_the_stated_mismatch(name: str
     )
     assert flight.reached and flight.collisions == 0, flight.outcome
     assert flight.liftoff_s is not None and 0.5 < flight.liftoff_s < 1.6
-    lifted = [e for e in flight.events if e["event"] == "lifted_off"]
-    assert len(lifted) == 1 and lifted[0]["clock_hold_s"] == pytest.approx(flight.clock_hold_s)
+    lifted = [e for e in flight.events if e.event == "lifted_off"]
+    assert len(lifted) == 1 and lifted[0].source == "quad_lqr"
+    assert lifted[0].metrics["clock_hold_s"] == pytest.approx(flight.clock_hold_s)
+    assert lifted[0].stamp_s == flight.liftoff_s
     # no kick at lift-off (the independent sim: 20 deg, then a growing oscillation):
     # roll and pitch over the 2 s after it stay what the voltage noise gives a vehicle in
     # hover (`python -m tests.lqr.takeoff_tilt`: seeds 0-3, the same 2 s after a hover

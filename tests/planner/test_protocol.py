@@ -14,7 +14,7 @@ from quad_msgs_py.vehicle import GRAVITY_MPS2
 from quad_planner.planner import FlatPlan, predict_start
 from quad_planner.protocol import (
     Arrival,
-    Outcome,
+    ArrivalVerdict,
     PlanStart,
     StartFrom,
     choose_start,
@@ -125,21 +125,21 @@ def test_arrival_reached_failed_or_not_yet() -> None:
     at_goal = _state(9.0, [0.0, 0.0, 4.9], [0.0, 0.0, 0.01])
     assert judge_arrival(at_goal, goal, tol, 9.5, **judge) is None  # the horizon runs
     arrival = judge_arrival(at_goal, goal, tol, 8.0, **judge)
-    assert arrival is not None and arrival.outcome is Outcome.REACHED
+    assert arrival is not None and arrival.verdict is ArrivalVerdict.REACHED
     assert arrival.error_m == pytest.approx(0.1) and arrival.speed_mps == pytest.approx(0.01)
     assert arrival.late_s == pytest.approx(1.0)
     on_rim = replace(at_goal, pos_w_m=np.array([0.0, 0.0, 4.75]))
     rim = judge_arrival(on_rim, goal, tol, 9.0, **judge)
-    assert rim is not None and rim.outcome is Outcome.REACHED  # the tolerance included
+    assert rim is not None and rim.verdict is ArrivalVerdict.REACHED  # the tolerance included
     # Inside but not settled: not yet, until 10 s after the horizon: failed, with the error.
     passing = replace(at_goal, vel_w_mps=np.array([0.0, 0.0, 0.1]))
     assert judge_arrival(passing, goal, tol, 0.0, **judge) is None
     failed = judge_arrival(replace(passing, stamp_s=10.01), goal, tol, 0.0, **judge)
-    assert failed is not None and failed.outcome is Outcome.NOT_REACHED
-    assert Outcome.NOT_REACHED.value == "failed" and failed.error_m == pytest.approx(0.1)
+    assert failed is not None and failed.verdict is ArrivalVerdict.NOT_REACHED
+    assert ArrivalVerdict.NOT_REACHED.value == "failed" and failed.error_m == pytest.approx(0.1)
     far = _state(20.0, [3.0, 4.0, 5.0])
     late = judge_arrival(far, goal, tol, 5.0, **judge)
-    assert late is not None and late.outcome is Outcome.NOT_REACHED
+    assert late is not None and late.verdict is ArrivalVerdict.NOT_REACHED
     assert late.error_m == pytest.approx(5.0) and late.late_s == pytest.approx(15.0)
 
 
@@ -172,9 +172,9 @@ def test_property_arrival_is_decided_once_the_horizon_is_over(
     error = float(np.linalg.norm(state.pos_w_m - goal))
     settled = error <= tol and float(np.linalg.norm(state.vel_w_mps)) < 0.1
     if settled:
-        assert arrival is not None and arrival.outcome is Outcome.REACHED
+        assert arrival is not None and arrival.verdict is ArrivalVerdict.REACHED
     elif state.stamp_s - end_s > 10.0:
-        assert arrival is not None and arrival.outcome is Outcome.NOT_REACHED
+        assert arrival is not None and arrival.verdict is ArrivalVerdict.NOT_REACHED
         assert arrival.error_m == error
     else:
         assert arrival is None
@@ -200,5 +200,5 @@ def test_property_the_start_is_the_reference_only_near_it(
 
 def test_a_plan_not_reached_says_how_far_and_how_late() -> None:
     """The tail of ``failed: not reached: ...``, the planner node's and the campaign's."""
-    missed = Arrival(Outcome.NOT_REACHED, 0.5634, 0.2, 10.06).missed()
+    missed = Arrival(ArrivalVerdict.NOT_REACHED, 0.5634, 0.2, 10.06).missed()
     assert missed == "0.563 m from the goal 10.1 s after the horizon"
