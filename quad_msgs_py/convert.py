@@ -15,19 +15,23 @@ The only module of quad_msgs_py that imports rclpy and message packages. Convent
 * ``sensor_msgs/JointState`` for actuator commands: names ``rotor_1_front .. rotor_4_right``,
   ``velocity`` = commanded rotor speeds [rad/s], ``header.stamp`` = the control tick.
 * ``std_msgs/String`` carries mission YAML (in) and status JSON (out).
+* ``nav_msgs/Path`` (the planned path, for RViz and Foxglove) and
+  ``visualization_msgs/MarkerArray`` (the mission's obstacles and goal ball), both in
+  ``world``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import Quaternion, Transform, Twist, Vector3
-from nav_msgs.msg import Odometry
+from geometry_msgs.msg import PoseStamped, Quaternion, Transform, Twist, Vector3
+from nav_msgs.msg import Odometry, Path
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
 
 from quad_msgs_py import attitude, encode, topics, wire
 
@@ -51,7 +55,9 @@ __all__ = [
     "command_from_msg",
     "command_to_msg",
     "duration_to_msg",
+    "markers_to_msg",
     "mission_to_msg",
+    "path_to_msg",
     "quaternion_msg",
     "state_from_msg",
     "state_to_msg",
@@ -63,6 +69,7 @@ __all__ = [
     "trajectory_to_cdr",
     "trajectory_to_msg",
 ]
+from quad_msgs_py.mission import Cylinder, MissionSpec, Obstacle, Sphere
 from quad_msgs_py.types import ActuatorCommand, ReferenceTrajectory, StatusEvent, VehicleState
 
 #: Commands, state and clock: reliable and volatile (every tick matters in lockstep, so
@@ -241,3 +248,68 @@ def status_from_msg(msg: String) -> StatusEvent:
 
 def mission_to_msg(yaml_text: str) -> String:
     return String(data=yaml_text)
+
+
+#: How tall a cylinder obstacle is drawn [m]: it is infinite to the planner and the sim.
+CYLINDER_DRAWN_M = 20.0
+
+
+def path_to_msg(traj: ReferenceTrajectory, dt_s: float) -> Path:
+    """The plan's path sampled every ``dt_s`` (and its last point), for a viewer."""
+    msg = Path()
+    msg.header.frame_id = topics.WORLD_FRAME
+    msg.header.stamp = time_to_msg(traj.start_stamp_s)
+    step = max(1, round(dt_s / float(traj.t_s[1] - traj.t_s[0])))
+    for i in [*range(0, traj.num_samples, step), traj.num_samples - 1]:
+        pose = PoseStamped()
+        pose.header.frame_id = topics.WORLD_FRAME
+        pose.header.stamp = time_to_msg(traj.start_stamp_s + float(traj.t_s[i]))
+        p = traj.pos_w_m[i]
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, p)
+        pose.pose.orientation = quaternion_msg(traj.euler_rad[i])
+        msg.poses.append(pose)
+    return msg
+
+
+def _obstacle_marker(i: int, obstacle: Obstacle, goal_z_m: float) -> Marker:
+    m = Marker(ns="obstacles", id=i, action=Marker.ADD)
+    m.header.frame_id = topics.WORLD_FRAME
+    m.pose.orientation.w = 1.0
+    m.color.r, m.color.g, m.color.b, m.color.a = 0.8, 0.3, 0.2, 0.6
+    if isinstance(obstacle, Sphere):
+        m.type = Marker.SPHERE
+        (m.pose.position.x, m.pose.position.y, m.pose.position.z) = obstacle.center_w_m
+        m.scale.x = m.scale.y = m.scale.z = 2.0 * obstacle.radius_m
+    elif isinstance(obstacle, Cylinder):
+        m.type = Marker.CYLINDER
+        m.pose.position.x, m.pose.position.y = obstacle.center_xy_w_m
+        m.scale.x = m.scale.y = 2.0 * obstacle.radius_m
+        m.scale.z = CYLINDER_DRAWN_M
+    else:  # a shaft: drawn from its rim to a metre below the goal, faint (one looks into it)
+        depth = max(1.0, obstacle.top_z_m - goal_z_m + 1.0)
+        m.type = Marker.CYLINDER
+        m.pose.position.x, m.pose.position.y = obstacle.center_xy_w_m
+        m.pose.position.z = obstacle.top_z_m - 0.5 * depth
+        m.scale.x = m.scale.y = 2.0 * obstacle.radius_m
+        m.scale.z = depth
+        m.color.a = 0.25
+    return m
+
+
+def markers_to_msg(spec: MissionSpec) -> MarkerArray:
+    """The mission's obstacles and its goal ball (the tolerance), after clearing the last
+    mission's: what a viewer draws beside the path."""
+    out = MarkerArray()
+    clear = Marker(action=Marker.DELETEALL)
+    clear.header.frame_id = topics.WORLD_FRAME
+    out.markers.append(clear)
+    for i, obstacle in enumerate(spec.obstacles):
+        out.markers.append(_obstacle_marker(i, obstacle, spec.goal_w_m[2]))
+    goal = Marker(ns="goal", id=0, type=Marker.SPHERE, action=Marker.ADD)
+    goal.header.frame_id = topics.WORLD_FRAME
+    goal.pose.orientation.w = 1.0
+    (goal.pose.position.x, goal.pose.position.y, goal.pose.position.z) = spec.goal_w_m
+    goal.scale.x = goal.scale.y = goal.scale.z = 2.0 * spec.tolerance_m
+    goal.color.g, goal.color.a = 0.8, 0.5
+    out.markers.append(goal)
+    return out

@@ -50,24 +50,20 @@ import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from quad_msgs_py import convert, requests, topics
 from quad_msgs_py.cdr import odometry_view
 from quad_msgs_py.errors import MissionError, QuadError
 from quad_msgs_py.guard import InputError
 from quad_msgs_py.mission import (
-    Cylinder,
     MissionSpec,
-    Shaft,
-    Sphere,
     load_catalog,
     parse_mission,
     parse_obstacles,
@@ -398,9 +394,9 @@ class PlannerNode(GuardedNode):
             self._prepare_popup(job.spec, first)
         if answer.trajectory is not None:
             self._publish_trajectory(answer.trajectory)
-            self.path_pub.publish(self._path(answer.trajectory))
+            self.path_pub.publish(convert.path_to_msg(answer.trajectory, self.path_dt_s))
         if answer.markers is not None:
-            self.marker_pub.publish(self._markers(answer.markers))
+            self.marker_pub.publish(convert.markers_to_msg(answer.markers))
         self._send(answer.events)
         if first is not None and self.replan.obstacles and not self.replan.enabled:
             # obstacle replans only (the default): built after the plan is out, in the worker's
@@ -440,60 +436,6 @@ class PlannerNode(GuardedNode):
             f"prepared {spec.name!r} with one more sphere: NLP structure in "
             f"{time.perf_counter() - wall0:.2f} s"
         )
-
-    # --- visualisation ----------------------------------------------------------------
-    def _path(self, traj: ReferenceTrajectory) -> Path:
-        msg = Path()
-        msg.header.frame_id = topics.WORLD_FRAME
-        msg.header.stamp = convert.time_to_msg(traj.start_stamp_s)
-        step = max(1, round(self.path_dt_s / float(traj.t_s[1] - traj.t_s[0])))
-        for i in [*range(0, traj.num_samples, step), traj.num_samples - 1]:
-            pose = PoseStamped()
-            pose.header.frame_id = topics.WORLD_FRAME
-            pose.header.stamp = convert.time_to_msg(traj.start_stamp_s + float(traj.t_s[i]))
-            p = traj.pos_w_m[i]
-            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, p)
-            pose.pose.orientation = convert.quaternion_msg(traj.euler_rad[i])
-            msg.poses.append(pose)
-        return msg
-
-    def _markers(self, spec: MissionSpec) -> MarkerArray:
-        out = MarkerArray()
-        clear = Marker(action=Marker.DELETEALL)
-        clear.header.frame_id = topics.WORLD_FRAME
-        out.markers.append(clear)
-        goal_z = spec.goal_w_m[2]
-        for i, obstacle in enumerate(spec.obstacles):
-            m = Marker(ns="obstacles", id=i, action=Marker.ADD)
-            m.header.frame_id = topics.WORLD_FRAME
-            m.pose.orientation.w = 1.0
-            m.color.r, m.color.g, m.color.b, m.color.a = 0.8, 0.3, 0.2, 0.6
-            if isinstance(obstacle, Sphere):
-                m.type = Marker.SPHERE
-                (m.pose.position.x, m.pose.position.y, m.pose.position.z) = obstacle.center_w_m
-                m.scale.x = m.scale.y = m.scale.z = 2.0 * obstacle.radius_m
-            elif isinstance(obstacle, Cylinder):
-                m.type = Marker.CYLINDER
-                m.pose.position.x, m.pose.position.y = obstacle.center_xy_w_m
-                m.scale.x = m.scale.y = 2.0 * obstacle.radius_m
-                m.scale.z = 20.0
-            elif isinstance(obstacle, Shaft):
-                depth = max(1.0, obstacle.top_z_m - goal_z + 1.0)
-                m.type = Marker.CYLINDER
-                m.pose.position.x, m.pose.position.y = obstacle.center_xy_w_m
-                m.pose.position.z = obstacle.top_z_m - 0.5 * depth
-                m.scale.x = m.scale.y = 2.0 * obstacle.radius_m
-                m.scale.z = depth
-                m.color.a = 0.25
-            out.markers.append(m)
-        goal = Marker(ns="goal", id=0, type=Marker.SPHERE, action=Marker.ADD)
-        goal.header.frame_id = topics.WORLD_FRAME
-        goal.pose.orientation.w = 1.0
-        (goal.pose.position.x, goal.pose.position.y, goal.pose.position.z) = spec.goal_w_m
-        goal.scale.x = goal.scale.y = goal.scale.z = 2.0 * spec.tolerance_m
-        goal.color.g, goal.color.a = 0.8, 0.5
-        out.markers.append(goal)
-        return out
 
     def destroy_node(self) -> None:
         with self._wake:
