@@ -174,7 +174,9 @@ class TrackingController:
         self.u1_max = vehicle.u1_max_mps2 if profile.u1_max_mps2 is None else profile.u1_max_mps2
         self.acc_max = np.asarray(profile.euler_acc_max_rad_s2, dtype=float)
         self.mixer = RotorMixer(vehicle)
-        self.lag = MotorLagCompensator(vehicle, profile.motor_lag_compensation)
+        self.lag = MotorLagCompensator(
+            vehicle, profile.motor_lag_compensation, profile.motor_lag_lead_scale
+        )
         self._model = HeldTorqueModel(vehicle, rotor_drag=profile.nominal_rotor_drag)
         # Scheduled trajectories with the hold target of their end, sorted by start.
         self._pending: list[tuple[Feedforward, HoldTarget]] = []
@@ -417,19 +419,25 @@ class TrackingController:
         self._blend_stamp = stamp_s
 
     def _command(
-        self, stamp_s: float, u: FloatArray, euler: FloatArray, rate: FloatArray
+        self,
+        stamp_s: float,
+        u: FloatArray,
+        euler: FloatArray,
+        rate: FloatArray,
+        *,
+        blind: bool = False,
     ) -> ActuatorCommand:
         requested = u
         u = limit_input(u, self.u1_min, self.u1_max, self.acc_max)
         w_des = self.mixer.rotor_speeds(u, euler, rate)
-        w_cmd = self.lag.command(stamp_s, w_des, self.dt_s)
+        w_cmd = self.lag.command(stamp_s, w_des, self.dt_s, blind=blind)
         if self.integrator.enabled:
             self._last_limited = self._limited(requested, u, w_des)
         # What the rotors will deliver on average over the hold, after saturation and lag:
         # the input the failsafe dead-reckons with and recovery blends from (worked out
         # only when needed, see _applied_input).
         self._last_u = u
-        self._last_mean_sq = self.lag.last_mean_sq
+        self._last_mean_sq = self.lag.model_mean_sq  # the file's lag: what the rotors do
         self._last_attitude = (euler, rate)
         self._last_stamp = stamp_s
         return ActuatorCommand(stamp_s, w_cmd)
@@ -570,7 +578,7 @@ class TrackingController:
         if self._last_x is None or self._last_stamp is None or self._last_u is None:
             self._mode = "failsafe"
             w = np.full(4, self.vehicle.hover_rotor_speed_rad_s)
-            return ActuatorCommand(stamp_s, self.lag.command(stamp_s, w, self.dt_s))
+            return ActuatorCommand(stamp_s, self.lag.command(stamp_s, w, self.dt_s, blind=True))
         # Dead-reckon at most MAX_DEAD_RECKONING_S per call: the model integrates in 10 ms
         # substeps, and a clock that jumps by 1e9 s (another /clock publisher) would
         # otherwise hold the control loop for hours. Further than that blind, the prediction
@@ -601,4 +609,4 @@ class TrackingController:
         self._mode = "failsafe"
         self._last_x = x
         euler, rate = x[6:9], x[9:12]
-        return self._command(stamp_s, u + self._blend(stamp_s), euler, rate)
+        return self._command(stamp_s, u + self._blend(stamp_s), euler, rate, blind=True)

@@ -197,6 +197,7 @@ class ProfileSection(_Weights):
     limits: dict[str, Any] = field(default_factory=dict)
     error_limits: dict[str, Any] = field(default_factory=dict)
     motor_lag_compensation: bool = True
+    motor_lag_lead_scale: float = 1.0
     switch_blend_s: float = 0.3
     failsafe_descent_mps: float = 0.3
     integral: bool = False
@@ -207,6 +208,7 @@ class ProfileSection(_Weights):
         require_one_of(self, "gain", GAIN_KINDS)
         require_one_of(self, "feedforward", FEEDFORWARDS)
         require_positive(self, "switch_blend_s", "failsafe_descent_mps", allow_zero=True)
+        require_positive(self, "motor_lag_lead_scale")
 
 
 @dataclass(frozen=True)
@@ -319,6 +321,8 @@ class ControllerProfile:
         default_factory=lambda: _frozen([60.0, 60.0, 15.0], (3,))
     )
     motor_lag_compensation: bool = True
+    #: the lead inverts a motor lag this many times the vehicle's (controller.yaml says why)
+    motor_lag_lead_scale: float = 1.0
     max_horizontal_error_m: float = 0.5
     max_vertical_error_m: float = 0.3
     max_velocity_error_mps: float = 1.0
@@ -436,6 +440,7 @@ def load_profile(name: str | None = None, path: Path | str | None = None) -> Con
             u1_max_mps2=limits.u1_max_mps2,
             euler_acc_max_rad_s2=np.asarray(limits.euler_acc_max_rad_s2, dtype=float),
             motor_lag_compensation=prof.motor_lag_compensation,
+            motor_lag_lead_scale=float(prof.motor_lag_lead_scale),
             max_horizontal_error_m=errors.horizontal_m,
             max_vertical_error_m=errors.vertical_m,
             max_velocity_error_mps=errors.velocity_mps,

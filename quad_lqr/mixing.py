@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -151,50 +152,77 @@ class MotorLagCompensator:
     in the sum of squares that shows up as a yaw torque.) The speeds at the ticks are not
     measured, so they are predicted from the commands sent (after the rotor-speed limits,
     as the motors see them).
+
+    ``lead_scale`` designs the lead (and its prediction) for a lag that many times the
+    vehicle's: a real vehicle's motors are not its file's, and at 10 Hz the lead for the
+    file's lag sets which real lags the loop survives (the sampled loop with the lag, the
+    linearised lead and the tuned gains is stable for 0.4-2.35x the lead's lag with 0.5 rad/s
+    of rate error; a lead for 1.4x the file's moves that window to 0.75-3.15x the file's,
+    covering the 2.9x of the stated mismatch; ``tests/lqr/test_integral.py``). A ``blind``
+    command (the failsafe, which flies its own prediction with a stiff gain and no
+    measurement) uses the file's lag: the best estimate of the motors, so the prediction
+    it levels is the plant's; a lead for a slower lag on motors that are the file's
+    over-drives each change and tilts the blind vehicle (measured: 16 deg in 3 s).
     """
 
-    def __init__(self, vehicle: VehicleParams, enabled: bool = True) -> None:
-        self.tau_s = vehicle.motor_time_constant_s
+    def __init__(
+        self, vehicle: VehicleParams, enabled: bool = True, lead_scale: float = 1.0
+    ) -> None:
+        #: the lag the lead is designed for, and the file's (``blind`` commands)
+        self.tau_s = vehicle.motor_time_constant_s * lead_scale
+        self.model_tau_s = vehicle.motor_time_constant_s
         self.enabled = enabled and self.tau_s > 0.0
         self.w_min = vehicle.rotor_speed_min_rad_s
         self.w_max = vehicle.rotor_speed_max_rad_s
-        self._w_pred: FloatArray | None = None
+        # the rotor speeds predicted from the commands sent: with the lead's lag (what the
+        # lead inverts) and with the file's (the best estimate of what the rotors do)
+        self._w_lead: FloatArray | None = None
+        self._w_model: FloatArray | None = None
         self._last_cmd: FloatArray | None = None
         self._last_stamp: float | None = None
-        #: Mean squared rotor speeds the last command gives over its hold (predicted).
+        self._last_blind = False
+        #: Mean squared rotor speeds over the last hold as the lead planned them: the ones
+        #: asked for unless a rotor limit cut the command.
         self.last_mean_sq: FloatArray | None = None
-        self._coeffs: tuple[float, float, float, float] | None = None
+        #: ... and as the file's lag predicts them (the input the plant got, best estimate).
+        self.model_mean_sq: FloatArray | None = None
 
     def reset(self) -> None:
-        self._w_pred = None
+        self._w_lead = None
+        self._w_model = None
         self._last_cmd = None
         self._last_stamp = None
 
     def _advance(self, stamp_s: float) -> None:
         """Predict the rotor speeds at ``stamp_s`` from the last command."""
-        if self._w_pred is None or self._last_cmd is None or self._last_stamp is None:
+        if (
+            self._w_lead is None
+            or self._w_model is None
+            or self._last_cmd is None
+            or self._last_stamp is None
+        ):
             return
         elapsed = max(stamp_s - self._last_stamp, 0.0)
-        decay = math.exp(-elapsed / self.tau_s) if self.tau_s > 0.0 else 0.0
-        self._w_pred = self._last_cmd + (self._w_pred - self._last_cmd) * decay
+        c = self._last_cmd
+        lead_tau = self.model_tau_s if self._last_blind else self.tau_s
+        self._w_lead = c + (self._w_lead - c) * _decay(elapsed, lead_tau)
+        self._w_model = c + (self._w_model - c) * _decay(elapsed, self.model_tau_s)
         self._last_stamp = stamp_s
 
-    def command(self, stamp_s: float, w_des: FloatArray, dt_s: float) -> FloatArray:
-        """The rotor command for the hold ``[stamp_s, stamp_s + dt_s)``."""
+    def command(
+        self, stamp_s: float, w_des: FloatArray, dt_s: float, *, blind: bool = False
+    ) -> FloatArray:
+        """The rotor command for the hold ``[stamp_s, stamp_s + dt_s)`` (``blind``: with the
+        file's lag, see the class docstring)."""
         self._advance(stamp_s)
-        if self._w_pred is None:
-            self._w_pred = np.clip(w_des, self.w_min, self.w_max)  # first: rotors are there
-        if self._coeffs is None or self._coeffs[0] != dt_s:
-            if self.tau_s > 0.0:
-                r = dt_s / self.tau_s
-                b1 = (1.0 - math.exp(-r)) / r
-                b2 = (1.0 - math.exp(-2.0 * r)) / (2.0 * r)
-            else:
-                b1 = b2 = 0.0
-            self._coeffs = (dt_s, b1, b2, 1.0 - 2.0 * b1 + b2)
-        _, b1, b2, qa = self._coeffs
+        if self._w_lead is None or self._w_model is None:
+            start = np.clip(w_des, self.w_min, self.w_max)  # first: rotors are there
+            self._w_lead, self._w_model = start, start.copy()
+        if blind:
+            self._w_lead = self._w_model.copy()  # blind: the lead works from the file's lag
+        b1, b2, qa = _hold_coeffs(dt_s, self.model_tau_s if blind else self.tau_s)
         cmd, mean_sq = [], []
-        for w0, wd in zip(self._w_pred.tolist(), w_des.tolist(), strict=True):
+        for w0, wd in zip(self._w_lead.tolist(), w_des.tolist(), strict=True):
             qb = 2.0 * w0 * (b1 - b2)
             if self.enabled:
                 qc = w0 * w0 * b2 - wd * wd
@@ -206,5 +234,35 @@ class MotorLagCompensator:
             mean_sq.append(qa * c * c + qb * c + w0 * w0 * b2)
         self.last_mean_sq = np.array(mean_sq)
         self._last_cmd = np.array(cmd)
+        self.model_mean_sq = self._mean_sq_with_model_lag(self._last_cmd, dt_s)
         self._last_stamp = stamp_s
+        self._last_blind = blind
         return self._last_cmd.copy()
+
+    def _mean_sq_with_model_lag(self, cmd: FloatArray, dt_s: float) -> FloatArray:
+        """Mean squared rotor speeds over the hold of ``cmd`` under the file's lag."""
+        assert self._w_model is not None
+        b1, b2, qa = _hold_coeffs(dt_s, self.model_tau_s)
+        w0 = self._w_model
+        return np.array(
+            [
+                qa * c * c + 2.0 * w * (b1 - b2) * c + w * w * b2
+                for w, c in zip(w0.tolist(), cmd.tolist(), strict=True)
+            ]
+        )
+
+
+def _decay(elapsed_s: float, tau_s: float) -> float:
+    return math.exp(-elapsed_s / tau_s) if tau_s > 0.0 else 0.0
+
+
+@functools.lru_cache(maxsize=16)
+def _hold_coeffs(dt_s: float, tau_s: float) -> tuple[float, float, float]:
+    """``(b1, b2, 1 - 2 b1 + b2)`` of a hold ``dt_s`` through a lag ``tau_s`` (the class
+    docstring's mean square); a lag of 0 reaches the command at once."""
+    if tau_s <= 0.0:
+        return 0.0, 0.0, 1.0
+    r = dt_s / tau_s
+    b1 = (1.0 - math.exp(-r)) / r
+    b2 = (1.0 - math.exp(-2.0 * r)) / (2.0 * r)
+    return b1, b2, 1.0 - 2.0 * b1 + b2

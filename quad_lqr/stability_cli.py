@@ -24,6 +24,7 @@ import yaml
 
 from quad_lqr.controller_config import ControllerFile, load_controller_config
 from quad_lqr.gains import design_gains, load_profile, profile_names
+from quad_lqr.motor_lag import STATED_MISMATCH_LAG_SCALE, LagMargin, lag_margin
 from quad_lqr.stability import (
     U1_MIN_MPS2,
     ProfileStability,
@@ -83,6 +84,30 @@ def _profile_dict(ps: ProfileStability) -> dict[str, Any]:
             "sampled": [round(float(r), 1) for r in ps.radius_table_sampled_deg],
         },
     }
+
+
+def _lag_dict(lag: LagMargin) -> dict[str, Any]:
+    return {
+        "lead_scale": lag.lead_scale,
+        "stable_lag_scales": list(lag.window) if lag.window is not None else None,
+        "stated_mismatch_radius": round(lag.stated_mismatch_radius, 4),
+        "rotor_noise_rms_m": lag.noise_rms_m if math.isfinite(lag.noise_rms_m) else None,
+    }
+
+
+def _lag_line(lag: LagMargin) -> str:
+    """The motor-lag margin of one design (quad_lqr/motor_lag.py) in words."""
+    window = (
+        f"stable for motor lags {lag.window[0]:g}-{lag.window[1]:g}x the vehicle's"
+        if lag.window is not None
+        else "unstable with the vehicle's own motors"
+    )
+    noise = f"{1000.0 * lag.noise_rms_m:.1f} mm" if lag.noise_rms_m < 1.0 else "unbounded"
+    return (
+        f"            motors (lead for {lag.lead_scale:g}x the vehicle's lag): {window}; "
+        f"the stated mismatch ({STATED_MISMATCH_LAG_SCALE:g}x): radius "
+        f"{lag.stated_mismatch_radius:.3f}; horizontal RMS under 1 % rotor-speed noise: {noise}"
+    )
 
 
 def plot_regions(results: Sequence[ProfileStability], path: Path) -> None:
@@ -170,9 +195,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         names = args.profile or list(profile_names(args.controller))
         results = []
         paper_u1: dict[str, float] = {}
+        lags: dict[str, LagMargin] = {}
         for name in names:
-            design = design_gains(load_profile(name, args.controller), rate, vehicle.gravity_mps2)
+            profile = load_profile(name, args.controller)
+            design = design_gains(profile, rate, vehicle.gravity_mps2)
             paper_u1[name] = u1_max_for_radius(design.loop_gain_c, PAPER_RADIUS_DEG)
+            lead = profile.motor_lag_lead_scale if profile.motor_lag_compensation else 1.0
+            lags[name] = lag_margin(design.K, vehicle, lead_scale=lead, dt_s=1.0 / rate)
             results.append(
                 analyse_profile(
                     name,
@@ -204,6 +233,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             },
         },
         "profiles": {ps.profile: _profile_dict(ps) for ps in results},
+        "motor_lag": {name: _lag_dict(lag) for name, lag in lags.items()},
     }
     if not args.no_png:
         plot_regions(results, args.png)
@@ -245,6 +275,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         u48 = paper_u1[ps.profile]
         if not math.isnan(u48):
             print(f"            r = 48 deg (the paper's) at u1_max = {u48:.2f} m/s^2 (eq. 21)")
+        print(_lag_line(lags[ps.profile]))
     print(f"tilt_disc_radius_deg = {radius:.2f} (smallest over profiles and analyses)")
     if not args.no_png:
         print(f"picture: {args.png}")
