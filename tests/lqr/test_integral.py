@@ -158,8 +158,8 @@ def test_integrator_survives_plan_switches_and_is_held_in_the_failsafe() -> None
 def test_hover_altitude_error_under_realistic_disturbances_and_the_stated_mismatch() -> None:
     """The 2 cm hover criterion with the wind of the vertical mission and per-motor voltage
     noise (`stated_mismatch` = `realistic` + the stated plant), 20 seeds: with integral
-    action |z error| <= 2 cm after 3 s of hover (measured: median 3.7 mm, max 5.8 mm);
-    without it the droop stays ~7 cm (median 6.9 cm)."""
+    action |z error| <= 2 cm after 3 s of hover (measured: median 1.9 mm, max 3.7 mm);
+    without it the droop stays ~7 cm (median 6.8 cm)."""
     from quad_msgs_py.mission import load_catalog, parse_mission
     from quad_sim.disturbances import load_presets
 
