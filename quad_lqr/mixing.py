@@ -156,13 +156,15 @@ class MotorLagCompensator:
     ``lead_scale`` designs the lead (and its prediction) for a lag that many times the
     vehicle's: a real vehicle's motors are not its file's, and at 10 Hz the lead for the
     file's lag sets which real lags the loop survives (the sampled loop with the lag, the
-    linearised lead and the tuned gains is stable for 0.4-2.35x the lead's lag with 0.5 rad/s
-    of rate error; a lead for 1.4x the file's moves that window to 0.75-3.15x the file's,
-    covering the 2.9x of the stated mismatch; ``tests/lqr/test_integral.py``). A ``blind``
-    command (the failsafe, which flies its own prediction with a stiff gain and no
-    measurement) uses the file's lag: the best estimate of the motors, so the prediction
-    it levels is the plant's; a lead for a slower lag on motors that are the file's
-    over-drives each change and tilts the blind vehicle (measured: 16 deg in 3 s).
+    linearised lead and `tuned`'s gains is stable for 0.4-2.5x the file's lag with the lead
+    for the file's, 0.75-3.15x with the lead for 1.4x: the 2.9x of the stated mismatch
+    inside; :mod:`quad_lqr.motor_lag`). A ``blind`` command (the failsafe, which flies its
+    own prediction with a stiff gain and no measurement) uses the file's lag, the best
+    estimate of the motors, and so does :attr:`model_mean_sq`, the input the failsafe
+    dead-reckons with: a lead for a slower lag on motors that are the file's over-drives
+    each change, and the blind prediction drifts from the plant (an earlier candidate
+    tilted the failsafe's vehicle 16 deg in 3 s where ``tests/lqr/test_controller.py``
+    allows 3).
     """
 
     def __init__(
