@@ -75,7 +75,15 @@ from quad_bag.qos import (
     qos_to_dicts,
     replay_qos,
 )
-from quad_bag.reader import BagMessage, RawMessage, read_bag, read_bag_raw
+from quad_bag.reader import (
+    BagMessage,
+    BagRecord,
+    RawMessage,
+    RecordDecoder,
+    read_bag,
+    read_bag_raw,
+    read_bag_records,
+)
 from quad_bag.recovery import recover_bag
 from quad_bag.writer import BagWriter, write_text_atomic
 
@@ -97,9 +105,11 @@ __all__ = [
     "BagError",
     "BagInfo",
     "BagMessage",
+    "BagRecord",
     "BagWriter",
     "OfferedQos",
     "RawMessage",
+    "RecordDecoder",
     "RecorderSummary",
     "TopicCounts",
     "TopicInfo",
@@ -117,6 +127,7 @@ __all__ = [
     "qos_to_dicts",
     "read_bag",
     "read_bag_raw",
+    "read_bag_records",
     "read_recorder_summary",
     "recover_bag",
     "replay_qos",

@@ -19,9 +19,12 @@ from quad_bag.layout import BagError
 
 __all__ = [
     "BagMessage",
+    "BagRecord",
     "RawMessage",
+    "RecordDecoder",
     "read_bag",
     "read_bag_raw",
+    "read_bag_records",
 ]
 
 
@@ -98,6 +101,52 @@ def read_bag_raw(
         )
 
 
+class BagRecord(NamedTuple):
+    """One recorded message as stored, with what decoding it takes (:class:`RecordDecoder`):
+    for a reader that converts some payloads by other means and decodes the rest."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    data: bytes
+    schema: Schema | None
+    message_encoding: str
+
+
+def read_bag_records(
+    path: str | os.PathLike[str], topics: Iterable[str] | None = None
+) -> Iterator[BagRecord]:
+    """Messages as stored, in log-time order (of a partial bag: every complete chunk)."""
+    mcap = find_mcap(Path(path))
+    for schema, channel, message in _iter_records(mcap, _selected(topics)):
+        yield BagRecord(
+            channel.topic,
+            schema.name if schema else "",
+            message.log_time,
+            bytes(message.data),
+            schema,
+            channel.message_encoding,
+        )
+
+
+class RecordDecoder:
+    """Decodes :class:`BagRecord` payloads as :func:`read_bag` does (mcap-ros2-support, with
+    the definitions stored in the bag; one decoder per schema)."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self._mcap = find_mcap(Path(path))
+        self._factory = DecoderFactory()
+
+    def __call__(self, record: BagRecord) -> Any:
+        decoder = self._factory.decoder_for(record.message_encoding, record.schema)
+        if decoder is None or record.schema is None:
+            raise BagError(
+                f"{self._mcap}: topic {record.topic}: expected a cdr channel with a ros2msg "
+                f"schema, got encoding {record.message_encoding!r}"
+            )
+        return decoder(record.data)
+
+
 def read_bag(
     path: str | os.PathLike[str],
     topics: Iterable[str] | None = None,
@@ -113,17 +162,10 @@ def read_bag(
     every topic but converts a few: decoding is most of a read, 40-110 us per message in
     pure Python, and the recorder's derived ``/tf`` alone is as many messages as the states).
     """
-    mcap = find_mcap(Path(path))
-    factory = DecoderFactory()
+    decoder = RecordDecoder(path)
     decoded = _selected(decode)
-    for schema, channel, message in _iter_records(mcap, _selected(topics)):
-        if decoded is not None and channel.topic not in decoded:
-            yield BagMessage(channel.topic, schema.name if schema else "", message.log_time, None)
+    for record in read_bag_records(path, topics):
+        if decoded is not None and record.topic not in decoded:
+            yield BagMessage(record.topic, record.msgtype, record.log_time_ns, None)
             continue
-        decoder = factory.decoder_for(channel.message_encoding, schema)
-        if decoder is None or schema is None:
-            raise BagError(
-                f"{mcap}: topic {channel.topic}: expected a cdr channel with a ros2msg schema, "
-                f"got encoding {channel.message_encoding!r}"
-            )
-        yield BagMessage(channel.topic, schema.name, message.log_time, decoder(message.data))
+        yield BagMessage(record.topic, record.msgtype, record.log_time_ns, decoder(record))
