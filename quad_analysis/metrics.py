@@ -375,10 +375,11 @@ def load_criteria(path: str | None = None) -> CriteriaConfig:
 
     from quad_msgs_py.errors import ConfigError
     from quad_msgs_py.overlay import config_file
+    from quad_msgs_py.settings import safe_load_text
 
     file = Path(path) if path is not None else config_file("criteria.yaml")
     try:
-        raw = yaml.safe_load(file.read_text())
+        raw = safe_load_text(file.read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise ConfigError(f"{file}: cannot read the pass criteria: {exc}") from exc
     if not isinstance(raw, dict) or not isinstance(raw.get("sets"), dict):

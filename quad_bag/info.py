@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import functools
 import json
 import os
 from collections.abc import Iterator, Mapping
@@ -251,9 +253,16 @@ def find_mcap(path: Path) -> Path:
 SAFE_LOADER: type[yaml.SafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
+@functools.lru_cache(maxsize=8)
+def _parse_metadata(text: str) -> Any:
+    return yaml.load(text, Loader=SAFE_LOADER)
+
+
 def _load_metadata(meta: Path) -> dict[str, Any]:
+    """``rosbag2_bagfile_information`` of ``metadata.yaml`` (a copy: parsed once per text,
+    as one read of a bag looks for its storage file and its facts several times)."""
     try:
-        body = yaml.load(meta.read_text(encoding="utf-8"), Loader=SAFE_LOADER)
+        body = copy.deepcopy(_parse_metadata(meta.read_text(encoding="utf-8")))
         info = body["rosbag2_bagfile_information"]
     except (yaml.YAMLError, KeyError, TypeError) as exc:
         raise BagError(f"{meta}: expected rosbag2 metadata: {exc}") from exc

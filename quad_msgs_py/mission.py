@@ -16,6 +16,8 @@ the memory of the node that parses it.
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 import re
 from collections.abc import Mapping
@@ -595,11 +597,21 @@ def parse_obstacles(text: str | bytes) -> tuple[Obstacle, ...]:
 
 
 def load_catalog(path: Path | str | None = None) -> MissionCatalog:
-    """Load ``config/missions.yaml`` (or ``path``); every entry is validated on load."""
+    """Load ``config/missions.yaml`` (or ``path``); every entry is validated on load (once
+    per distinct text of the file: parsing and validating it took 6 ms a call)."""
     path = Path(path) if path is not None else config_file("missions.yaml")
     try:
-        raw = load_yaml(path.read_text())
-    except (OSError, yaml.YAMLError, MissionError) as exc:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read missions: {exc}") from exc
+    return copy.deepcopy(_catalog(text, str(path)))
+
+
+@functools.lru_cache(maxsize=16)
+def _catalog(text: str, path: str) -> MissionCatalog:
+    try:
+        raw = load_yaml(text)
+    except (yaml.YAMLError, MissionError) as exc:
         raise ConfigError(f"{path}: cannot read missions: {exc}") from exc
     if not isinstance(raw, dict) or not isinstance(raw.get("missions"), dict):
         raise ConfigError(f"{path}: expected a mapping with a 'missions' mapping")

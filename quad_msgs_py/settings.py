@@ -12,7 +12,9 @@ configuration file is read; it wraps every failure in :class:`ConfigError` namin
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -71,6 +73,18 @@ def require_one_of(obj: object, name: str, choices: Iterable[str]) -> None:
     require(getattr(obj, name) in options, name, f"one of {list(options)}", getattr(obj, name))
 
 
+@functools.lru_cache(maxsize=64)
+def _safe_load(text: str) -> Any:
+    return yaml.safe_load(text)
+
+
+def safe_load_text(text: str) -> Any:
+    """``yaml.safe_load(text)``, parsed once per distinct text (a copy each call, so callers
+    may change what they get): the same configuration files are read again and again by one
+    process (a run's analysis read the sim's, the criteria and the vehicle's in 20 ms)."""
+    return copy.deepcopy(_safe_load(text))
+
+
 def read_yaml(path: Path | str, what: str) -> dict[str, Any]:
     """The mapping at the top of a YAML file (``{}`` for an empty file).
 
@@ -78,7 +92,7 @@ def read_yaml(path: Path | str, what: str) -> dict[str, Any]:
     the file and says what it should hold.
     """
     try:
-        raw = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+        raw = safe_load_text(Path(path).read_text(encoding="utf-8"))
     except (OSError, yaml.YAMLError) as exc:
         raise ConfigError(f"{path}: cannot read {what}: {exc}") from exc
     if raw is None:

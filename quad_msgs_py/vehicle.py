@@ -22,6 +22,7 @@ from quad_msgs_py.settings import (
     require,
     require_one_of,
     require_positive,
+    safe_load_text,
 )
 
 __all__ = [
@@ -295,7 +296,7 @@ def load_vehicle(path: Path | str | None = None) -> VehicleParams:
 def vehicle_from_text(text: str, source: str) -> VehicleParams:
     """:class:`VehicleParams` from a vehicle file's text (e.g. the copy a bag carries)."""
     try:
-        raw = yaml.safe_load(text)
+        raw = safe_load_text(text)  # parsed once per text (a bag keeps the file it flew)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{source}: cannot read vehicle parameters: {exc}") from exc
     if not isinstance(raw, dict):
