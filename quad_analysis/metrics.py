@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from quad_msgs_py.mission import MissionSpec, Obstacle, Shaft, obstacle_clearances_m
 from quad_msgs_py.types import ReferenceTrajectory, StatusEvent
-from quad_msgs_py.vehicle import VehicleParams, input_from_squared_speeds
+from quad_msgs_py.vehicle import VehicleParams, inputs_from_squared_speeds_rows
 
 __all__ = [
     "FlightMetrics",
@@ -27,6 +27,7 @@ __all__ = [
     "hold_mean_squared_speeds",
     "inputs_from_rotor_speeds",
     "inputs_from_squared_speeds",
+    "median",
     "reference_at",
     "reference_in_force",
     "reference_position_at",
@@ -222,14 +223,15 @@ def inputs_from_squared_speeds(
 ) -> FloatArray:
     """The paper's inputs (eq. 12) from squared rotor speeds at the given (N, 12) states:
     :func:`quad_msgs_py.vehicle.input_from_squared_speeds` row by row (the LQR's own forward
-    model); rows whose attitude is not finite get only ``u1``."""
+    model; all rows at once, the same bits); rows whose attitude is not finite get only
+    ``u1``."""
     w2 = np.asarray(squared_speed_rad2_s2, dtype=float).reshape(-1, 4)
     x = np.asarray(states, dtype=float).reshape(-1, 12)
     out = np.full((w2.shape[0], 4), np.nan)
     out[:, 0] = (np.asarray(vehicle.mixer, dtype=float)[0] @ w2.T) / vehicle.mass_kg
-    for k in range(w2.shape[0]):
-        if np.all(np.isfinite(x[k, 6:12])):
-            out[k] = input_from_squared_speeds(vehicle, w2[k], x[k, 6:9], x[k, 9:12])
+    rows = np.all(np.isfinite(x[:, 6:12]), axis=1)
+    if np.any(rows):
+        out[rows] = inputs_from_squared_speeds_rows(vehicle, w2[rows], x[rows, 6:9], x[rows, 9:12])
     return out
 
 
@@ -246,8 +248,21 @@ def hold_intervals_s(stamp_s: FloatArray) -> FloatArray:
     """Length of each zero-order hold: to the next command, the median for the last one."""
     stamp = np.asarray(stamp_s, dtype=float).reshape(-1)
     gaps = np.diff(stamp)
-    last = float(np.median(gaps)) if gaps.size else 0.0
+    last = median(gaps) if gaps.size else 0.0
     return np.append(gaps, last)
+
+
+def median(values: FloatArray) -> float:
+    """``float(np.median(values))`` of a non-empty 1-D array, the same bits (the middle of
+    the sorted values, or the mean of the middle two; NaN if any is NaN), without the
+    first call of ``np.median`` importing ``numpy.ma`` (10 ms of a run's analysis)."""
+    ordered = np.sort(np.asarray(values, dtype=float).reshape(-1))
+    if np.isnan(ordered[-1]):
+        return math.nan
+    mid = ordered.size // 2
+    if ordered.size % 2:
+        return float(ordered[mid])
+    return float(np.mean(ordered[mid - 1 : mid + 1]))
 
 
 def hold_mean_squared_speeds(
@@ -266,17 +281,20 @@ def hold_mean_squared_speeds(
     if c.shape[0] == 0 or time_constant_s <= 0.0:
         return np.asarray(c**2, dtype=float)
     dt = hold_intervals_s(stamp_s)
-    out = np.empty_like(c)
-    w0 = c[0].copy()
-    for k in range(c.shape[0]):
+    n = c.shape[0]
+    b1, b2, decay = np.empty(n), np.empty(n), np.empty(n)
+    for k in range(n):  # math.exp, not np.exp: numpy's SIMD exp may round otherwise
         h = max(float(dt[k]), 1e-12)
         r = h / time_constant_s
-        b1 = (1.0 - math.exp(-r)) / r
-        b2 = (1.0 - math.exp(-2.0 * r)) / (2.0 * r)
-        d = w0 - c[k]
-        out[k] = c[k] ** 2 + 2.0 * c[k] * d * b1 + d**2 * b2
-        w0 = c[k] + d * math.exp(-r)
-    return out
+        b1[k] = (1.0 - math.exp(-r)) / r
+        b2[k] = (1.0 - math.exp(-2.0 * r)) / (2.0 * r)
+        decay[k] = math.exp(-r)
+    d = np.empty_like(c)  # the rotors' lag behind each command as the hold starts
+    w0 = c[0].copy()
+    for k in range(n):
+        d[k] = w0 - c[k]
+        w0 = c[k] + d[k] * decay[k]
+    return np.asarray(c**2 + 2.0 * c * d * b1[:, None] + d**2 * b2[:, None], dtype=float)
 
 
 def time_at_limits_s(

@@ -35,6 +35,7 @@ __all__ = [
     "allocation_matrix",
     "find_config_dir",
     "input_from_squared_speeds",
+    "inputs_from_squared_speeds_rows",
     "layout_rotors",
     "load_vehicle",
     "vehicle_from_text",
@@ -326,4 +327,38 @@ def input_from_squared_speeds(
     out = np.empty(4)
     out[0] = wrench[0] / vehicle.mass_kg
     out[1:] = attitude.euler_acc_from_body_acc(euler_rad, euler_rate_rad_s, omega_dot)
+    return out
+
+
+def inputs_from_squared_speeds_rows(
+    vehicle: VehicleParams,
+    squared_speed_rad2_s2: ArrayLike,
+    euler_rad: ArrayLike,
+    euler_rate_rad_s: ArrayLike,
+) -> NDArray[np.float64]:
+    """:func:`input_from_squared_speeds` of every row of ``(N, 4)`` squared speeds at
+    ``(N, 3)`` attitudes and Euler rates, bit for bit: each row's matrix products are the
+    same BLAS calls (numpy's stacked matmul does one per row) and its solves the same LAPACK
+    call, the rest the same elementwise operations (a run's analysis takes 500 rows)."""
+    w2 = np.asarray(squared_speed_rad2_s2, dtype=float).reshape(-1, 4)
+    euler = np.asarray(euler_rad, dtype=float).reshape(-1, 3)
+    rate = np.asarray(euler_rate_rad_s, dtype=float).reshape(-1, 3)
+    out = np.empty((w2.shape[0], 4))
+    if w2.shape[0] == 0:
+        return out
+
+    def matvec(m: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.asarray((m @ v[:, :, None])[:, :, 0], dtype=float)
+
+    def solve(m: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.asarray(np.linalg.solve(m, v[:, :, None])[:, :, 0], dtype=float)
+
+    wrench = matvec(np.asarray(vehicle.mixer, dtype=float), w2)
+    inertia = np.asarray(vehicle.inertia_kg_m2, dtype=float)
+    w = attitude.euler_rate_matrix(euler)
+    omega = matvec(w, rate)
+    omega_dot = solve(inertia, wrench[:, 1:4] - np.cross(omega, matvec(inertia, omega)))
+    out[:, 0] = wrench[:, 0] / vehicle.mass_kg
+    rhs = omega_dot - matvec(attitude.euler_rate_matrix_dot(euler, rate), rate)
+    out[:, 1:] = solve(w, rhs)
     return out
