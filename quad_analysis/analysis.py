@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+import struct
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,7 +30,7 @@ from numpy.typing import NDArray
 import quad_bag
 from quad_analysis import metrics as m
 from quad_analysis.flight import Flight, event_facts
-from quad_msgs_py import decode, topics
+from quad_msgs_py import bulk, decode, topics, wire
 from quad_msgs_py.ending import End, Outcome, ending_event, ending_outcome
 from quad_msgs_py.errors import MissionError
 from quad_msgs_py.mission import (
@@ -244,9 +245,125 @@ def bag_vehicle(bag: Path | str) -> VehicleParams:
     return vehicle_from_text(text, f"{bag}: {BAG_VEHICLE_KEY}")
 
 
-def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
+#: the streams :func:`load_run` converts all at once (quad_msgs_py.bulk): the numbers of a
+#: message and the rows of many; states are read from their bytes, the others decoded first
+_BULK: dict[str, tuple[bulk.Numbers, Callable[[Sequence[tuple[float, ...]]], bulk.Rows]]] = {
+    topics.STATE: (bulk.odometry_numbers, bulk.states_from_numbers),
+    topics.ACTUATOR_CMD: (bulk.joint_state_numbers, bulk.commands_from_numbers),
+    topics.WIND: (bulk.stamped_vector_numbers, bulk.vectors_from_numbers),
+}
+
+
+def _plain_odometry(record: quad_bag.BagRecord) -> bool:
+    """A state payload of the layout quad_msgs_py.bulk reads from the bytes."""
+    return (
+        record.message_encoding == "cdr"
+        and record.schema is not None
+        and record.schema.encoding == "ros2msg"
+        and record.msgtype == topics.TOPIC_TYPES[topics.STATE]
+        and bulk.odometry_layout(bytes(record.schema.data))
+    )
+
+
+def _wire_trajectory(record: quad_bag.BagRecord) -> ReferenceTrajectory | None:
+    """A recorded plan read from its bytes by the LQR's numpy codec (quad_msgs_py.wire: the
+    record decode.trajectory_from_msg makes of the decoded message, bit for bit; 2 ms for the
+    well's 2501 points where mcap-ros2-support's decoding and the conversion took 0.1 s).
+    None for a payload it does not read as one (the general path decodes that one and
+    converts it or says what is wrong, as before)."""
+    if not (
+        record.message_encoding == "cdr"
+        and record.schema is not None
+        and record.schema.encoding == "ros2msg"
+        and record.msgtype == topics.TOPIC_TYPES[topics.TRAJECTORY]
+    ):
+        return None
+    try:
+        return wire.trajectory_from_cdr(record.data)
+    except (ValueError, struct.error):
+        return None
+
+
+class _Streams:
+    """What :func:`load_run` collects, in the bag's order; ``bad`` tagged with the index of
+    the message, so messages converted in bulk and one by one are reported in that order."""
+
+    def __init__(self) -> None:
+        self.stamps: dict[str, list[float]] = {t: [] for t in (*_BULK, topics.COLLISION)}
+        self.rows: dict[str, list[FloatArray]] = {t: [] for t in (*_BULK, topics.COLLISION)}
+        self.trajs: dict[float, ReferenceTrajectory] = {}
+        self.events: list[StatusEvent] = []
+        self.missions: list[str] = []
+        self.bad: list[tuple[int, str]] = []
+
+    def convert(self, k: int, wire_topic: str, topic: str, msg: Any) -> None:
+        """One decoded message, converted as quad_msgs_py.decode does (the general path)."""
+        try:
+            if topic == topics.STATE:
+                s = state_from_decoded(msg)
+                self.stamps[topic].append(s.stamp_s)
+                self.rows[topic].append(s.as_vector())
+            elif topic == topics.ACTUATOR_CMD:
+                c = command_from_decoded(msg)
+                self.stamps[topic].append(c.stamp_s)
+                self.rows[topic].append(np.asarray(c.rotor_speed_cmd_rad_s))
+            elif topic == topics.TRAJECTORY:
+                traj = trajectory_from_decoded(msg)
+                self.trajs[traj.start_stamp_s] = traj
+            elif topic == topics.STATUS:
+                self.events.append(StatusEvent.from_json(msg.data))
+            elif topic in (topics.MISSION_ACCEPTED, topics.MISSION):  # older bags: raw
+                self.missions.append(str(msg.data))
+            elif topic == topics.WIND:
+                self.stamps[topic].append(time_from_decoded(msg.header.stamp))
+                self.rows[topic].append(decode.vector3(msg.vector))
+            elif topic == topics.COLLISION:
+                self.stamps[topic].append(time_from_decoded(msg.header.stamp))
+                self.rows[topic].append(decode.vector3(msg.point))
+        except (ValueError, AttributeError, TypeError) as exc:
+            self.bad.append((k, f"{wire_topic}: {exc}"))
+
+    def convert_in_bulk(self, topic: str, held: Sequence[_Held]) -> None:
+        """A stream's messages at once (quad_msgs_py.bulk: the same numbers); those it does
+        not take converted one by one, each in its place in the stream."""
+        plain = [i for i, h in enumerate(held) if h.numbers is not None]
+        stamp, values, ok = _BULK[topic][1]([held[i].numbers or () for i in plain])
+        rows = dict(zip(plain, zip(stamp, values, ok, strict=True), strict=True))
+        for i, h in enumerate(held):
+            row = rows.get(i)
+            if row is not None and row[2]:
+                self.stamps[topic].append(float(row[0]))
+                self.rows[topic].append(row[1])
+            else:  # decoded now if read from its bytes (so mcap-ros2-support decodes it too)
+                msg = h.msg if h.msg is not None else h.decode(h.record)
+                self.convert(h.k, h.record.topic, topic, msg)
+
+
+class _Held(NamedTuple):
+    """A stream's message kept for :meth:`_Streams.convert_in_bulk`: its numbers (None: not
+    plain), and the decoded message or how to decode it."""
+
+    k: int
+    record: quad_bag.BagRecord
+    numbers: tuple[float, ...] | None
+    msg: Any
+    decode: Callable[[quad_bag.BagRecord], Any]
+
+
+def load_run(
+    bag: Path | str, vehicle: VehicleParams | None = None, *, in_bulk: bool = True
+) -> RunData:
     """Read a bag into :class:`RunData`; never fails on a truncated file (marks it partial).
     ``vehicle`` defaults to the bag's own (:func:`bag_vehicle`).
+
+    The messages are read in the bag's order (mcap); the streams are converted all at once
+    (quad_msgs_py.bulk): commands and wind decoded by mcap-ros2-support first, as
+    :func:`quad_bag.read_bag` does, states read from their bytes; the recorded plan is read
+    by the LQR's numpy codec (quad_msgs_py.wire). The same numbers, bit for bit, in an
+    eighth of the time (the well: 0.07 s instead of 0.52 s) of the message-by-message
+    decoding and conversion that ``in_bulk=False`` keeps, the reference the fast path is
+    tested against (tests/analysis/test_bulk_read.py). A message the fast path does not read
+    plainly goes that way, in its place, and is reported as before.
 
     Raises :class:`quad_bag.BagError` when ``bag`` is not a bag at all.
     """
@@ -254,50 +371,42 @@ def load_run(bag: Path | str, vehicle: VehicleParams | None = None) -> RunData:
     vehicle = vehicle or bag_vehicle(bag)
     info = quad_bag.bag_info(bag)
     counts: dict[str, int] = {}
-    st_stamp: list[float] = []
-    st_rows: list[FloatArray] = []
-    cmd_stamp: list[float] = []
-    cmd_rows: list[FloatArray] = []
-    wind_stamp: list[float] = []
-    wind_rows: list[FloatArray] = []
-    col_stamp: list[float] = []
-    col_rows: list[FloatArray] = []
-    trajs: dict[float, ReferenceTrajectory] = {}
-    events: list[StatusEvent] = []
-    missions: list[str] = []
-    bad: list[str] = []
+    streams = _Streams()
+    held: dict[str, list[_Held]] = {t: [] for t in _BULK}
     contract = contract_topics(info)
     converted = {wire for wire, name in contract.items() if name in _CONVERTED} | _CONVERTED
-    for item in quad_bag.read_bag(bag, decode=converted):
+    decode_message = quad_bag.RecordDecoder(bag)
+    for k, item in enumerate(quad_bag.read_bag_records(bag)):
         counts[item.topic] = counts.get(item.topic, 0) + 1
-        msg = item.msg
-        if msg is None:
+        if item.topic not in converted:
             continue  # counted only (/clock, /tf, path, markers)
         topic = contract.get(item.topic, item.topic)
-        try:
-            if topic == topics.STATE:
-                s = state_from_decoded(msg)
-                st_stamp.append(s.stamp_s)
-                st_rows.append(s.as_vector())
-            elif topic == topics.ACTUATOR_CMD:
-                c = command_from_decoded(msg)
-                cmd_stamp.append(c.stamp_s)
-                cmd_rows.append(np.asarray(c.rotor_speed_cmd_rad_s))
-            elif topic == topics.TRAJECTORY:
-                traj = trajectory_from_decoded(msg)
-                trajs[traj.start_stamp_s] = traj
-            elif topic == topics.STATUS:
-                events.append(StatusEvent.from_json(msg.data))
-            elif topic in (topics.MISSION_ACCEPTED, topics.MISSION):  # older bags: raw
-                missions.append(str(msg.data))
-            elif topic == topics.WIND:
-                wind_stamp.append(time_from_decoded(msg.header.stamp))
-                wind_rows.append(decode.vector3(msg.vector))
-            elif topic == topics.COLLISION:
-                col_stamp.append(time_from_decoded(msg.header.stamp))
-                col_rows.append(decode.vector3(msg.point))
-        except (ValueError, AttributeError, TypeError) as exc:
-            bad.append(f"{item.topic}: {exc}")
+        if in_bulk and topic == topics.TRAJECTORY:
+            traj = _wire_trajectory(item)
+            if traj is not None:
+                streams.trajs[traj.start_stamp_s] = traj
+                continue
+        if in_bulk and topic == topics.STATE and _plain_odometry(item):
+            numbers = bulk.odometry_numbers(item.data)
+            if numbers is not None:  # read from the bytes: decoded only if bulk refuses it
+                held[topic].append(_Held(k, item, numbers, None, decode_message))
+                continue
+        msg = decode_message(item)  # in the bag's order: a payload it refuses fails as before
+        if in_bulk and topic in held:
+            # a state here is one its bytes did not give: converted one by one
+            numbers = None if topic == topics.STATE else _BULK[topic][0](msg)
+            held[topic].append(_Held(k, item, numbers, msg, decode_message))
+        else:
+            streams.convert(k, item.topic, topic, msg)
+    for topic, messages in held.items():
+        if messages:
+            streams.convert_in_bulk(topic, messages)
+    st_stamp, st_rows = streams.stamps[topics.STATE], streams.rows[topics.STATE]
+    cmd_stamp, cmd_rows = streams.stamps[topics.ACTUATOR_CMD], streams.rows[topics.ACTUATOR_CMD]
+    wind_stamp, wind_rows = streams.stamps[topics.WIND], streams.rows[topics.WIND]
+    col_stamp, col_rows = streams.stamps[topics.COLLISION], streams.rows[topics.COLLISION]
+    trajs, events, missions = streams.trajs, streams.events, streams.missions
+    bad = [text for _, text in sorted(streams.bad, key=lambda item: item[0])]
     mission, mission_error = None, None
     # the first valid mission: the flight is cut at the first run-ending event below
     for text in missions:

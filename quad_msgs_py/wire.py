@@ -25,6 +25,8 @@ mcap-ros2-support, ``ros2 topic echo``) see the same message.
     trajectory_wire_arrays(traj)                  -> WireArrays  # the numbers a point carries
     trajectory_from_wire(start_stamp_s, arrays, mission) -> ReferenceTrajectory
     padding_mask(n, frame_id, joint_name)         -> bool array  # the bytes that carry nothing
+    matvec_rows(m, v), solve_rows(m, v)           -> rows        # m[i] @ v[i], solve(m[i], v[i])
+    euler_from_quaternion_rows(q)                 -> (N, 3)      # attitude's, every row at once
 """
 
 from __future__ import annotations
@@ -46,7 +48,10 @@ from quad_msgs_py.types import ReferenceTrajectory
 
 __all__ = [
     "WireArrays",
+    "euler_from_quaternion_rows",
+    "matvec_rows",
     "padding_mask",
+    "solve_rows",
     "trajectory_from_cdr",
     "trajectory_from_wire",
     "trajectory_to_cdr",
@@ -74,19 +79,19 @@ class WireArrays(NamedTuple):
 # --- attitude on arrays (quad_msgs_py.attitude takes every row at once; these are the rest) -
 
 
-def _matvec(m: FloatArray, v: FloatArray) -> FloatArray:
+def matvec_rows(m: FloatArray, v: FloatArray) -> FloatArray:
     """``m[i] @ v[i]`` for every row: numpy's stacked matmul, which computes each row as the
     3x3 ``@`` of one point does (BLAS, fused multiply-adds: an explicit sum of products
     differed in the last bit in 13,253 of 20,000 random rows)."""
     return np.asarray((m @ v[:, :, None])[:, :, 0], dtype=float)
 
 
-def _solve(m: FloatArray, v: FloatArray) -> FloatArray:
+def solve_rows(m: FloatArray, v: FloatArray) -> FloatArray:
     """``np.linalg.solve(m[i], v[i])`` for every row (the same LAPACK call per matrix)."""
     return np.asarray(np.linalg.solve(m, v[:, :, None])[:, :, 0], dtype=float)
 
 
-def _euler_from_quaternion(q: FloatArray) -> FloatArray:
+def euler_from_quaternion_rows(q: FloatArray) -> FloatArray:
     """attitude.euler_from_quaternion per row: the same :func:`attitude.quaternion_norm` (the
     rows here are unaligned views of the CDR bytes; BLAS ``ddot`` on them summed in another
     order than on rclpy's aligned copy under SSE kernels: up to 3 ulp in the angles)."""
@@ -113,7 +118,7 @@ def trajectory_wire_arrays(traj: ReferenceTrajectory) -> WireArrays:
     point at once)."""
     euler, rate = traj.euler_rad, traj.euler_rate_rad_s
     total_ns = np.rint(np.asarray(traj.t_s, dtype=float) * 1e9).astype(np.int64)
-    body_acc = _matvec(euler_rate_matrix(euler), traj.euler_acc_rad_s2) + _matvec(
+    body_acc = matvec_rows(euler_rate_matrix(euler), traj.euler_acc_rad_s2) + matvec_rows(
         euler_rate_matrix_dot(euler, rate), rate
     )
     return WireArrays(
@@ -122,7 +127,7 @@ def trajectory_wire_arrays(traj: ReferenceTrajectory) -> WireArrays:
         np.asarray(traj.pos_w_m, dtype=float),
         quaternion_from_euler(euler),
         np.asarray(traj.vel_w_mps, dtype=float),
-        _matvec(euler_rate_matrix(euler), rate),
+        matvec_rows(euler_rate_matrix(euler), rate),
         np.asarray(traj.acc_w_mps2, dtype=float),
         body_acc,
     )
@@ -136,11 +141,13 @@ def trajectory_from_wire(
     if n < 2:
         raise ValueError(f"trajectory: expected at least 2 points, got {n}")
     t = arrays.sec.astype(float) + arrays.nanosec.astype(float) * 1e-9
-    euler = _euler_from_quaternion(arrays.rotation)
+    euler = euler_from_quaternion_rows(arrays.rotation)
     euler[:, 2] = np.unwrap(euler[:, 2])
     w = euler_rate_matrix(euler)
-    rate = _solve(w, arrays.angular_vel_b)
-    eacc = _solve(w, arrays.angular_acc_b - _matvec(euler_rate_matrix_dot(euler, rate), rate))
+    rate = solve_rows(w, arrays.angular_vel_b)
+    eacc = solve_rows(
+        w, arrays.angular_acc_b - matvec_rows(euler_rate_matrix_dot(euler, rate), rate)
+    )
     return ReferenceTrajectory(
         start_stamp_s=start_stamp_s,
         t_s=t,
@@ -326,7 +333,8 @@ def _read_string(data: bytes, offset: int) -> tuple[str, int]:
     start = 4 + offset + 4
     if length < 1 or start + length > len(data):
         raise ValueError("trajectory: a string runs past the end of the message")
-    return data[start : start + length - 1].decode(errors="replace"), offset + 4 + length
+    # strict UTF-8 (UnicodeDecodeError is a ValueError), as every deserialiser reads a string
+    return data[start : start + length - 1].decode("utf-8"), offset + 4 + length
 
 
 def trajectory_from_cdr(data: bytes, mission: str = "") -> ReferenceTrajectory:
