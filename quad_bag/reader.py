@@ -63,7 +63,17 @@ def _iter_records(
     if complete:
         with mcap.open("rb") as f:
             reader = SeekingReader(f)
-            yield from reader.iter_messages(topics=wanted, log_time_order=True)
+            summary = reader.get_summary()
+            starts = [c.chunk_start_offset for c in summary.chunk_indexes] if summary else []
+            if starts and starts == sorted(starts):
+                # mcap's log-time order is (log time, chunk offset, place in the chunk); with
+                # the chunks indexed in file order that is the file order sorted (stably) by
+                # log time, without its heap of Python comparisons (a third of a read)
+                ordered = list(reader.iter_messages(topics=wanted, log_time_order=False))
+                ordered.sort(key=lambda item: item[2].log_time)
+                yield from ordered
+            else:
+                yield from reader.iter_messages(topics=wanted, log_time_order=True)
         return
     # Torn file: read linearly. The recorder writes in receive order with a monotonic log
     # time, so file order is log-time order; sort anyway (stable) for other writers.

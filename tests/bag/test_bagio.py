@@ -352,3 +352,30 @@ def test_writer_refuses_to_overwrite_and_unknown_topics(tmp_path: Path) -> None:
     shutil.rmtree(bag_dir)
     with pytest.raises(quad_bag.BagError, match=r"bag directory or an \.mcap file"):
         quad_bag.bag_info(bag_dir)
+
+
+def test_messages_come_in_mcaps_log_time_order(tmp_path: Path) -> None:
+    """read_bag_raw sorts the file order by log time (stably) instead of mcap's heap: the
+    same order as ``iter_messages(log_time_order=True)``, ties across chunks included."""
+    from mcap.reader import SeekingReader
+
+    bag_dir = tmp_path / "order"
+    with quad_bag.BagWriter(bag_dir, chunk_size_bytes=512) as bag:
+        bag.add_topic(topics.STATUS, "std_msgs/msg/String")
+        bag.add_topic(topics.CLOCK, "rosgraph_msgs/msg/Clock")
+        for i in range(300):  # late and early log times, many equal ones, over many chunks
+            t_ns = (i % 7) * 1000 + (i // 50) * 10
+            bag.write(topics.STATUS, serialize_message(String(data=f"{i}")), t_ns)
+            if i % 3 == 0:
+                bag.write(topics.CLOCK, _clock(i), t_ns)
+    mcap = quad_bag.find_mcap(bag_dir)
+    for wanted in (None, [topics.STATUS]):
+        with mcap.open("rb") as f:
+            reader = SeekingReader(f)
+            assert len(reader.get_summary().chunk_indexes) > 10
+            expected = [
+                (channel.topic, message.log_time, bytes(message.data))
+                for _, channel, message in reader.iter_messages(topics=wanted, log_time_order=True)
+            ]
+        got = [(m.topic, m.log_time_ns, m.data) for m in quad_bag.read_bag_raw(bag_dir, wanted)]
+        assert got == expected
