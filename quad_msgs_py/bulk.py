@@ -15,11 +15,11 @@ do it in the time. Decoding the well's 1292 ``nav_msgs/Odometry`` took mcap-ros2
 ``deserialize_cdr`` 21 ms after 84 ms for its Jazzy type store and 21 ms to generate the
 code (74 ms in all with the types parsed from the bag's own definitions), rclpy's
 ``deserialize_message`` 87 ms (and rclpy stays out of the cores); reading them here and
-converting them all takes 5 ms. With mcap-ros2-support for the states too, the analysis phase
-of ``quad run well`` took 0.15-0.19 s on the 2-core machine of docs/performance.md, at the
-edge of its 0.2 s aim; with this reader, see that page. Only the plain layout is read: the
-definition the recorder stores (:data:`ODOMETRY_FIELDS`), XCDR1 little endian, UTF-8 frame
-ids, finite numbers and a non-zero quaternion.
+converting them all takes 5 ms. With mcap-ros2-support for the states (then the same bulk
+conversion) the analysis phase of ``quad run well`` took 151 ms (139-255) on the 2-core
+machine of docs/performance.md at load 5, at or over its 0.2 s aim; with this reader 96 ms.
+Only the plain layout is read: the definition the recorder stores (:data:`ODOMETRY_FIELDS`),
+XCDR1 little endian, UTF-8 frame ids, finite numbers and a non-zero quaternion.
 
 Any other message is not guessed at: its row is marked not ``ok`` and the caller converts it
 the general way (decoded by mcap-ros2-support, converted by :mod:`quad_msgs_py.decode`), which
