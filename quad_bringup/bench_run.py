@@ -18,6 +18,19 @@ phase (``planned`` seen -> the run-ending event seen: planning excluded). Each r
   ``analysis`` (flight metrics from the bag);
 * ``interpreter`` (this bench's spawn of ``quad run`` -> its run start: interpreter and
   orchestrator imports) and ``exit`` (the run's end -> process exit).
+
+Then the same mission flown three ways, each as a real-time factor (simulated seconds over
+the wall seconds of the flight, the plan made before and not counted) and their ratios:
+
+* ``core``: the bare loop, the sim core (:class:`quad_sim.core.Simulation`) and the
+  controller (:class:`quad_lqr.controller.TrackingController`) stepped in turn, one sim
+  advance a control tick, no messages, for as long as the campaign runner flies;
+* ``runner``: the campaign's run (:func:`quad_campaign.runner.fly`): the same cores in the
+  graph's order, every message's conversion applied, the planner's arrival judged;
+* ``graph``: the lockstep graph over DDS, the flight phase of the ``quad run`` repeats above.
+
+The first two run in this process (``--speed-repeats`` each, the median; under the run's
+disturbance preset, seed 0); ``--no-speeds`` leaves them out.
 """
 
 from __future__ import annotations
@@ -31,12 +44,77 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from quad_msgs_py.argv import QuadArgumentParser
 
 __all__ = [
+    "loop_speeds",
     "main",
 ]
+
+
+def loop_speeds(mission_name: str, profile_name: str, preset: str, repeats: int) -> dict[str, Any]:
+    """Real-time factors of the bare core loop and of the campaign runner (module docstring):
+    the medians of ``repeats`` flights each, and the simulated seconds they flew."""
+    from quad_campaign.plans import make_plan
+    from quad_campaign.runner import fly
+    from quad_lqr.controller import TrackingController
+    from quad_lqr.controller_config import load_profile
+    from quad_msgs_py.mission import load_catalog, parse_mission
+    from quad_msgs_py.types import VehicleState
+    from quad_msgs_py.vehicle import load_vehicle
+    from quad_planner.config import load_planner_config
+    from quad_sim.config import load_sim_config
+    from quad_sim.core import Simulation
+    from quad_sim.disturbances import load_presets
+
+    vehicle = load_vehicle()
+    mission = parse_mission(mission_name, load_catalog(), clearance_m=vehicle.collision_radius_m)
+    sim_config = load_presets().get(preset).sim_config(load_sim_config())
+    plan = make_plan(
+        vehicle,
+        load_planner_config().without_time_limits(),  # as the lockstep planner node
+        load_sim_config(),
+        mission,
+        backend="ipopt",
+        start_delay_s=0.1,
+    )
+    if not plan.ok or plan.trajectory is None or plan.received is None:
+        raise RuntimeError(f"quad bench run: no plan of {mission_name}: {plan.reason}")
+    profile = load_profile(profile_name)
+    runner_walls, sim_s = [], math.nan
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        flight = fly(
+            vehicle,
+            mission,
+            trajectory=plan.trajectory,
+            received=plan.received,
+            profile=profile,
+            sim_config=sim_config,
+            seed=0,
+        )
+        runner_walls.append(time.perf_counter() - t0)
+        sim_s = float(flight.stamps_s[-1])
+    core_walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sim = Simulation(vehicle, sim_config, mission, seed=0)
+        controller = TrackingController(vehicle, profile)
+        controller.set_trajectory(plan.received)
+        for k in range(math.ceil(sim_s * controller.rate_hz)):
+            s = sim.state
+            state = VehicleState(
+                k * controller.dt_s, s.pos_w_m, s.vel_w_mps, s.euler_rad, s.euler_rate_rad_s
+            )
+            sim.advance(controller.step(state).rotor_speed_cmd_rad_s, controller.dt_s)
+        core_walls.append(time.perf_counter() - t0)
+    return {
+        "sim_time_s": sim_s,
+        "core_rtf": sim_s / statistics.median(core_walls),
+        "runner_rtf": sim_s / statistics.median(runner_walls),
+    }
 
 
 def main(argv: Sequence[str]) -> int:
@@ -46,6 +124,8 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-record", action="store_true", help="measure without the recorder")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--no-speeds", action="store_true", help="leave out the three speeds")
+    parser.add_argument("--speed-repeats", type=int, default=3, help="flights per speed")
     args = parser.parse_args(list(argv))
     rows = []
     with tempfile.TemporaryDirectory(prefix="quad-bench-run-") as tmp:
@@ -95,6 +175,13 @@ def main(argv: Sequence[str]) -> int:
         "all_success": all(r["success"] for r in rows),
         "runs": rows,
     }
+    if not args.no_speeds:
+        speeds = loop_speeds(args.mission, args.profile, "realistic", args.speed_repeats)
+        speeds["graph_rtf"] = summary["median_flight_rtf"]
+        speeds["core_over_runner"] = speeds["core_rtf"] / speeds["runner_rtf"]
+        speeds["runner_over_graph"] = speeds["runner_rtf"] / speeds["graph_rtf"]
+        speeds["core_over_graph"] = speeds["core_rtf"] / speeds["graph_rtf"]
+        summary["speeds"] = speeds
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -105,4 +192,14 @@ def main(argv: Sequence[str]) -> int:
         print("  phase                 median [s]")
         for name, value in medians.items():
             print(f"    {name:<20} {value:8.3f}")
+        shown: dict[str, Any] | None = summary.get("speeds")
+        if shown:
+            print(f"  {args.mission} flown three ways ({shown['sim_time_s']:.1f} sim s):")
+            print(f"    core loop (sim + controller, no messages)  {shown['core_rtf']:8.1f}x")
+            print(f"    campaign runner (quad_campaign fly)        {shown['runner_rtf']:8.1f}x")
+            print(f"    lockstep graph over DDS (flight phase)     {shown['graph_rtf']:8.1f}x")
+            print(
+                f"    ratios: core/runner {shown['core_over_runner']:.1f}, runner/graph "
+                f"{shown['runner_over_graph']:.1f}, core/graph {shown['core_over_graph']:.1f}"
+            )
     return 0
