@@ -38,8 +38,10 @@ defaults:
   # First-order 25 ms motor lag: command a lead so that the mean rotor speed over each hold
   # interval is the one the tracking law asked for (rotor speeds predicted from the commands).
   motor_lag_compensation: true
-  # ... designed for this many times the vehicle's motor time constant (1 = the file's lag;
-  # `tuned` says why it designs for a slower one)
+  # ... designed for this many times the vehicle's motor time constant (1 = the file's lag).
+  # At 10 Hz the lead decides which real motors the loop survives (`quad stability` prints
+  # the window per profile); a lead for a slower lag was tried for `tuned` and not kept
+  # (docs/results/robustness.md, "A lead for slower motors").
   motor_lag_lead_scale: 1.0
   # Bumpless switch: when the reference changes (a new trajectory starts, a trajectory ends,
   # recovery from the failsafe), the difference between the old and new command at the
@@ -80,31 +82,31 @@ profiles:
       2 rad/s^2 of angular acceleration per 10 Hz tick on this 27 g vehicle), with integral
       action on the position error (LQI, quad_lqr/integral.py) for a plant that is not the
       model. Allowed: 5 cm of horizontal and 2 cm of vertical position error, 0.3 m/s of
-      velocity, 0.1 rad of tilt, 0.5 rad/s of roll/pitch rate and 0.25 of yaw rate, against
-      3 m/s^2 of extra thrust and 15 rad/s^2 of roll/pitch acceleration (4 for yaw); 8 cm s
-      of integrated horizontal and 1 cm s of vertical error; the motor lead designed for 1.4x
-      the vehicle's motor time constant. Why the lead: at 10 Hz the loop with these gains
-      and a lead for the file's 25 ms lag is stable only for real lags of 0.4-2.35x the
-      file's, and motors 2.9x slower (the stated mismatch) tumble it (spectral radius 1.05);
-      the lead for 1.4x (35 ms) moves the window to 0.75-3.15x (2.9x: 0.956) with the same
-      tracking under the voltage noise (tests/lqr/test_integral.py). Damping the rates
-      instead (0.25 rad/s, the previous tuned) also kept 2.9x stable but tracked 1.5 cm
-      looser (p95) under `realistic`. The stiffer vertical weight and the fast vertical
-      integrator hold the well's take-off within 8 cm of the rim when thrust per command is
-      0.72x; the slower horizontal integrator keeps the tilt disc of eq. 22 of the
-      augmented 10 Hz loop wide.
-    allowed_state_error: [0.045, 0.045, 0.02, 0.24, 0.24, 0.3, 0.055, 0.055, 0.1, 0.4, 0.4, 0.25]
-    allowed_input: [3.0, 12.0, 12.0, 4.0]
-    motor_lag_lead_scale: 1.4
+      velocity, 0.1 rad of tilt and 0.25 rad/s of rate, against 3 m/s^2 of extra thrust and
+      15 rad/s^2 of roll/pitch acceleration (4 for yaw); 8 cm s of integrated horizontal and
+      1 cm s of vertical error. Why these: the previous design allowed 0.5 rad/s
+      of rate error and 3 cm vertically; with motors 2.9x slower than the model (72 ms, the
+      stated mismatch) its sampled loop is unstable (spectral radius 1.026 with the lead of
+      the 25 ms model, measured: the vehicle tumbles), and 0.25 rad/s of rate damps the
+      attitude loop enough to keep it stable at 2.9x (radius 0.960; 0.2 rad/s gave 0.946 but
+      tracked looser under the voltage noise, 0.3 rad/s 0.983 and failed 1 of 6). The stiffer
+      vertical weight and the fast vertical integrator hold the well's take-off within 8 cm
+      of the rim when thrust per command is 0.72x; the slower horizontal integrator keeps
+      the tilt disc of eq. 22 of the augmented 10 Hz loop at 19.8 deg (u1 up to 21.3 m/s^2).
+      What it trades, matched: tracking a little looser on the paper's missions (see the
+      README's before/after), every pass rate unchanged. A motor lead for 1.4x the lag with
+      less rate damping tracked as before integral action and kept 2.9x motors stable, but
+      a frame with 0.7x the roll/pitch inertia tumbled with it (0 of 50): not kept.
+    allowed_state_error: [0.05, 0.05, 0.02, 0.3, 0.3, 0.3, 0.1, 0.1, 0.1, 0.25, 0.25, 0.25]
+    allowed_input: [3.0, 15.0, 15.0, 4.0]
     integral: true
     integral_action:
-      allowed_integral_m_s: [0.095, 0.095, 0.01]
+      allowed_integral_m_s: [0.08, 0.08, 0.01]
   tuned_proportional:
     description: >-
       `tuned` without integral action (eq. 5 only): the contrast of the mismatch campaigns.
-    allowed_state_error: [0.045, 0.045, 0.02, 0.24, 0.24, 0.3, 0.055, 0.055, 0.1, 0.4, 0.4, 0.25]
-    allowed_input: [3.0, 12.0, 12.0, 4.0]
-    motor_lag_lead_scale: 1.4
+    allowed_state_error: [0.05, 0.05, 0.02, 0.3, 0.3, 0.3, 0.1, 0.1, 0.1, 0.25, 0.25, 0.25]
+    allowed_input: [3.0, 15.0, 15.0, 4.0]
     integral: false
 
 # Stability region of eq. 21 and the tilt disc of eq. 22 (`quad stability` prints them). The

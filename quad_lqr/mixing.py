@@ -154,17 +154,17 @@ class MotorLagCompensator:
     as the motors see them).
 
     ``lead_scale`` designs the lead (and its prediction) for a lag that many times the
-    vehicle's: a real vehicle's motors are not its file's, and at 10 Hz the lead for the
-    file's lag sets which real lags the loop survives (the sampled loop with the lag, the
-    linearised lead and `tuned`'s gains is stable for 0.4-2.5x the file's lag with the lead
-    for the file's, 0.75-3.15x with the lead for 1.4x: the 2.9x of the stated mismatch
-    inside; :mod:`quad_lqr.motor_lag`). A ``blind`` command (the failsafe, which flies its
-    own prediction with a stiff gain and no measurement) uses the file's lag, the best
-    estimate of the motors, and so does :attr:`model_mean_sq`, the input the failsafe
-    dead-reckons with: a lead for a slower lag on motors that are the file's over-drives
-    each change, and the blind prediction drifts from the plant (an earlier candidate
-    tilted the failsafe's vehicle 16 deg in 3 s where ``tests/lqr/test_controller.py``
-    allows 3).
+    vehicle's: a real vehicle's motors are not its file's, and at 10 Hz the lead sets which
+    real lags the loop survives (:mod:`quad_lqr.motor_lag`; `tuned` with the file's lead:
+    0.35-3.2x). A lead for 1.4x with less rate damping was tried for `tuned` and not kept: it
+    lost frames with more roll/pitch authority (docs/results/robustness.md). A ``blind``
+    command (the failsafe, which flies its own prediction with a stiff gain and no
+    measurement) uses the file's lag, the best estimate of the motors, and so does
+    :attr:`model_mean_sq`, the input the failsafe dead-reckons with: a lead for a slower lag
+    on motors that are the file's over-drives each change, and the blind prediction drifts
+    from the plant (with the 1.4x lead, 16 deg of tilt in 3 s where
+    ``tests/lqr/test_controller.py`` allows 3). With ``lead_scale`` 1 both predictions are
+    the same numbers (``tests/lqr/test_motor_lag.py``).
     """
 
     def __init__(

@@ -5,9 +5,10 @@ The gains (:mod:`quad_lqr.gains`) are designed on the hover model without motors
 controller inverts a first-order motor lag with its lead (:class:`quad_lqr.mixing.
 MotorLagCompensator`), designed for ``lead_scale`` times the vehicle's motor time constant.
 A real vehicle's motors are not its file's (the stated mismatch's are 2.9x slower), and at
-10 Hz that decides stability: the lead for the file's 25 ms with gains that allow 0.5 rad/s
-of rate error tumbles at 2.9x (spectral radius 1.05). This module closes the loop with a
-plant lag and input authority of its own and says:
+10 Hz that decides stability: the controller before integral action (0.5 rad/s of allowed
+rate error, the lead for the file's 25 ms) tumbles at 2.9x (spectral radius 1.026), which is
+why `tuned` damps its rates. This module closes the loop with a plant lag and input
+authority of its own and says:
 
 * :func:`spectral_radius` of the closed loop: hover model (12) + the plant's rotor lag in
   input space (4) + the lead's predicted rotor state (4) + the integrator (3), the exact
@@ -21,7 +22,8 @@ plant lag and input authority of its own and says:
   input): the price of damping, the number to compare designs by.
 
 ``tests/lqr/test_motor_lag.py`` checks the loop against the sim (the radius predicts which
-plant lags tumble) and the `tuned` design's numbers; ``quad stability`` prints them.
+plants tumble: slower and faster motors, lighter frames) and the designs' numbers;
+``quad stability`` prints them per profile.
 """
 
 from __future__ import annotations

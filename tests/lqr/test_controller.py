@@ -141,15 +141,13 @@ def test_yaw_error_is_wrapped_and_errors_use_the_heading_frame() -> None:
 
 
 def test_heading_90_deg_flight_converges() -> None:
-    """At psi = 90 deg the hover gain (designed at psi = 0) still brings the vehicle back.
-    (Within 1 cm after 7 s: the slowest mode is the horizontal integrator's, radius 0.954
-    per 10 Hz tick, a time constant of 2.1 s; 1.1 cm after 6 s.)"""
+    """At psi = 90 deg the hover gain (designed at psi = 0) still brings the vehicle back."""
     ctrl = TrackingController(VEHICLE, TUNED)
     ctrl.step(_state(0.0, euler=(0.0, 0.0, math.pi / 2)))
     sim = Simulation(
         VEHICLE, CALM, initial=_state(0.1, pos=(0.4, -0.3, 0.0), euler=(0, 0, math.pi / 2))
     )
-    flight = fly(ctrl, sim, 7.0)
+    flight = fly(ctrl, sim, 6.0)
     np.testing.assert_allclose(flight.states[-1, 0:3], 0.0, atol=0.01)
     assert np.abs(flight.states[:, 0:2]).max() < 0.5  # no wrong-way excursion
 

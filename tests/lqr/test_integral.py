@@ -65,8 +65,8 @@ def test_stability_region_covers_the_augmented_loop_with_its_hold_rule() -> None
     np.testing.assert_array_equal(mixed, np.where(u1 >= gain.min_u1_mps2, full, held))
     # the integrating loop is unstable at 1 m/s^2 of thrust (why the integrator is held there)
     assert full[0] > 0.0 and held[0] < 0.0
-    # and its tilt disc (eq. 22, the 10 Hz loop, u1 up to 21.3 m/s^2) is the stated 20.0 deg
-    assert disc_radius(gain, 21.333, dt_s=0.1)[0] == pytest.approx(20.0, abs=0.1)
+    # and its tilt disc (eq. 22, the 10 Hz loop, u1 up to 21.3 m/s^2) is the stated 19.8 deg
+    assert disc_radius(gain, 21.333, dt_s=0.1)[0] == pytest.approx(19.8, abs=0.1)
 
 
 def _integrator() -> PositionIntegrator:
@@ -158,8 +158,8 @@ def test_integrator_survives_plan_switches_and_is_held_in_the_failsafe() -> None
 def test_hover_altitude_error_under_realistic_disturbances_and_the_stated_mismatch() -> None:
     """The 2 cm hover criterion with the wind of the vertical mission and per-motor voltage
     noise (`stated_mismatch` = `realistic` + the stated plant), 20 seeds: with integral
-    action |z error| <= 2 cm after 3 s of hover (measured: median 1.9 mm, max 3.7 mm);
-    without it the droop stays ~7 cm (median 6.8 cm)."""
+    action |z error| <= 2 cm after 3 s of hover (measured: median 3.7 mm, max 5.8 mm);
+    without it the droop stays ~7 cm (median 6.9 cm)."""
     from quad_msgs_py.mission import load_catalog, parse_mission
     from quad_sim.disturbances import load_presets
 

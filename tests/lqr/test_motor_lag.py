@@ -1,5 +1,5 @@
-"""The sampled loop with the motors (quad_lqr/motor_lag.py): against the sim, and why `tuned`
-has its weights and its lead."""
+"""The sampled loop with the motors (quad_lqr/motor_lag.py): against the sim, why `tuned` has
+its rate damping, and why a lead for a slower motor was not kept."""
 
 from __future__ import annotations
 
@@ -19,7 +19,6 @@ from quad_lqr.motor_lag import (
     lag_margin,
     spectral_radius,
 )
-from quad_lqr.stability import disc_radius
 from quad_msgs_py.types import VehicleState
 from quad_msgs_py.vehicle import load_vehicle
 from quad_sim.config import load_sim_config
@@ -30,23 +29,40 @@ from tests.lqr.flight import fly
 VEHICLE = load_vehicle()
 TAU = VEHICLE.motor_time_constant_s
 TUNED = load_profile("tuned")
+PROPORTIONAL = load_profile("tuned_proportional")
 CALM = load_sim_config().without_disturbances()
 
-#: `tuned` before this design: 0.25 rad/s of rate error damped the loop for slow motors, the
-#: lead for the file's lag
-DAMPED = dataclasses.replace(
-    TUNED,
-    q_diag=1.0 / np.array([0.05, 0.05, 0.02, 0.3, 0.3, 0.3, 0.1, 0.1, 0.1, 0.25, 0.25, 0.25]) ** 2,
-    r_diag=1.0 / np.array([3.0, 15.0, 15.0, 4.0]) ** 2,
-    integral_q_diag=1.0 / np.array([0.08, 0.08, 0.01]) ** 2,
-    motor_lag_lead_scale=1.0,
-)
-#: and before integral action (the headline campaign's "before"): 0.5 rad/s, no integrator
-PROPORTIONAL_BEFORE = dataclasses.replace(
-    DAMPED,
+#: `tuned` before integral action (the headline campaign's "before"): 0.5 rad/s of rate
+#: error, 3 cm vertically, no integrator
+BEFORE = dataclasses.replace(
+    PROPORTIONAL,
     q_diag=1.0 / np.array([0.05, 0.05, 0.03, 0.3, 0.3, 0.3, 0.1, 0.1, 0.1, 0.5, 0.5, 0.5]) ** 2,
-    integral=False,
 )
+#: the design tried instead of rate damping: a lead for 1.4x the lag, less damping (the
+#: weights of a constrained search, docs/results/robustness.md)
+LEAD = dataclasses.replace(
+    TUNED,
+    q_diag=1.0
+    / np.array([0.045, 0.045, 0.02, 0.24, 0.24, 0.3, 0.055, 0.055, 0.1, 0.4, 0.4, 0.25]) ** 2,
+    r_diag=1.0 / np.array([3.0, 12.0, 12.0, 4.0]) ** 2,
+    integral_q_diag=1.0 / np.array([0.095, 0.095, 0.01]) ** 2,
+    motor_lag_lead_scale=1.4,
+)
+
+
+def _radius(
+    profile: ControllerProfile,
+    lag_scale: float,
+    authority: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
+) -> float:
+    gain = design_gains(profile, 10.0).K
+    return spectral_radius(
+        gain,
+        plant_lag_s=lag_scale * TAU,
+        lead_lag_s=profile.motor_lag_lead_scale * TAU,
+        dt_s=0.1,
+        authority=authority,
+    )
 
 
 def _margin(profile: ControllerProfile) -> LagMargin:
@@ -68,10 +84,10 @@ def test_the_stated_mismatch_constants_are_the_sims_plant() -> None:
 
 
 def _hover_tilt_after(
-    profile: ControllerProfile, motor_scale: float, seconds: float = 12.0
+    profile: ControllerProfile, plant: PlantOverrides, seconds: float = 12.0
 ) -> float:
-    """Largest tilt [rad] of a calm hover from a 5 cm, 0.05 rad offset, motors scaled."""
-    cfg = dataclasses.replace(CALM, plant=PlantOverrides(motor_time_constant_scale=motor_scale))
+    """Largest tilt [rad] of a calm hover from a 5 cm, 0.05 rad offset on ``plant``."""
+    cfg = dataclasses.replace(CALM, plant=plant)
     start = VehicleState(
         0.0, np.array([0.05, 0.0, 0.0]), np.zeros(3), np.array([0.05, 0.0, 0.0]), np.zeros(3)
     )
@@ -82,48 +98,60 @@ def _hover_tilt_after(
 
 
 @pytest.mark.parametrize(
-    ("profile", "motor_scale", "stable"),
+    ("profile", "motor_scale", "inertia_scale", "stable"),
     [
-        (PROPORTIONAL_BEFORE, 2.9, False),  # radius 1.05: the stated mismatch's motors tumble it
-        (PROPORTIONAL_BEFORE, 2.0, True),
-        (TUNED, 2.9, True),  # the lead for 1.4x moves the window to 0.75-3.15x
-        (TUNED, 3.6, False),
-        (TUNED, 0.5, False),  # the price: motors twice as fast as the file's
-        (DAMPED, 0.5, True),
+        (BEFORE, 2.9, 1.0, False),  # radius 1.026: the stated mismatch's motors tumble it
+        (BEFORE, 2.0, 1.0, True),
+        (TUNED, 2.9, 1.0, True),  # the rate damping keeps 0.35-3.2x stable
+        (TUNED, 3.6, 1.0, False),
+        (TUNED, 1.0, 0.7, True),
+        (LEAD, 2.9, 1.0, True),  # the lead moves the window to 0.75-3.15x ...
+        (LEAD, 0.5, 1.0, False),
+        (LEAD, 1.0, 0.7, False),  # ... and loses a frame with 0.7x the roll/pitch inertia
     ],
 )
 def test_the_loops_radius_predicts_the_sim(
-    profile: ControllerProfile, motor_scale: float, stable: bool
+    profile: ControllerProfile, motor_scale: float, inertia_scale: float, stable: bool
 ) -> None:
-    """The linear sampled loop with the lag says which plants the nonlinear sim tumbles."""
-    gain = design_gains(profile, 10.0).K
-    lead = profile.motor_lag_lead_scale * TAU
-    rho = spectral_radius(gain, plant_lag_s=motor_scale * TAU, lead_lag_s=lead, dt_s=0.1)
-    assert (rho < 1.0) == stable
-    tilt = _hover_tilt_after(profile, motor_scale)
+    """The linear sampled loop with the lag and the plant's authority says which plants the
+    nonlinear sim tumbles."""
+    authority = (1.0, 1.0 / inertia_scale, 1.0 / inertia_scale, 1.0)
+    assert (_radius(profile, motor_scale, authority) < 1.0) == stable
+    plant = PlantOverrides(motor_time_constant_scale=motor_scale, inertia_xy_scale=inertia_scale)
+    tilt = _hover_tilt_after(profile, plant)
     if stable:
         assert tilt < 0.06  # the 0.05 rad offset, damped out
     else:
         assert tilt > 0.5  # diverging
 
 
-def test_tuned_covers_the_stated_mismatch_and_tracks_as_before_integral_action() -> None:
-    """Why `tuned` has its weights and lead (config/controller.yaml): stable for motors from
-    0.75x to 3.15x the file's (the stated mismatch's 2.9x inside, radius < 0.96 with its
-    authority), a tilt disc no smaller than the damped design's, and the noise price of the
-    controller before integral action, where the damped design paid 1.37x."""
-    tuned, damped, before = _margin(TUNED), _margin(DAMPED), _margin(PROPORTIONAL_BEFORE)
-    assert tuned.window == (0.75, 3.15)
-    assert tuned.stated_mismatch_radius < 0.96
-    assert before.stated_mismatch_radius > 1.0
-    noise = tuned.noise_rms_m, damped.noise_rms_m, before.noise_rms_m
-    assert noise[0] <= noise[2]
-    assert noise[1] / noise[2] == pytest.approx(1.376, abs=0.01)
-    # the damped design's window reached further to fast motors: what the lead gives up
-    assert damped.window[0] < 0.5 < tuned.window[0]
-    r_tuned = disc_radius(design_gains(TUNED, 10.0).loop_gain, 21.333, dt_s=0.1)[0]
-    r_damped = disc_radius(design_gains(DAMPED, 10.0).loop_gain, 21.333, dt_s=0.1)[0]
-    assert r_tuned >= r_damped - 0.05
+def test_tuned_keeps_the_stated_mismatchs_motors_stable_by_rate_damping() -> None:
+    """Why `tuned` has 0.25 rad/s of rate error: with the previous weights (0.5 rad/s, 3 cm)
+    and the lead for the file's lag the loop with 2.9x slower motors is unstable; `tuned`
+    is stable to 3.2x (with the integrator; its slowest matched mode is the integrator's)."""
+    assert _radius(BEFORE, 2.9) == pytest.approx(1.026, abs=0.001)
+    assert _radius(TUNED, 2.9) == pytest.approx(0.960, abs=0.001)
+    assert _radius(PROPORTIONAL, 2.9) < 0.94
+    assert _radius(TUNED, 3.2) < 1.0 < _radius(TUNED, 3.4)
+    assert _radius(TUNED, 1.0) < 0.95
+    margin = _margin(TUNED)
+    assert margin.window == (0.35, 3.2)
+    assert margin.stated_mismatch_radius < 0.95
+
+
+def test_the_lead_design_tracks_as_before_but_loses_lighter_frames() -> None:
+    """What the lead for 1.4x the lag buys and costs (docs/results/robustness.md): the noise
+    price of the controller before integral action (the damped `tuned` pays 1.37x) and the
+    stated mismatch inside its window, but faster motors and more roll/pitch authority
+    outside it (a frame with 0.7x the inertia: radius 1.3, where `tuned` has 0.94)."""
+    lead, tuned, before = _margin(LEAD), _margin(TUNED), _margin(BEFORE)
+    assert lead.window == (0.75, 3.15)
+    assert lead.stated_mismatch_radius < 0.96
+    assert lead.noise_rms_m <= before.noise_rms_m
+    assert tuned.noise_rms_m / before.noise_rms_m == pytest.approx(1.376, abs=0.01)
+    lighter = (1.0, 1.0 / 0.7, 1.0 / 0.7, 1.0)
+    assert _radius(LEAD, 1.0, lighter) > 1.3
+    assert _radius(TUNED, 1.0, lighter) < 0.95
 
 
 def test_lead_of_the_files_lag_is_the_compensator_of_before() -> None:
