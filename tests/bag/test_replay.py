@@ -239,6 +239,11 @@ def test_generated_clock_and_loop_in_process(ros_context: Any, tmp_path: Path) -
     finally:
         ros_context.try_shutdown()  # ends the loop, as Ctrl-C does
         player.join(timeout=10)
+        # leave the domain as found: a `quad_replay` node still alive in this process is a
+        # quad graph to the next test's `quad serve` (which refuses a second graph)
+        executor.shutdown()
+        listener.destroy_node()
+        node.destroy_node()
     assert not player.is_alive() and node.passes >= 2
     assert states[:20] == [float(i % 10) for i in range(20)]
     first_pass = clocks[: clocks.index(max(clocks)) + 1]
