@@ -17,12 +17,11 @@ lag scale, subject to
 
 The vertical weights stay (2 cm, 1 cm s: the well's take-off with 0.72x thrust), and yaw.
 Nelder-Mead on the logarithms from ``--start``; the constraints as penalties. Without the
-inertia constraint it found (0.045, 0.24, 0.057, 0.395, 12.2, 0.096, 1.385): the noise
-price of the controller before integral action, but 0 of 50 flights with 0.7x inertia
-(docs/results/robustness.md, "A lead for slower motors"). With it, from (0.05, 0.3, 0.1,
-0.35, 15, 0.08, 1.2) in 250 evaluations: (0.045, 0.32, 0.116, 0.34, 21.8, 0.086, 1.18),
-50 mm of noise RMS (1.06x before integral action, `tuned` 65 mm) but a tilt disc of 16.3
-deg, under the bound: no design yet meets all four, so `tuned` keeps its rate damping.
+inertia constraint (``--min-inertia-scale 1``) an earlier run gave the lead design of
+docs/results/robustness.md (a lead for 1.4x; the noise price of the controller before
+integral action, but 0 of 50 flights with 0.7x inertia). With it, from :data:`START`: (0.048,
+0.179, 0.058, 0.35, 8.9, 0.092, 1.28), every constraint met, 52.6 mm of noise RMS against
+`tuned`'s 64.9; flown in part there (it loses motors at 0.5x the file's lag), not shipped.
 """
 
 from __future__ import annotations
