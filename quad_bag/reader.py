@@ -99,16 +99,8 @@ def read_bag_raw(
     path: str | os.PathLike[str], topics: Iterable[str] | None = None
 ) -> Iterator[RawMessage]:
     """Serialized messages in log-time order (of a partial bag: every complete chunk)."""
-    mcap = find_mcap(Path(path))
-    for schema, channel, message in _iter_records(mcap, _selected(topics)):
-        yield RawMessage(
-            channel.topic,
-            schema.name if schema else "",
-            message.log_time,
-            message.publish_time,
-            message.sequence,
-            bytes(message.data),
-        )
+    for r in read_bag_records(path, topics):
+        yield RawMessage(r.topic, r.msgtype, r.log_time_ns, r.publish_time_ns, r.sequence, r.data)
 
 
 class BagRecord(NamedTuple):
@@ -121,6 +113,8 @@ class BagRecord(NamedTuple):
     data: bytes
     schema: Schema | None
     message_encoding: str
+    publish_time_ns: int
+    sequence: int
 
 
 def read_bag_records(
@@ -136,6 +130,8 @@ def read_bag_records(
             bytes(message.data),
             schema,
             channel.message_encoding,
+            message.publish_time,
+            message.sequence,
         )
 
 
